@@ -1,0 +1,66 @@
+"""Exceptions of pinilc.
+
+Every error the package raises on purpose derives from :class:`PinilcError`.
+Bad input raises :class:`InvalidParameterError` (also a :class:`ValueError`), whose
+message names the parameter, the value received and what is allowed.
+"""
+
+from __future__ import annotations
+
+
+class PinilcError(Exception):
+    """Base class of all pinilc errors."""
+
+
+class InvalidParameterError(PinilcError, ValueError):
+    """A parameter, argument or setting has a value outside what is allowed.
+
+    Attributes
+    ----------
+    name : str
+        Name of the offending parameter (as the user spelled it).
+    value : object
+        The value received.
+    allowed : str
+        Human-readable description of the valid values.
+    """
+
+    def __init__(self, name: str, value: object, allowed: str, context: str = ""):
+        self.name = name
+        self.value = value
+        self.allowed = allowed
+        where = f"{context}: " if context else ""
+        super().__init__(f"{where}`{name}` = {value!r} is invalid; allowed: {allowed}")
+
+
+class ShapeError(InvalidParameterError):
+    """An array argument has the wrong shape or holds non-finite numbers."""
+
+
+class ModelError(PinilcError, ValueError):
+    """A robot description (URDF) cannot be read or lacks what pinilc needs."""
+
+    def __init__(self, source: str, problem: str):
+        self.source = source
+        self.problem = problem
+        super().__init__(f"{source}: {problem}")
+
+
+class ScenarioError(InvalidParameterError):
+    """A scenario file or override has an unknown key, a wrong type or a bad value."""
+
+
+class ResultFormatError(PinilcError, ValueError):
+    """A file or directory is not a pinilc result, or is incomplete."""
+
+
+class OptionalDependencyError(PinilcError, ImportError):
+    """An optional dependency (extra) is needed but not installed."""
+
+    def __init__(self, package: str, extra: str, purpose: str):
+        self.package = package
+        self.extra = extra
+        super().__init__(
+            f"{purpose} needs the optional package `{package}`; "
+            f"install it with: pip install 'pinilc[{extra}]'"
+        )

@@ -1,0 +1,70 @@
+"""Small checks shared by the parameter objects and the numerical interfaces."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import InvalidParameterError, ShapeError
+
+
+def check_real(name: str, value, *, context: str = "") -> float:
+    """Return ``value`` as a finite float or raise naming ``name``."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(name, value, "a finite real number", context) from e
+    if isinstance(value, bool) or not math.isfinite(x):
+        raise InvalidParameterError(name, value, "a finite real number", context)
+    return x
+
+
+def check_positive(name: str, value, *, unit: str = "", context: str = "") -> float:
+    """Finite and strictly positive."""
+    x = check_real(name, value, context=context)
+    if x <= 0.0:
+        raise InvalidParameterError(name, value, f"a finite number > 0{' ' + unit if unit else ''}",
+                                    context)
+    return x
+
+
+def check_nonnegative(name: str, value, *, unit: str = "", context: str = "") -> float:
+    """Finite and >= 0."""
+    x = check_real(name, value, context=context)
+    if x < 0.0:
+        raise InvalidParameterError(name, value, f"a finite number >= 0{' ' + unit if unit else ''}",
+                                    context)
+    return x
+
+
+def check_open_interval(name: str, value, low: float, high: float, *, unit: str = "",
+                        context: str = "") -> float:
+    """Finite and strictly inside (low, high)."""
+    x = check_real(name, value, context=context)
+    if not (low < x < high):
+        raise InvalidParameterError(name, value,
+                                    f"a number in the open interval ({low}, {high}){' ' + unit if unit else ''}",
+                                    context)
+    return x
+
+
+def check_choice(name: str, value, choices, *, context: str = ""):
+    """``value`` must be one of ``choices``."""
+    if value not in choices:
+        raise InvalidParameterError(name, value, "one of " + ", ".join(repr(c) for c in choices),
+                                    context)
+    return value
+
+
+def as_vector(name: str, value, n: int) -> np.ndarray:
+    """A finite float vector of length ``n`` (copied), or a :class:`ShapeError` naming ``name``."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ShapeError(name, value, f"a real vector of shape ({n},)") from e
+    if a.shape != (n,):
+        raise ShapeError(name, f"array of shape {a.shape}", f"a real vector of shape ({n},)")
+    if not np.all(np.isfinite(a)):
+        raise ShapeError(name, a.tolist(), "finite numbers only (no NaN or inf)")
+    return a
