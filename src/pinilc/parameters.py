@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
-from .validation import check_positive
+from .validation import check_nonnegative, check_positive
 
 # The paper's values (§III.B): masses [kg], lengths [m], gravity [m/s^2].
 PAPER_ARM = {
@@ -34,7 +34,8 @@ class ArmParameters:
     l2 : float
         Length of the forearm [m]; uniform thin rod, centre of mass at l2/2.
     g : float
-        Gravitational acceleration [m/s^2], acting along -z (on the lift only).
+        Gravitational acceleration [m/s^2], acting along -z (on the lift only); >= 0
+        (0 for the energy-conservation checks).
     """
 
     m1: float
@@ -47,8 +48,9 @@ class ArmParameters:
     def __post_init__(self):
         units = {"m1": "kg", "m2": "kg", "m3": "kg", "l1": "m", "l2": "m", "g": "m/s^2"}
         for f in fields(self):
-            value = check_positive(f.name, getattr(self, f.name), unit=units[f.name],
-                                   context="ArmParameters")
+            check = check_nonnegative if f.name == "g" else check_positive
+            value = check(f.name, getattr(self, f.name), unit=units[f.name],
+                          context="ArmParameters")
             object.__setattr__(self, f.name, value)
 
     @classmethod

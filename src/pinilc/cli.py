@@ -1,0 +1,168 @@
+"""The ``pinilc`` command line: parse, build the scenario, call the library, write files.
+
+Sub-commands: ``check``, ``simulate``, ``reproduce``, ``view``, ``sweep``, ``study``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import PinilcError
+
+
+def _progress_enabled(args) -> bool:
+    return not getattr(args, "quiet", False) and sys.stderr.isatty()
+
+
+def cmd_check(args) -> int:
+    from .check import run_checks
+
+    report = run_checks(n_states=args.states, seed=args.seed)
+    print(report.format())
+    print("\nall corrected cross-checks within tolerance" if report.passed else
+          "\nSOME CORRECTED CROSS-CHECKS EXCEED THEIR TOLERANCE")
+    return 0 if report.passed else 1
+
+
+def cmd_simulate(args) -> int:
+    from .progress import ProgressBar
+    from .scenario import load_scenario
+    from .simulate import run_experiment
+
+    scenario = load_scenario(args.scenario).with_overrides(args.set or [])
+    with ProgressBar(scenario, enabled=_progress_enabled(args)) as bar:
+        exp = run_experiment(scenario, progress=bar.update)
+    exp.save(args.out)
+    rows = exp.metric_array("max_abs_e")
+    print(f"{scenario.name}: {exp.status} {exp.message}".rstrip())
+    for i, row in enumerate(rows, 1):
+        print(f"  iteration {i}: max|e| = " + ", ".join(f"{x:.4g}" for x in row))
+    print(f"wrote {args.out}")
+    return 0 if exp.success else 2
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    summary = reproduce(args.out, quick=args.quick, engine=args.engine,
+                        progress=_progress_enabled(args))
+    print(f"wrote {summary['report']}")
+    return 0
+
+
+def cmd_view(args) -> int:
+    from .viz import export_html
+
+    if args.html is None:
+        from .results import Experiment
+        from .viz import Viewer
+
+        exp = Experiment.load(args.result)
+        viewer = Viewer(open=False)
+        print(f"meshcat viewer at {viewer.url()} (Ctrl-C to stop)")
+        viewer.animate(exp, iteration=args.iteration)
+        try:
+            input("press Enter to quit\n")
+        except (EOFError, KeyboardInterrupt):
+            pass
+        viewer.close()
+        return 0
+    path = export_html(args.result, args.html, iteration=args.iteration)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .scenario import load_scenario
+    from .sweep import parse_grid_arg, plot_sweep, run_sweep
+
+    out = Path(args.out)
+    if args.plot and not args.scenario:
+        for p in plot_sweep(out):
+            print(f"wrote {p}")
+        return 0
+    base = load_scenario(args.scenario).with_overrides(args.set or [])
+    grid = dict(parse_grid_arg(g) for g in (args.grid or []))
+    seeds = [int(s) for s in args.seeds.split(",")] if "," in args.seeds else int(args.seeds)
+    res = run_sweep(base, grid, seeds, out, workers=args.workers, scheduler=args.scheduler,
+                    quiet=not _progress_enabled(args))
+    print(res.summary() if hasattr(res, "summary") else f"wrote {out}")
+    if args.plot:
+        for p in plot_sweep(out):
+            print(f"wrote {p}")
+    return 0
+
+
+def cmd_study(args) -> int:
+    from .studies import run_study
+
+    path = run_study(args.name, args.out, quick=args.quick, progress=_progress_enabled(args))
+    print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="pinilc", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    c = sub.add_parser("check", help="cross-check Pinocchio, SymPy and the paper's equations")
+    c.add_argument("--states", type=int, default=200, help="random states (default 200)")
+    c.add_argument("--seed", type=int, default=0)
+    c.set_defaults(func=cmd_check)
+
+    s = sub.add_parser("simulate", help="run one scenario and save its result")
+    s.add_argument("scenario", help="scenario TOML file, or 'paper'")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key")
+    s.add_argument("--out", required=True, help="result directory")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_simulate)
+
+    r = sub.add_parser("reproduce", help="reproduce the paper's §III: figures, tables, REPORT.md")
+    r.add_argument("--out", default="reproduction", help="output directory")
+    r.add_argument("--quick", action="store_true", help="reduced runs (smoke test)")
+    r.add_argument("--engine", choices=("pinocchio", "compiled"), default=None,
+                   help="simulation engine (default: compiled when numba is installed)")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=cmd_reproduce)
+
+    v = sub.add_parser("view", help="animate a saved result with meshcat / export static HTML")
+    v.add_argument("result", help="result directory written by simulate")
+    v.add_argument("--html", default=None, help="write a self-contained HTML file instead")
+    v.add_argument("--iteration", type=int, default=None, help="1-based iteration (default all)")
+    v.set_defaults(func=cmd_view)
+
+    w = sub.add_parser("sweep", help="run a scenario over a grid of values and seeds")
+    w.add_argument("scenario", nargs="?", help="scenario TOML file, or 'paper'")
+    w.add_argument("--grid", action="append", metavar="KEY=SPEC",
+                   help="key=start:stop:count or key=a,b,c (repeatable)")
+    w.add_argument("--set", action="append", metavar="KEY=VALUE")
+    w.add_argument("--seeds", default="1", help="number of seeds, or a comma list")
+    w.add_argument("--out", required=True)
+    w.add_argument("--workers", type=int, default=1)
+    w.add_argument("--scheduler", default=None, help="Dask scheduler address")
+    w.add_argument("--plot", action="store_true", help="draw the sweep's figures")
+    w.add_argument("--quiet", action="store_true")
+    w.set_defaults(func=cmd_sweep)
+
+    t = sub.add_parser("study", help="run a study beyond the paper (see docs/studies.md)")
+    t.add_argument("name")
+    t.add_argument("--out", required=True)
+    t.add_argument("--quick", action="store_true")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=cmd_study)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except PinilcError as e:
+        print(f"pinilc {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
