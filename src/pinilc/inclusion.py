@@ -133,24 +133,57 @@ def solve_sign_inclusion(A, beta, s, gamma, hint=None, tol=1e-12):
                          f"(A={A}, beta={beta}, s={s}, gamma={gamma})")
 
 
-def solve_tanh_equation(A, beta, s, gamma, eps, w0, tol=1e-13, max_iter=50):
-    """Newton solution of A w - beta + s o tanh(w/eps) + gamma tanh(w/eps) (tanh(w/eps)' w) = 0.
+def _tanh_residual(A, beta, s, gamma, eps, w):
+    n = len(beta)
+    sig = [math.tanh(x / eps) for x in w]
+    sw = sum(sg * x for sg, x in zip(sig, w))
+    F = [sum(A[j][m] * w[m] for m in range(n)) - beta[j] + s[j] * sig[j] + gamma * sig[j] * sw
+         for j in range(n)]
+    return F, sig, sw
 
-    Returns ``(w, sigma)`` with sigma = tanh(w / eps).
+
+def solve_tanh_equation(A, beta, s, gamma, eps, w0, tol=1e-13, max_iter=60):
+    """Damped Newton solution of A w - beta + s o tanh(w/eps) + gamma tanh(w/eps) (tanh' w) = 0.
+
+    Starts from ``w0`` and, if that fails, from the exact-sign solution (the limit eps -> 0),
+    with backtracking on the residual norm. Returns ``(w, sigma)`` with sigma = tanh(w / eps).
     """
     n = len(beta)
-    w = list(w0)
-    for _ in range(max_iter):
-        sig = [math.tanh(x / eps) for x in w]
-        dsig = [(1.0 - sg * sg) / eps for sg in sig]
-        sw = sum(sg * x for sg, x in zip(sig, w))
-        F = [sum(A[j][m] * w[m] for m in range(n)) - beta[j] + s[j] * sig[j] + gamma * sig[j] * sw
-             for j in range(n)]
-        J = [[A[j][m] + (s[j] * dsig[j] + gamma * dsig[j] * sw if j == m else 0.0)
-              + gamma * sig[j] * (dsig[m] * w[m] + sig[m]) for m in range(n)] for j in range(n)]
-        dw = solve_linear(J, F)
-        w = [x - d for x, d in zip(w, dw)]
-        if max(abs(d) for d in dw) <= tol * (1.0 + max(abs(x) for x in w)):
-            return w, [math.tanh(x / eps) for x in w]
+    starts = [list(w0)]
+    for start in range(2):
+        if start == 1:
+            try:
+                starts.append(solve_sign_inclusion(A, beta, s, gamma)[0])
+            except InclusionError:
+                break
+        w = list(starts[start])
+        F, sig, sw = _tanh_residual(A, beta, s, gamma, eps, w)
+        norm = max(abs(x) for x in F)
+        # residual scale: the size of the terms that cancel
+        scale = 1.0 + max(abs(x) for x in beta) + max(s) + gamma
+        for _ in range(max_iter):
+            if norm <= 1e-14 * scale:
+                return w, sig
+            dsig = [(1.0 - sg * sg) / eps for sg in sig]
+            J = [[A[j][m] + (s[j] * dsig[j] + gamma * dsig[j] * sw if j == m else 0.0)
+                  + gamma * sig[j] * (dsig[m] * w[m] + sig[m]) for m in range(n)]
+                 for j in range(n)]
+            dw = solve_linear(J, F)
+            t = 1.0
+            for _ in range(40):
+                w_try = [x - t * d for x, d in zip(w, dw)]
+                F_try, sig_try, sw_try = _tanh_residual(A, beta, s, gamma, eps, w_try)
+                norm_try = max(abs(x) for x in F_try)
+                if norm_try < norm or norm_try == 0.0:
+                    break
+                t *= 0.5
+            else:
+                if norm <= 1e-10 * scale:
+                    return w, sig  # at round-off level: no further decrease possible
+                break  # no decrease: try the next start
+            step = max(abs(t * d) for d in dw)
+            w, F, sig, sw, norm = w_try, F_try, sig_try, sw_try, norm_try
+            if step <= tol * (1.0 + max(abs(x) for x in w)) or norm == 0.0:
+                return w, sig
     raise InclusionError(f"Newton's method did not converge in {max_iter} iterations "
                          f"(boundary layer eps={eps})")

@@ -260,15 +260,20 @@ def _steps(L, tables):
     A = L.append
     A("## Step convergence and the choice of dt")
     A("")
-    A("max|e| per iteration and joint at dt, dt/2, dt/4; the column gives the largest "
-      "relative change between successive halvings (over iterations and joints).")
+    A("max|e| per iteration and joint at dt, dt/2, dt/4; the columns give, between successive "
+      "halvings, the largest relative change over the entries with max|e| > 1e-4 (coordinate "
+      "units) and the largest absolute change over the smaller ones (joint 1 while it slides "
+      "on e' = 0, where what is left is the O(dt) error of integrating q'_d).")
     A("")
     rows = []
     for key, m in tables["steps_summary"].items():
         ch = ", ".join("diverged" if x is None else f"{100 * x:.2g} %" for x in
                        m["max_rel_change"])
-        rows.append([key, ", ".join(f"{d:g}" for d in m["dts"]), ", ".join(m["status"]), ch])
-    A(_table(["coordinate | scheme", "dt [s]", "status", "max rel. change per halving"], rows))
+        ab = ", ".join("—" if x is None else f"{x:.2g}" for x in m["max_abs_change_small"])
+        rows.append([key, ", ".join(f"{d:g}" for d in m["dts"]), ", ".join(m["status"]), ch,
+                     ab])
+    A(_table(["coordinate | scheme", "dt [s]", "status", "max rel. change per halving",
+              "max abs. change (small entries)"], rows))
     A("")
     msgs = [msg for m in tables["steps_summary"].values() for msg in m["messages"] if msg]
     if msgs:

@@ -213,9 +213,14 @@ def measure(results: dict) -> dict:
     return t
 
 
+#: below this max|e| (coordinate units) the step study compares absolute, not relative, changes
+STEP_FLOOR = 1e-4
+
+
 def _step_summary(step_results: dict) -> dict:
-    """Per coordinate: the largest relative change of max|e| (any iteration, joint) between
-    successive halvings of dt."""
+    """Per coordinate and scheme: between successive halvings of dt, the largest relative change
+    of max|e| over the (iteration, joint) entries above STEP_FLOOR, and the largest absolute
+    change over those below it."""
     out = {}
     by = {}
     for exp in step_results.values():
@@ -223,17 +228,22 @@ def _step_summary(step_results: dict) -> dict:
         by.setdefault((sc.coordinate, sc.scheme), []).append(exp)
     for (c, scheme), exps in by.items():
         exps.sort(key=lambda x: -x.scenario.dt)
-        changes = []
+        changes, abs_changes = [], []
         for a, b in zip(exps, exps[1:]):
             if a.status != "ok" or b.status != "ok":
                 changes.append(None)
+                abs_changes.append(None)
                 continue
             ea, eb = a.metric_array("max_abs_e"), b.metric_array("max_abs_e")
-            changes.append(float(np.max(np.abs(ea - eb) / np.maximum(np.abs(eb), 1e-12))))
+            big = eb > STEP_FLOOR
+            d = np.abs(ea - eb)
+            changes.append(float(np.max(d[big] / eb[big])) if big.any() else 0.0)
+            abs_changes.append(float(np.max(d[~big])) if (~big).any() else 0.0)
         out[f"{c} | {scheme}"] = {"dts": [x.scenario.dt for x in exps],
                                   "status": [x.status for x in exps],
                                   "messages": [x.message for x in exps],
-                                  "max_rel_change": changes}
+                                  "max_rel_change": changes,
+                                  "max_abs_change_small": abs_changes}
     return out
 
 

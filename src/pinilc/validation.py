@@ -33,8 +33,8 @@ def check_nonnegative(name: str, value, *, unit: str = "", context: str = "") ->
     """Finite and >= 0."""
     x = check_real(name, value, context=context)
     if x < 0.0:
-        raise InvalidParameterError(name, value, f"a finite number >= 0{' ' + unit if unit else ''}",
-                                    context)
+        suffix = f" {unit}" if unit else ""
+        raise InvalidParameterError(name, value, f"a finite number >= 0{suffix}", context)
     return x
 
 
@@ -43,8 +43,9 @@ def check_open_interval(name: str, value, low: float, high: float, *, unit: str 
     """Finite and strictly inside (low, high)."""
     x = check_real(name, value, context=context)
     if not (low < x < high):
+        suffix = f" {unit}" if unit else ""
         raise InvalidParameterError(name, value,
-                                    f"a number in the open interval ({low}, {high}){' ' + unit if unit else ''}",
+                                    f"a number in the open interval ({low}, {high}){suffix}",
                                     context)
     return x
 
