@@ -26,9 +26,14 @@ def _fmt(x, digits=3):
     return f"{x:.{digits}g}"
 
 
+def _cell(c) -> str:
+    return str(c).replace("|", "\\|")
+
+
 def _table(header, rows):
-    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    """A markdown table; pipes inside cells are escaped."""
+    out = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in rows]
     return "\n".join(out)
 
 
@@ -150,16 +155,24 @@ def _main(L, main):
         A("")
     A("### Claims")
     A("")
-    A("**'converges within 5 iterations'** — rule: max|e_j| falls monotonically over the "
-      "iterations for every joint; the reduction factor is max|e_j| at the last iteration over "
-      "the first.")
+    A("**'converges within 5 iterations'** — two rules, both stated: (a) max|e_j| at the last "
+      "iteration is at most 1/5 of the first on every joint (the error has converged by a "
+      "factor 5); (b) max|e_j| falls monotonically over the iterations on every joint. The "
+      "cells give max|e_j|(last)/max|e_j|(first).")
     A("")
     rows = []
     for c, m in main.items():
+        red_ok = all(r <= 0.2 for r in m["reduction_e"])
         rows.append([c] + [f"{_fmt(r)} ({'monotone' if mono else 'not monotone'})"
                            for r, mono in zip(m["reduction_e"], m["monotone_e"])]
-                    + [_verdict(all(m["monotone_e"]))])
-    A(_table(["coordinate", "joint 1", "joint 2", "joint 3", "verdict"], rows))
+                    + [_verdict(red_ok), _verdict(all(m["monotone_e"]))])
+    A(_table(["coordinate", "joint 1", "joint 2", "joint 3", "(a) factor 5", "(b) monotone"],
+             rows))
+    A("")
+    A("Joint 1 through the screw is already at 1e-3 of its amplitude in the first iteration "
+      "(the sgn(e') term slides it on e' = 0 within a few steps), so its 'learning' is the "
+      "disturbance and Lambda switching moving it around that level; the disturbance d_m is "
+      "redrawn every iteration (column d_m above), so a non-monotone sequence is expected.")
     A("")
     A("**'efficiently track the trajectory with high accuracy'** — the final-iteration max|e| "
       "relative to the desired amplitude (1 rad, or 1 m / 1 rad of screw rotation for joint 1). "
@@ -250,9 +263,24 @@ def _baselines(L, base):
     A(_table(["coordinate | controller", "status", "max|e1| first → last",
               "max|e2| first → last", "max|e3| first → last"], rows))
     A("")
-    A("PD+ and computed torque use the exact model here (no mismatch), so their small errors "
-      "are the benchmark the learning laws are measured against; Arimoto ILC = PD feedback + "
-      "D-type learned feed-forward with L = 10.")
+    from .scenario import Scenario
+    from .simulate import build_plant
+
+    sc = Scenario.paper()
+    pl = build_plant(sc.replace(coordinate="screw_angle"))
+    m11 = pl.joint1_mass(pl.lambda_up)
+    weight = pl.total_mass * pl.g
+    A("All controllers use the paper's gains Kp = Kd = 10 in every coordinate, and PD+ and "
+      "computed torque the exact model. Reading the table: (i) in `screw_angle` the motor-side "
+      f"inertia m11 = M r^2 Lambda_u tan(delta) = {m11:.3g} kg m^2, so computed torque's "
+      f"joint-1 feedback stiffness m11 Kp = {m11 * sc.kp[0]:.2g} N m/rad faces a disturbance of "
+      f"up to {sc.disturbance_amplitude:g} N m on the motor: it cannot hold the screw; "
+      f"(ii) in `direct` plain PD lets the {weight:.0f} N load sag by M g / Kp = "
+      f"{weight / sc.kp[0]:.1f} m: the paper's gains only make sense with the screw in the loop "
+      "or with gravity compensation; (iii) the Arimoto update with L = 10 learns on joints 2-3 "
+      "but not on joint 1 in `screw_angle`, where the ILC contraction condition "
+      "|1 - L / m11| < 1 is far from met; (iv) the model-based laws do not learn, so their "
+      "iteration-to-iteration changes are the disturbance draws.")
     A("")
 
 
@@ -260,21 +288,36 @@ def _steps(L, tables):
     A = L.append
     A("## Step convergence and the choice of dt")
     A("")
+    from .reproduce import STEP_FLOOR, STEP_RULE_ABS, STEP_RULE_REL
+
     A("max|e| per iteration and joint at dt, dt/2, dt/4; the columns give, between successive "
-      "halvings, the largest relative change over the entries with max|e| > 1e-4 (coordinate "
-      "units) and the largest absolute change over the smaller ones (joint 1 while it slides "
-      "on e' = 0, where what is left is the O(dt) error of integrating q'_d).")
+      f"halvings, the largest relative change over the entries with max|e| > {STEP_FLOOR:g} "
+      "(coordinate units) and the largest absolute change over the smaller ones (joint 1 while "
+      "it slides on e' = 0, where what is left is the O(dt) error of integrating q'_d). The "
+      "scheme is first order: each halving halves the change.")
+    A("")
+    A(f"**Rule deciding the default dt**: one more halving changes every entry above "
+      f"{STEP_FLOOR:g} by less than {100 * STEP_RULE_REL:g} % and every smaller one by less than "
+      f"{STEP_RULE_ABS:g}, in every coordinate, with the implicit scheme.")
     A("")
     rows = []
     for key, m in tables["steps_summary"].items():
         ch = ", ".join("diverged" if x is None else f"{100 * x:.2g} %" for x in
                        m["max_rel_change"])
         ab = ", ".join("—" if x is None else f"{x:.2g}" for x in m["max_abs_change_small"])
+        rule = ", ".join("—" if x is None else ("met" if x else "not met")
+                         for x in m["rule_met"])
         rows.append([key, ", ".join(f"{d:g}" for d in m["dts"]), ", ".join(m["status"]), ch,
-                     ab])
+                     ab, rule])
     A(_table(["coordinate | scheme", "dt [s]", "status", "max rel. change per halving",
-              "max abs. change (small entries)"], rows))
+              "max abs. change (small entries)", "rule"], rows))
     A("")
+    implicit = {k: m for k, m in tables["steps_summary"].items() if k.endswith("implicit")}
+    if implicit:
+        first_ok = all(m["rule_met"] and m["rule_met"][0] for m in implicit.values())
+        dt0 = next(iter(implicit.values()))["dts"][0]
+        A(f"Default dt = {dt0:g} s: the rule is {'met' if first_ok else 'NOT met'} between "
+          f"{dt0:g} and {dt0 / 2:g} s in every coordinate.")
     msgs = [msg for m in tables["steps_summary"].values() for msg in m["messages"] if msg]
     if msgs:
         A("Diverged runs stop with a status, e.g.: `" + msgs[0] + "`")

@@ -213,8 +213,12 @@ def measure(results: dict) -> dict:
     return t
 
 
-#: below this max|e| (coordinate units) the step study compares absolute, not relative, changes
-STEP_FLOOR = 1e-4
+#: The rule that decides the default dt: halving dt changes every per-iteration max|e| above
+#: STEP_FLOOR (coordinate units, 0.1 % of the desired amplitude) by less than STEP_RULE_REL,
+#: and every smaller one by less than STEP_RULE_ABS.
+STEP_FLOOR = 1e-3
+STEP_RULE_REL = 0.05
+STEP_RULE_ABS = 5e-5
 
 
 def _step_summary(step_results: dict) -> dict:
@@ -239,7 +243,10 @@ def _step_summary(step_results: dict) -> dict:
             d = np.abs(ea - eb)
             changes.append(float(np.max(d[big] / eb[big])) if big.any() else 0.0)
             abs_changes.append(float(np.max(d[~big])) if (~big).any() else 0.0)
+        rule = [None if a is None else (a < STEP_RULE_REL and b < STEP_RULE_ABS)
+                for a, b in zip(changes, abs_changes)]
         out[f"{c} | {scheme}"] = {"dts": [x.scenario.dt for x in exps],
+                                  "rule_met": rule,
                                   "status": [x.status for x in exps],
                                   "messages": [x.message for x in exps],
                                   "max_rel_change": changes,
