@@ -53,24 +53,22 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_view(args) -> int:
-    from .viz import export_html
+    from .results import Experiment
+    from .viz import Viewer, export_html
 
+    exp = Experiment.load(args.result)
     if args.html is None:
-        from .results import Experiment
-        from .viz import Viewer
-
-        exp = Experiment.load(args.result)
-        viewer = Viewer(open=False)
-        print(f"meshcat viewer at {viewer.url()} (Ctrl-C to stop)")
-        viewer.animate(exp, iteration=args.iteration)
-        try:
-            input("press Enter to quit\n")
-        except (EOFError, KeyboardInterrupt):
-            pass
-        viewer.close()
+        with Viewer(open=False, lift_scale=args.lift_scale) as viewer:
+            viewer.animate(exp, iteration=args.iteration, fps=args.fps)
+            print(f"meshcat viewer at {viewer.url}")
+            try:
+                input("press Enter to quit\n")
+            except (EOFError, KeyboardInterrupt):
+                pass
         return 0
-    path = export_html(args.result, args.html, iteration=args.iteration)
-    print(f"wrote {path}")
+    path = export_html(exp, args.html, iteration=args.iteration, fps=args.fps,
+                       lift_scale=args.lift_scale)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0
 
 
@@ -131,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("result", help="result directory written by simulate")
     v.add_argument("--html", default=None, help="write a self-contained HTML file instead")
     v.add_argument("--iteration", type=int, default=None, help="1-based iteration (default all)")
+    v.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
+    v.add_argument("--lift-scale", type=float, default=1.0,
+                   help="exaggerate the nut travel (screw_angle moves it < 1 mm)")
     v.set_defaults(func=cmd_view)
 
     w = sub.add_parser("sweep", help="run a scenario over a grid of values and seeds")

@@ -37,7 +37,13 @@ frames per second (``speed=1``: real time). With ``iteration=None`` all trials p
 back, each labelled "iteration k of n" (a text whose visibility is animated as well).
 
 :func:`export_html` writes one static HTML file holding meshcat's viewer (about 0.85 MB of
-JavaScript), the scene and the animation; it opens offline in any WebGL browser.
+JavaScript), the scene and the animation; it opens offline in any WebGL browser (about 1 MB for
+the paper's 5 iterations at 30 fps). The scene's static state is the clip's last frame, so a
+browser that renders late (the clip may be over before the first frame is drawn) still shows
+a consistent picture; press "play" under "Animations" in the viewer's controls to replay.
+The camera looks at the world origin (meshcat's orbit target) from :func:`camera_view`.
+
+In a notebook: ``v = Viewer(); v.animate(experiment); v.jupyter_cell()``.
 """
 
 from __future__ import annotations
@@ -81,11 +87,13 @@ _JOINT_TYPES = dict(MOVABLE_JOINTS)
 def _meshcat():
     """Import meshcat lazily (the ``viz`` extra)."""
     try:
-        import meshcat
-        import meshcat.animation
-        import meshcat.geometry
-        import meshcat.path
-        import meshcat.transformations
+        with warnings.catch_warnings():  # meshcat 0.3.2 imports zmq.eventloop.ioloop
+            warnings.simplefilter("ignore", DeprecationWarning)
+            import meshcat
+            import meshcat.animation
+            import meshcat.geometry
+            import meshcat.path
+            import meshcat.transformations
     except ImportError as e:
         raise OptionalDependencyError("meshcat", "viz", "The meshcat viewer") from e
     return meshcat
@@ -290,7 +298,10 @@ def build_animation(experiment, arm: Arm | None = None, iteration=None, fps: flo
 
 
 def camera_view(arm: Arm, z_low: float = 0.0, z_high: float = 0.0):
-    """Where the viewer's camera looks from: the arm's reach around the screw over the lift range.
+    """Where the viewer's camera sits: it sees the arm's reach around the screw over the lift range.
+
+    Meshcat's orbit controls (meshcat 0.3.2) always aim at the world origin, so the target is
+    the origin and only the camera's distance follows the arm's size and the drawn lift range.
 
     Parameters
     ----------
@@ -302,15 +313,15 @@ def camera_view(arm: Arm, z_low: float = 0.0, z_high: float = 0.0):
     Returns
     -------
     target, eye : numpy.ndarray, shape (3,)
-        The orbit target and the camera position in the world frame [m] (perspective camera,
-        75 deg vertical field of view, z up).
+        The orbit target (the origin) and the camera position in the world frame [m]
+        (perspective camera, 75 deg vertical field of view, z up).
     """
     reach = arm.parameters.l1 + arm.parameters.l2
     shoulder = float(arm.model.jointPlacements[2].translation[2])
-    target = np.array([0.0, 0.0, shoulder + 0.5 * (z_low + z_high)])
-    radius = math.hypot(reach, 0.5 * (z_high - z_low))
+    height = shoulder + max(abs(z_low), abs(z_high))
     direction = np.asarray(CAMERA_DIRECTION, dtype=float)
-    return target, target + 1.7 * radius * direction / np.linalg.norm(direction)
+    eye = 1.7 * math.hypot(reach, height) * direction / np.linalg.norm(direction)
+    return np.zeros(3), eye
 
 
 def _atomic_write_text(path: pathlib.Path, text: str) -> None:
@@ -380,6 +391,8 @@ class Viewer:
             raise PinilcError(f"cannot start or reach a meshcat server (zmq_url={zmq_url!r}): "
                               f"{type(e).__name__}: {e}") from e
         self._owns_server = zmq_url is None
+        #: the trials of the last :meth:`animate` (list of Segment)
+        self.segments: list[Segment] = []
         self._data = self.arm.model.createData()
         self._paths = scene_paths(self.arm)
         self.vis[ROOT].delete()
@@ -436,13 +449,14 @@ class Viewer:
         for obj in geom.geometryObjects:
             shape = obj.geometry
             placement = obj.placement.homogeneous
-            if isinstance(shape, pin.hppfcl.Box):
+            kind = type(shape).__name__  # hpp-fcl / coal shapes
+            if kind == "Box":
                 mc_shape = g.Box((2.0 * np.asarray(shape.halfSide)).tolist())
-            elif isinstance(shape, pin.hppfcl.Cylinder):
+            elif kind == "Cylinder":
                 mc_shape = g.Cylinder(2.0 * shape.halfLength, shape.radius)
                 placement = placement @ tf.rotation_matrix(math.pi / 2, [1, 0, 0])  # y -> z
             else:
-                raise PinilcError(f"visual '{obj.name}' is a {type(shape).__name__}; the "
+                raise PinilcError(f"visual '{obj.name}' is a {kind}; the "
                                   "viewer draws boxes and cylinders only")
             color, alpha = _color(obj.meshColor)
             node = self.vis[f"{parents[obj.parentJoint]}/{obj.name}"]
@@ -457,15 +471,13 @@ class Viewer:
         self._frame_camera(0.0, 0.0)
 
     def _frame_camera(self, z_low: float, z_high: float) -> None:
-        """Aim the default camera at the arm's workspace (see :func:`camera_view`)."""
-        mc = _meshcat()
+        """Place the default camera to see the arm's workspace (see :func:`camera_view`)."""
         self._view = camera_view(self.arm, z_low, z_high)
-        target, eye = self._view
-        rel = eye - target
-        self.vis["/Cameras/default"].set_transform(mc.transformations.translation_matrix(target))
+        _, eye = self._view
+        self.vis["/Cameras/default"].set_transform(np.eye(4))
         # the camera lives in a y-up frame: (x, y, z)_world -> (x, z, -y)
         self.vis["/Cameras/default/rotated/<object>"].set_property(
-            "position", [float(rel[0]), float(rel[2]), float(-rel[1])])
+            "position", [float(eye[0]), float(eye[2]), float(-eye[1])])
 
     def _text(self, path: str, text: str, position, visible: bool = True) -> None:
         """A text label in a vertical plane facing the camera."""
@@ -561,10 +573,8 @@ class Viewer:
         mc = _meshcat()
         vis = self._vis()
         self.show_desired(experiment)
-        x = nut_coordinates(experiment.scenario, np.vstack([np.asarray(tr.q)[:1] for tr in
-                            experiment.trials] + [np.asarray(experiment.trials[0].qd)]),
-                            self.lift_scale)[:, 0]
-        self._frame_camera(float(x.min()), float(x.max()))
+        x = nut_coordinates(experiment.scenario, experiment.trials[0].qd, self.lift_scale)[:, 0]
+        self._frame_camera(min(float(x.min()), 0.0), max(float(x.max()), 0.0))
         target, eye = self._view
         vis[LABELS].delete()
         # above the shoulder, a third of the way towards the camera (in front of the screw rod)
@@ -577,7 +587,8 @@ class Viewer:
             if seg.status != "ok":
                 text += f" ({seg.status})"
             name = f"{LABELS}/iteration_{seg.iteration}"
-            self._text(name, text, label_at, visible=(i == 0))
+            self._text(name, text, label_at,
+                       visible=(i == (len(segments) - 1 if play else 0)))
             if len(segments) > 1:
                 end = seg.first_frame + seg.n_frames
                 frames = sorted({0, seg.first_frame, total - 1} | ({end} if end < total else set()))
@@ -588,10 +599,14 @@ class Viewer:
         if self.lift_scale != 1.0:
             self._text(f"{LABELS}/legend", f"nut travel shown x{self.lift_scale:g}",
                        label_at - np.array([0.0, 0.0, 0.16 * LABEL_SIZE]))
-        first = segments[0]
-        tr = experiment.trial(first.iteration)
-        q0 = nut_coordinates(experiment.scenario, np.asarray(tr.q[:1]), 1.0)[0]
-        self.display(q0)
+        # The scene's static state is the clip's end (start when not playing): a browser that
+        # plays the clip before it has read the whole scene (slow first render) then still
+        # ends in a consistent state.
+        tr = experiment.trial((segments[-1] if play else segments[0]).iteration)
+        n_ok = _finite_prefix(tr)
+        t, q = np.asarray(tr.t[:n_ok], dtype=float), np.asarray(tr.q[:n_ok], dtype=float)
+        at = frame_times(t, fps)[-1 if play else 0]
+        self.display(nut_coordinates(experiment.scenario, _resample(t, q, [at]))[0])
         vis.set_animation(anim, play=play, repetitions=repetitions)
         self.segments = segments
         return anim
@@ -612,9 +627,11 @@ def export_html(result, path, iteration=None, fps: float = 30.0, *, speed: float
     """Write the animated arm as one self-contained, offline HTML file (meshcat static export).
 
     The file holds meshcat's viewer script (0.85 MB), the arm, the desired tool path and the
-    animation (:meth:`Viewer.animate`). Measured for a 5-iteration paper experiment (4 s
-    trials, all iterations back to back): 1.05 MB at fps=30, 1.17 MB at fps=50; one
-    iteration at fps=30: 0.89 MB. A temporary meshcat server runs on 127.0.0.1 meanwhile.
+    animation (:meth:`Viewer.animate`); it needs no network. Size measured for the paper's
+    5-iteration experiment (4 s trials, dt = 1e-4 s, 1 kHz output): all iterations back to back
+    1.01 MB at fps=30 (600 frames) and 1.09 MB at fps=50 (1000 frames); one iteration 0.91 MB
+    (fps=30, 120 frames). About 0.13 kB per frame. A temporary meshcat server runs on
+    127.0.0.1 while the file is made.
 
     Parameters
     ----------
@@ -665,3 +682,21 @@ def export_html(result, path, iteration=None, fps: float = 30.0, *, speed: float
         viewer.close()
     _atomic_write_text(path, html)
     return path
+
+
+def html_commands(html: str) -> list[dict]:
+    """The meshcat commands embedded in a static HTML export, decoded (for checks and tests).
+
+    Returns
+    -------
+    list of dict
+        One per command, in file order, e.g. ``{"type": "set_animation", "animations": [...]}``.
+    """
+    mc = _meshcat()  # noqa: F841 - umsgpack is a dependency of meshcat
+    import base64
+    import re
+
+    import umsgpack
+
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]

@@ -1,0 +1,209 @@
+"""The exported HTML in a real browser: headless Chromium draws the arm (pinilc.viz).
+
+Runs Debian's ``chromium`` (or ``$PINILC_CHROMIUM``). Without it the tests skip, except when
+``CI=true``: then a missing browser is a failure. WebGL comes from SwiftShader (software
+rendering, no GPU): ``--use-angle=swiftshader --enable-unsafe-swiftshader``. With Chromium 156
+the page also renders without these two flags, while ``--use-gl=swiftshader`` gives a blank
+page.
+"""
+
+from __future__ import annotations
+
+import html as html_lib
+import importlib.util
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+pytestmark = pytest.mark.browser
+
+try:
+    _HAVE_MESHCAT = importlib.util.find_spec("meshcat") is not None
+except ImportError:
+    _HAVE_MESHCAT = False
+if not _HAVE_MESHCAT:
+    if os.environ.get("CI") == "true":  # in CI the browser test must run
+        raise ImportError("CI=true but meshcat (the viz extra) is not installed")
+    pytest.skip("meshcat (the viz extra) is not installed", allow_module_level=True)
+
+from pinilc import viz  # noqa: E402
+from pinilc.arm import Arm  # noqa: E402
+from pinilc.scenario import Scenario  # noqa: E402
+from pinilc.simulate import run_experiment  # noqa: E402
+
+WIDTH, HEIGHT = 800, 600
+FOV_DEG = 75.0  # meshcat's default perspective camera
+FPS = 30
+CHROMIUM_FLAGS = (
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+    f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=6000",
+    "--enable-logging=stderr", "--v=0",  # page console messages (uncaught errors) on stderr
+)
+PIXEL_TOL = 12          # half-width [px] of the window around a projected link point
+MIN_LINK_PIXELS = 20    # pixels of the link's own colour required in that window
+COLOR_TOL = 0.12        # difference from the background colour that counts as drawn [0..1]
+CAMERA_TOL = 1e-3       # exported camera position vs camera_view [m]
+
+#: Appended to a copy of the export: reports what three.js loaded into the animation mixer.
+PROBE = """<script>
+const pinilcProbe = setInterval(() => {
+  const acts = viewer.animator.actions;
+  if (acts.length === 0) return;
+  clearInterval(pinilcProbe);
+  const out = acts.map(a => ({target: a.getRoot().name,
+                              tracks: a.getClip().tracks.map(t => [t.name, t.times.length])}));
+  const pre = document.createElement("pre");
+  pre.id = "pinilc-probe";
+  pre.textContent = JSON.stringify(out);
+  document.body.appendChild(pre);
+}, 50);
+</script>
+</body>"""
+
+
+def _chromium() -> str:
+    for candidate in (os.environ.get("PINILC_CHROMIUM"), "chromium", "chromium-browser"):
+        if candidate and shutil.which(candidate):
+            return shutil.which(candidate)
+    if os.environ.get("CI") == "true":
+        pytest.fail("CI=true but no Chromium found (install Debian's `chromium` package or set "
+                    "PINILC_CHROMIUM)")
+    pytest.skip("headless Chromium is not installed")
+
+
+def _run_chromium(page, profile, *action) -> subprocess.CompletedProcess:
+    cmd = [_chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *action, page.as_uri()]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, f"chromium failed ({out.returncode}):\n{out.stderr[-3000:]}"
+    errors = [line for line in out.stderr.splitlines() if "Uncaught" in line]
+    assert not errors, "the page raised JavaScript errors:\n" + "\n".join(errors)
+    return out
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """(experiment, HTML file): two short trials played back to back at 30 fps."""
+    _chromium()
+    experiment = run_experiment(Scenario.paper().replace(iterations=2, duration=0.2, dt=1e-3,
+                                                         output_rate=100))
+    path = viz.export_html(experiment, tmp_path_factory.mktemp("html") / "arm.html", fps=FPS)
+    return experiment, path
+
+
+def _project(points, target, eye) -> np.ndarray:
+    """World points -> pixel (column, row) for meshcat's camera (z up, looking at target)."""
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rel = np.atleast_2d(points) - eye
+    depth = rel @ forward
+    f = 1.0 / math.tan(math.radians(FOV_DEG) / 2)
+    x = f * (rel @ right) / depth / (WIDTH / HEIGHT)
+    y = f * (rel @ up) / depth
+    return np.column_stack([(x + 1) / 2 * WIDTH, (1 - y) / 2 * HEIGHT])
+
+
+def _camera_from_commands(commands):
+    """Orbit target and eye [m] as the exported commands set them."""
+    target = eye_local = None
+    for c in commands:
+        if c["type"] == "set_transform" and c["path"] == "/Cameras/default":
+            target = np.array(c["matrix"][12:15])  # column-major 4x4: translation
+        if (c["type"] == "set_property" and c["path"] == "/Cameras/default/rotated/<object>"
+                and c["property"] == "position"):
+            eye_local = np.array(c["value"])
+    assert target is not None and eye_local is not None, "the HTML does not set the camera"
+    # the camera's parent frame is y-up: (x, y, z)_local -> (x, -z, y)_world
+    return target, target + np.array([eye_local[0], -eye_local[2], eye_local[1]])
+
+
+def _final_link_points(experiment, arm):
+    """World positions of the middles of rear arm and forearm at the clip's last frame."""
+    tr = experiment.trials[-1]
+    t_last = viz.frame_times(tr.t, FPS)[-1]
+    q = viz.nut_coordinates(experiment.scenario,
+                            [[np.interp(t_last, tr.t, tr.q[:, j]) for j in range(3)]])[0]
+    data = arm.model.createData()
+    pin.forwardKinematics(arm.model, data, q)
+    p = arm.parameters
+    rear = data.oMi[2].act(np.array([p.l1 / 2, 0.0, 0.0]))
+    fore = data.oMi[3].act(np.array([p.l2 / 2, 0.0, 0.0]))
+    return rear, fore
+
+
+def test_screenshot_shows_the_arm_where_the_camera_sees_it(exported, tmp_path):
+    import matplotlib.image
+
+    experiment, page = exported
+    png = tmp_path / "shot.png"
+    _run_chromium(page, tmp_path / "profile", f"--screenshot={png}")
+    img = matplotlib.image.imread(png)[..., :3]
+    assert img.shape == (HEIGHT, WIDTH, 3), f"screenshot of shape {img.shape}"
+
+    corner = img[HEIGHT - 5, 5]
+    np.testing.assert_allclose(corner, viz.BACKGROUND[1], atol=COLOR_TOL,
+                               err_msg="the bottom corner is not the scene's background: the "
+                                       "viewer did not render")
+    drawn = np.abs(img - corner).max(axis=2) > COLOR_TOL
+    assert drawn.mean() > 0.01, f"only {drawn.mean():.2%} of the pixels differ from the background"
+
+    arm = Arm.paper()
+    target, eye = _camera_from_commands(viz.html_commands(page.read_text(encoding="utf-8")))
+    np.testing.assert_allclose(eye - target, np.subtract(*viz.camera_view(arm)[::-1]),
+                               atol=CAMERA_TOL, err_msg="the exported camera is not camera_view's")
+    # the clip's last frame (the scene's static state is the same, so this holds even if the
+    # browser rendered before or without playing)
+    rear, fore = _final_link_points(experiment, arm)
+    r, b = img[..., 0], img[..., 2]
+    colours = {"rear arm (blue)": (b - r > 0.25) & (b > 0.4),
+               "forearm (orange)": (r - b > 0.35) & (r > 0.6)}
+    for (name, mask), point in zip(colours.items(), (rear, fore), strict=True):
+        col, row = np.round(_project(point, target, eye)[0]).astype(int)
+        assert 0 <= col < WIDTH and 0 <= row < HEIGHT, f"{name} projects off screen"
+        window = mask[max(row - PIXEL_TOL, 0):row + PIXEL_TOL + 1,
+                      max(col - PIXEL_TOL, 0):col + PIXEL_TOL + 1]
+        assert window.sum() >= MIN_LINK_PIXELS, \
+            f"{name}: {window.sum()} pixels of its colour within {PIXEL_TOL} px of ({col}, {row})"
+
+
+def test_browser_loads_one_track_per_moving_link(exported, tmp_path):
+    experiment, page = exported
+    n_frames = sum(len(viz.frame_times(tr.t, FPS)) for tr in experiment.trials)
+    # prismatic lift -> the nut node's position; revolute shoulder and elbow -> rotations
+    tracks = {"nut": ".position", "rear_arm": ".quaternion", "forearm": ".quaternion"}
+
+    # in the file
+    commands = viz.html_commands(page.read_text(encoding="utf-8"))
+    anims = [c for c in commands if c["type"] == "set_animation"]
+    assert len(anims) == 1, f"{len(anims)} set_animation commands in the HTML"
+    in_file = {a["path"].rsplit("/", 1)[1]: [(t["name"], len(t["keys"]))
+                                              for t in a["clip"]["tracks"]]
+               for a in anims[0]["animations"]}
+    for body, track in tracks.items():
+        assert in_file.get(body) == [(track, n_frames)], f"{body} in the file: {in_file.get(body)}"
+
+    # in the browser's animation mixer
+    probe_page = tmp_path / "probe.html"
+    text = page.read_text(encoding="utf-8")
+    assert text.count("</body>") == 1
+    probe_page.write_text(text.replace("</body>", PROBE), encoding="utf-8")
+    out = _run_chromium(probe_page, tmp_path / "profile", "--dump-dom")
+    found = re.search(r'<pre id="pinilc-probe">(.*?)</pre>', out.stdout, re.S)
+    assert found, "the page never loaded an animation (no probe output in the DOM)"
+    loaded = {a["target"]: a["tracks"] for a in json.loads(html_lib.unescape(found.group(1)))}
+    for body, track in tracks.items():
+        assert loaded.get(body) == [[track, n_frames]], \
+            f"{body} in the browser: {loaded.get(body)} (expected one {track} track)"
+    labels = sorted(k for k in loaded if k.startswith("iteration_"))
+    assert labels == ["iteration_1", "iteration_2"], f"label clips {labels}"
+    assert len(loaded) == len(tracks) + len(labels), f"unexpected clips: {sorted(loaded)}"
