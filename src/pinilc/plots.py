@@ -2,8 +2,9 @@
 
 Every function returns a :class:`matplotlib.figure.Figure` built without :mod:`matplotlib.pyplot`
 (so it works under any backend, Agg included, in threads and in loops without piling up open
-figures) and never calls ``plt.show()``. In a notebook a returned figure displays itself; in a
-script, write it with :func:`save_figure`.
+figures) and never calls ``plt.show()``. In a notebook, with ``%matplotlib inline`` active, a
+figure returned as a cell's last value is drawn inline; in a script, write it with
+:func:`save_figure`.
 
 =====================  ==============================================================
 function               figure

@@ -47,7 +47,10 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
         _toml = None
 
 #: Choices of the string keys.
-CONTROLLERS = ("adaptive_ilc", "pd", "pd_plus", "computed_torque", "arimoto_ilc")
+CONTROLLERS = ("adaptive_ilc", "pd", "pd_plus", "computed_torque", "arimoto_ilc",
+               "regressor_ilc")
+#: Variants of the adaptive law of eq. (7) (see pinilc.controllers.robust_adaptive_ilc).
+ADAPTATIONS = ("plain", "projection", "leakage", "deadzone")
 COORDINATES = ("screw_angle", "nut_position", "direct")
 SCHEMES = ("implicit", "explicit")
 SIGNS = ("exact", "tanh")
@@ -102,6 +105,10 @@ class KeySpec:
         True for a strict bound (``> low``), False for an inclusive one (``>= low``).
     note : str
         Constraints involving other keys (shown in the docs and in errors).
+    broadcast : bool
+        For a vector key: a single number is accepted and repeated ``length`` times.
+    none_means : str
+        For an optional key: what the value none (unset) means (docs and errors).
     """
 
     name: str
@@ -117,12 +124,14 @@ class KeySpec:
     high_open: bool = False
     note: str = ""
     default: object = None
+    broadcast: bool = False
+    none_means: str = "use eq. (4)"
 
     @property
     def type_text(self) -> str:
         """Short type name for the docs: str, int, float, "3 floats", "float or none"."""
         if self.kind == "vector":
-            return f"{self.length} floats"
+            return f"{self.length} floats" + (" or 1" if self.broadcast else "")
         if self.kind == "optional_float":
             return "float or none"
         return self.kind
@@ -154,9 +163,11 @@ class KeySpec:
             text = f"an integer in {rng}" if ".." in rng else f"an integer {rng}"
         elif self.kind == "vector":
             text = f"a list of {self.length} numbers, each {rng}{unit}"
+            if self.broadcast:
+                text += " (or one number for all)"
             unit = ""
         elif self.kind == "optional_float":
-            text = f"a number {rng}{unit}, or none (use eq. (4))"
+            text = f"a number {rng}{unit}, or none ({self.none_means})"
             unit = ""
         else:
             text = f"a number in {rng}" if rng[0] in "([" else f"a finite number {rng}"
@@ -189,6 +200,8 @@ class KeySpec:
             self._check_bounds(value, value)
             return value
         if self.kind == "vector":
+            if self.broadcast and _is_number(value):
+                value = [value] * self.length
             if isinstance(value, np.ndarray):
                 items = value.tolist() if value.ndim == 1 else None
             elif isinstance(value, (list, tuple)):
@@ -291,6 +304,28 @@ _SPECS = (
             "Arimoto ILC gain L on e' (baseline arimoto_ilc)", length=3, **_NONNEG),
     KeySpec("ilc_position_gain", "controller", "vector", "",
             "Arimoto ILC gain P on e (baseline arimoto_ilc)", length=3, **_NONNEG),
+    KeySpec("adaptation", "controller", "str", "",
+            "update of theta in eq. (7): 'plain' as printed, or a robust variant: 'projection' "
+            "onto the box theta_bound, 'leakage' (forgetting factor), 'deadzone' (no update "
+            "while every |e'_j| < deadzone_j); see pinilc.controllers.robust_adaptive_ilc",
+            choices=ADAPTATIONS),
+    KeySpec("theta_bound", "controller", "vector", "",
+            "box |theta_j| <= theta_bound_j of adaptation = 'projection' (units of theta_j)",
+            length=5, broadcast=True, **_POS),
+    KeySpec("leakage", "controller", "float", "",
+            "forgetting factor of adaptation = 'leakage': theta_i = (1 - leakage) theta_{i-1} "
+            "+ Gamma phi^T e'", low=0.0, high=1.0, high_open=True),
+    KeySpec("deadzone", "controller", "vector", "coordinate units/s",
+            "dead-zone widths of adaptation = 'deadzone' on |e'_j| (joint 1 in the coordinate's "
+            "units/s, joints 2-3 in rad/s)", length=3, broadcast=True, **_NONNEG),
+    KeySpec("regressor_rate", "controller", "float", "1/s",
+            "mean decay rate of the base-parameter errors of controller = 'regressor_ilc' "
+            "(sets its adaptation gain; see pinilc.controllers.regressor_ilc)", **_POS),
+    KeySpec("control_rate", "controller", "optional_float", "Hz",
+            "sampled-data controller: the law evaluated from the measured e, e' at this rate "
+            "and held (zero-order hold) in between; none = continuous-time law at every step",
+            note="1/(control_rate dt) an integer >= 1", none_means="law at every step",
+            **_POS),
     # [plant]
     KeySpec("coordinate", "plant", "str", "",
             "joint-1 coordinate: screw rotation phi with motor torque (eq. (8) literally), nut "
@@ -304,6 +339,24 @@ _SPECS = (
     KeySpec("lambda_convention", "plant", "str", "",
             "sign of Lambda_d: 'paper' = positive as quoted (0.1046), 'signed' = eq. (4) "
             "literally (negative for a self-locking screw)", choices=LAMBDA_CONVENTIONS),
+    KeySpec("rotor_inertia", "plant", "float", "kg m^2",
+            "motor rotor (plus screw) inertia J on joint 1's shaft, not in the paper: adds J to "
+            "m11 in screw_angle and J / (r tan(delta)) in nut_position (unknown to the "
+            "controllers)", note="0 in coordinate 'direct' (no motor modelled)", **_NONNEG),
+    KeySpec("torque_limit", "plant", "vector", "N m",
+            "saturation |u_j| <= limit_j of the applied commands (joint 1: motor torque T; the "
+            "nut force [N] in 'direct'); 0 = no limit", length=3, **_NONNEG),
+    KeySpec("plant_mass_scale", "plant", "vector", "",
+            "model mismatch: the simulated plant's m1, m2, m3 are these times the arm's (the "
+            "controller keeps the nominal values)", length=3, broadcast=True, **_POS),
+    KeySpec("plant_length_scale", "plant", "vector", "",
+            "model mismatch: the simulated plant's l1, l2 are these times the arm's",
+            length=2, broadcast=True, **_POS),
+    KeySpec("plant_friction_scale", "plant", "float", "",
+            "model mismatch: the simulated screw's friction f is this times the scenario's "
+            "(Lambda of eq. (4) follows; the controller keeps the nominal one)",
+            note="1 when lambda_up or lambda_down is set; the scaled screw must not jam",
+            **_NONNEG),
     # [screw]
     KeySpec("pitch", "screw", "float", "m", "screw pitch p (§III.B: 5 mm)", **_POS),
     KeySpec("radius", "screw", "float", "m",
@@ -356,7 +409,7 @@ class Scenario:
     controller: str = "adaptive_ilc"
     iterations: int = 5
     duration: float = 4.0
-    dt: float = 1e-4
+    dt: float = 5e-5
     output_rate: float = 1000.0
     scheme: str = "implicit"
     engine: str = "pinocchio"
@@ -368,11 +421,22 @@ class Scenario:
     sign_epsilon: float = 1e-3
     ilc_learning_gain: tuple[float, ...] = (10.0, 10.0, 10.0)
     ilc_position_gain: tuple[float, ...] = (0.0, 0.0, 0.0)
+    adaptation: str = "plain"
+    theta_bound: tuple[float, ...] = (100.0, 100.0, 100.0, 100.0, 100.0)
+    leakage: float = 0.0
+    deadzone: tuple[float, ...] = (0.0, 0.0, 0.0)
+    regressor_rate: float = 2.0
+    control_rate: float | None = None
     # [plant]
     coordinate: str = "screw_angle"
     lambda_up: float | None = None
     lambda_down: float | None = None
     lambda_convention: str = "paper"
+    rotor_inertia: float = 0.0
+    torque_limit: tuple[float, ...] = (0.0, 0.0, 0.0)
+    plant_mass_scale: tuple[float, ...] = (1.0, 1.0, 1.0)
+    plant_length_scale: tuple[float, ...] = (1.0, 1.0)
+    plant_friction_scale: float = 1.0
     # [screw]
     pitch: float = PAPER_SCREW["pitch"]
     radius: float = PAPER_SCREW["radius"]
@@ -394,6 +458,7 @@ class Scenario:
         for spec in SCENARIO_KEYS.values():
             object.__setattr__(self, spec.name, spec.check(getattr(self, spec.name)))
         self._check_steps()
+        self._check_extensions()
         for build in (self.arm_parameters, self.screw):
             try:
                 build()
@@ -427,6 +492,33 @@ class Scenario:
                                 f"a rate giving at least 2 output samples in duration = "
                                 f"{self.duration!r} s, i.e. > 1/duration = "
                                 f"{1.0 / self.duration!r} Hz")
+
+    def _check_extensions(self) -> None:
+        """Cross-key rules of the settings beyond the paper (all off by default)."""
+        if self.control_rate is not None:
+            m = 1.0 / (self.control_rate * self.dt)
+            k = round(m)
+            if k < 1 or abs(m - k) > STEP_TOLERANCE * k:
+                raise ScenarioError("control_rate", self.control_rate,
+                                    f"a rate [Hz] whose period 1/control_rate is an integer "
+                                    f"multiple of dt = {self.dt!r} s (here 1/(control_rate dt) "
+                                    f"= {m!r}), or none")
+        if self.rotor_inertia > 0.0 and self.coordinate == "direct":
+            raise ScenarioError("rotor_inertia", self.rotor_inertia,
+                                "0 in coordinate 'direct' (the nut force is the input there: no "
+                                "motor is modelled); use screw_angle or nut_position")
+        if self.plant_friction_scale != 1.0 and (self.lambda_up is not None
+                                                 or self.lambda_down is not None):
+            raise ScenarioError("plant_friction_scale", self.plant_friction_scale,
+                                "1 when lambda_up or lambda_down is set (the overrides fix "
+                                "Lambda, so a friction perturbation would have no effect)")
+        for key, build in (("plant_mass_scale", self.plant_arm_parameters),
+                           ("plant_friction_scale", self.plant_screw)):
+            try:
+                build()
+            except InvalidParameterError as e:
+                raise ScenarioError(key, getattr(self, key),
+                                    f"a scale giving a valid plant ({e.name}: {e.allowed})") from e
 
     # ------------------------------------------------------------ constructors
     @classmethod
@@ -546,7 +638,7 @@ class Scenario:
                 value = getattr(self, spec.name)
                 unit = f" [{spec.unit}]" if spec.unit else ""
                 if value is None:
-                    lines.append(f"# {spec.name} = (unset: eq. (4)){unit}")
+                    lines.append(f"# {spec.name} = (unset: {spec.none_means}){unit}")
                 else:
                     lines.append(f"{spec.name} = {toml_value(value)}  #{unit} {spec.range_text}")
         return "\n".join(lines) + "\n"
@@ -561,6 +653,29 @@ class Scenario:
         """The screw-nut transmission (eqs. (3)-(4)) as :class:`~pinilc.transmission.ScrewNut`."""
         return ScrewNut(pitch=self.pitch, radius=self.radius, thread_angle=self.thread_angle,
                         friction=self.friction, lead_angle_mode=self.lead_angle_mode)
+
+    @property
+    def mismatched(self) -> bool:
+        """True when the simulated plant differs from the nominal model (plant_*_scale)."""
+        return (self.plant_mass_scale != (1.0, 1.0, 1.0) or self.plant_length_scale != (1.0, 1.0)
+                or self.plant_friction_scale != 1.0)
+
+    def plant_arm_parameters(self) -> ArmParameters:
+        """The simulated plant's masses and lengths: the arm's times ``plant_mass_scale`` and
+        ``plant_length_scale`` (equal to :meth:`arm_parameters` by default)."""
+        if not self.mismatched:
+            return self.arm_parameters()
+        s, ls = self.plant_mass_scale, self.plant_length_scale
+        return ArmParameters(m1=self.m1 * s[0], m2=self.m2 * s[1], m3=self.m3 * s[2],
+                             l1=self.l1 * ls[0], l2=self.l2 * ls[1], g=self.g)
+
+    def plant_screw(self) -> ScrewNut:
+        """The simulated plant's screw: friction times ``plant_friction_scale``."""
+        if self.plant_friction_scale == 1.0:
+            return self.screw()
+        return ScrewNut(pitch=self.pitch, radius=self.radius, thread_angle=self.thread_angle,
+                        friction=self.friction * self.plant_friction_scale,
+                        lead_angle_mode=self.lead_angle_mode)
 
     def lambdas(self) -> tuple[float, float]:
         """(Lambda_u, Lambda_d) [-] used in eq. (3), T = F r Lambda.
@@ -789,7 +904,8 @@ def load_scenario(path_or_name) -> Scenario:
 
 
 __all__ = [
-    "CONTROLLERS", "COORDINATES", "ENGINES", "LAMBDA_CONVENTIONS", "SCENARIO_KEYS", "SCHEMES",
+    "ADAPTATIONS", "CONTROLLERS", "COORDINATES", "ENGINES", "LAMBDA_CONVENTIONS", "SCENARIO_KEYS",
+    "SCHEMES",
     "SHIPPED_SCENARIOS", "SIGNS", "TABLES", "KeySpec", "Scenario", "describe_keys",
     "load_scenario", "parse_override", "shipped_scenario_path", "toml_value",
 ]

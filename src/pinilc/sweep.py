@@ -19,7 +19,9 @@ A sweep directory ``out/``
 ``sweep.json``
     ``{"schema": "pinilc.sweep/1", "base": {scenario keys}, "grid": {key: [values]},
     "seeds": [...], "points", "rows", "ran", "resumed", "counts": {"ok", "diverged",
-    "failed"}, "workers", "scheduler", "retries", "wall_time"}``. Written last.
+    "failed"}, "workers", "scheduler", "retries", "wall_time"}``. Written last, and both it and
+    ``results.parquet`` are removed when a (re)run starts: a directory holding ``sweep.json`` is
+    a finished sweep.
 
 The results table (one row per point and iteration)
 ---------------------------------------------------
@@ -55,18 +57,23 @@ Reliability
 * Every point's scenario is built before anything runs, so a bad grid value fails at once.
 * Resume: a rerun skips each planned point whose file exists with status ok or diverged
   (results are deterministic: same scenario, same seed, same result); failed points run again.
-* A worker process that dies mid-point: on the local pool, the points that were in flight are
-  re-run one at a time in a fresh single-process pool, so the point that kills its worker is
-  identified exactly and never blamed on a neighbour; it is tried ``retries`` more times, then
-  recorded as failed with the reason. On Dask, the scheduler's own rescheduling
-  (``distributed.scheduler.allowed-failures``) applies first; a ``KilledWorker`` (or any lost
-  future) is resubmitted up to ``retries`` times, then recorded as failed.
+* A worker process that dies mid-point loses only the points in flight on it (every finished
+  point is already on disk). Those points are not blamed at once -- a neighbour may have caused
+  the death -- but re-run *alone*, one point in flight at a time: on the local pool in a fresh
+  single-process pool, on Dask one future at a time after the shared phase (where the
+  scheduler's own ``distributed.scheduler.allowed-failures`` reschedules apply first and a
+  ``KilledWorker`` marks the future lost). A point whose worker dies ``retries + 1`` times while
+  it runs alone is recorded as failed with the reason; so a point that kills its worker is
+  identified exactly and never blamed on a neighbour. (On the local pool a death with a single
+  point in flight already counts as a death alone.)
 * An exception raised inside ``run_experiment`` (a bug or a bad combination the validation did
   not catch) is deterministic: the point is recorded as failed with the exception, not retried.
 
 Test-only hook: the environment variable ``PINILC_SWEEP_TEST_CRASH`` (read by the driver in
-:func:`run_sweep`) lists ``point_id[:n]`` entries separated by commas; the worker running such
-a point calls ``os._exit`` on its first ``n`` attempts (every attempt without ``:n``).
+:func:`run_sweep` and passed to the workers with each task) lists ``point_id[:n]`` entries
+separated by commas; the worker running such a point calls ``os._exit`` on its first ``n``
+attempts (every attempt without ``:n``), or raises a RuntimeError in place of the experiment
+for ``point_id:raise``.
 """
 
 from __future__ import annotations
@@ -361,22 +368,25 @@ def _crash_hooks() -> dict:
     hooks = {}
     for item in filter(None, (s.strip() for s in spec.split(","))):
         pid, _, n = item.partition(":")
-        hooks[pid] = int(n) if n else None
+        hooks[pid] = n if n == "raise" else (int(n) if n else None)
     return hooks
 
 
-def _run_point(scenario_dict: dict, pid: str, attempt: int, crash: int | None = -1) -> dict:
+def _run_point(scenario_dict: dict, pid: str, attempt: int, crash=-1) -> dict:
     """Run one point in a worker process; never raises (exceptions become status "failed").
 
     ``crash`` is the test-only hook: -1 = off, None = exit on every attempt, n = exit on
-    attempts <= n.
+    attempts <= n, "raise" = raise RuntimeError instead of running the experiment.
     """
-    if crash is None or (crash >= 0 and attempt <= crash):
+    if crash is None or (isinstance(crash, int) and 0 <= attempt <= crash):
         os._exit(CRASH_EXIT_CODE)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     t0 = time.perf_counter()
     try:
         from .simulate import run_experiment
+
+        if crash == "raise":
+            raise RuntimeError(f"test hook {CRASH_HOOK_ENV}: point {pid} raises")
 
         scenario = Scenario.from_dict(scenario_dict)
         exp = run_experiment(scenario)
@@ -634,8 +644,16 @@ def run_sweep(base: Scenario, grid: dict[str, list], seeds: int | list[int], out
         raise InvalidParameterError("workers", workers, "an integer >= 1")
     if isinstance(retries, bool) or not isinstance(retries, (int, np.integer)) or retries < 0:
         raise InvalidParameterError("retries", retries, "an integer >= 0")
+    if scheduler is not None and not isinstance(scheduler, str) \
+            and not isinstance(scheduler, _distributed().Client):
+        raise InvalidParameterError("scheduler", scheduler, "None (local pool), a Dask "
+                                    "scheduler address such as 'tcp://127.0.0.1:8786', or a "
+                                    "distributed.Client")
     out = Path(out)
     (out / "points").mkdir(parents=True, exist_ok=True)
+    # a directory holding sweep.json is a finished sweep: drop the previous run's until done
+    for name in ("sweep.json", "results.parquet"):
+        (out / name).unlink(missing_ok=True)
 
     counts = {s: 0 for s in STATUSES}
     todo = []
@@ -651,7 +669,7 @@ def run_sweep(base: Scenario, grid: dict[str, list], seeds: int | list[int], out
 
     show = not quiet and sys.stderr is not None and sys.stderr.isatty()
     bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="point",
-               desc="sweep", disable=not show, file=sys.stderr, dynamic_ncols=True)
+               desc="sweep", disable=not show, file=sys.stderr)
 
     def deliver(point: SweepPoint, payload: dict, attempts: int) -> None:
         _atomic_parquet(_point_table(point, payload, attempts), _point_path(out, point.point_id))
@@ -816,7 +834,14 @@ def _pool_phase(queue: deque, workers: int, attempts: dict, hooks: dict, deliver
 
 
 def _run_dask(todo: list[SweepPoint], scheduler, retries: int, hooks: dict, deliver) -> None:
-    """Run points on a Dask distributed cluster (a scheduler address or a Client)."""
+    """Run points on a Dask distributed cluster (a scheduler address or a Client).
+
+    Shared phase: every point is submitted at once. A future lost there (``KilledWorker`` after
+    the scheduler's own ``allowed-failures`` reschedules, a cancelled or lost future) is not
+    blamed on its point -- tasks queued on a dying worker are lost with it -- but re-run alone
+    after the shared phase, one point in flight at a time; a point lost ``retries + 1`` times
+    while alone is recorded as failed with the last error.
+    """
     distributed = _distributed()
     own = not isinstance(scheduler, distributed.Client)
     if own:
@@ -831,43 +856,54 @@ def _run_dask(todo: list[SweepPoint], scheduler, retries: int, hooks: dict, deli
     else:
         client = scheduler
     token = os.urandom(4).hex()
-    meta: dict = {}
-    ac = distributed.as_completed()
+    attempts = {p.point_id: 0 for p in todo}
+    live: dict = {}
 
-    def submit(p: SweepPoint, attempt: int, crashes: int) -> None:
-        fut = client.submit(_run_point, *_task_args(p, attempt, hooks), pure=False,
-                            key=f"pinilc-point-{p.point_id}-{attempt}-{token}")
-        meta[fut.key] = (p, attempt, crashes, fut)
-        ac.add(fut)
+    def submit(p: SweepPoint):
+        attempts[p.point_id] += 1
+        fut = client.submit(_run_point, *_task_args(p, attempts[p.point_id], hooks), pure=False,
+                            key=f"pinilc-point-{p.point_id}-{attempts[p.point_id]}-{token}")
+        live[fut.key] = fut
+        return fut
+
+    def outcome(fut):
+        """(payload, None) or (None, the exception of a lost future)."""
+        live.pop(fut.key, None)
+        try:
+            if fut.status == "finished":
+                return fut.result(), None
+            return None, fut.exception()
+        except Exception as e:  # noqa: BLE001 - cancelled / lost between finishing and fetching
+            return None, e
+        finally:
+            fut.release()
 
     try:
+        by_key = {}
         for p in todo:
-            submit(p, 1, 0)
-        for fut in ac:
-            p, attempt, crashes, _ = meta.pop(fut.key)
-            if fut.status == "finished":
-                try:
-                    payload = fut.result()
-                except Exception as e:  # noqa: BLE001 - lost between finishing and fetching
-                    payload, lost = None, e
-            else:
-                payload = None
-                try:
-                    lost = fut.exception()
-                except Exception as e:  # noqa: BLE001 - cancelled futures raise here
-                    lost = e
-            fut.release()
+            by_key[submit(p).key] = p
+        suspects = []
+        for fut in distributed.as_completed(list(live.values())):
+            p = by_key.pop(fut.key)
+            payload, _ = outcome(fut)
             if payload is not None:
-                deliver(p, payload, attempt)
-            elif crashes + 1 > retries:
-                deliver(p, _failed_payload(p, f"lost on the Dask cluster {crashes + 1} time(s) "
-                                           f"(last: {type(lost).__name__}: {lost}); rerun the "
-                                           "sweep to retry"), attempt)
+                deliver(p, payload, attempts[p.point_id])
             else:
-                submit(p, attempt + 1, crashes + 1)
+                suspects.append(p)
+        for p in suspects:
+            for _ in range(retries + 1):
+                payload, lost = outcome(distributed.wait(submit(p)).done.pop())
+                if payload is not None:
+                    deliver(p, payload, attempts[p.point_id])
+                    break
+            else:
+                deliver(p, _failed_payload(
+                    p, f"lost on the Dask cluster {retries + 1} time(s) while running alone "
+                    f"(last: {type(lost).__name__}: {lost}); rerun the sweep to retry"),
+                    attempts[p.point_id])
     except BaseException:
         try:
-            client.cancel([entry[3] for entry in meta.values()])
+            client.cancel(list(live.values()))
         except Exception:  # noqa: BLE001 - best effort on the way out
             pass
         raise
@@ -927,6 +963,8 @@ def plot_sweep(out: Path, metric: str = "max_abs_e", joint: int = 1,
     n_iter_base = int(info["base"]["iterations"])
 
     def label(v) -> str:
+        if isinstance(v, list):
+            return "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
         if isinstance(v, float):
             return f"{v:.6g}"
         return str(v)
@@ -973,7 +1011,8 @@ def plot_sweep(out: Path, metric: str = "max_abs_e", joint: int = 1,
                 missing[i, j] = vals.size - ok.size
                 if ok.size:
                     grid[i, j] = np.median(ok)
-        fig = Figure(figsize=(1.2 * len(xs) + 3.0, 0.7 * len(ys) + 2.5), layout="constrained")
+        fig = Figure(figsize=(max(7.0, 1.2 * len(xs) + 3.0), max(4.0, 0.7 * len(ys) + 2.5)),
+                     layout="constrained")
         ax = fig.add_subplot()
         finite = grid[np.isfinite(grid)]
         norm = None
@@ -981,9 +1020,10 @@ def plot_sweep(out: Path, metric: str = "max_abs_e", joint: int = 1,
             from matplotlib.colors import LogNorm
 
             norm = LogNorm(finite.min(), finite.max())
+        from matplotlib import colormaps
+
         im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", norm=norm,
-                       cmap="viridis")
-        im.cmap.set_bad("0.8")
+                       cmap=colormaps["viridis"].with_extremes(bad="0.8"))
         for i in range(len(ys)):
             for j in range(len(xs)):
                 value = grid[i, j]
@@ -1031,7 +1071,7 @@ def plot_sweep(out: Path, metric: str = "max_abs_e", joint: int = 1,
     ax = fig.add_subplot()
     bands = [(None, "all runs")] if not keys else [(v, f"{keys[0]} = {label(v)}")
                                                  for v in groups(keys[0])]
-    positive = True
+    lows, highs = [], []
     for value, name in bands:
         per_iter: dict[int, list] = {}
         for d in by_point.values():
@@ -1043,16 +1083,19 @@ def plot_sweep(out: Path, metric: str = "max_abs_e", joint: int = 1,
             continue
         its = np.array(sorted(per_iter))
         stats = np.array([np.percentile(per_iter[i], [5, 50, 95]) for i in its])
-        positive = positive and bool(np.all(stats > 0))
-        (line,) = ax.plot(its, stats[:, 1], "o-", label=name)
+        lows.append(stats.min())
+        highs.append(stats.max())
+        runs = max(len(v) for v in per_iter.values())
+        (line,) = ax.plot(its, stats[:, 1], "o-", label=f"{name} ({runs} runs)")
         ax.fill_between(its, stats[:, 0], stats[:, 2], color=line.get_color(), alpha=0.2)
-    if positive and ax.lines:
+    if lows and min(lows) > 0 and max(highs) / min(lows) > 10:
         ax.set_yscale("log")
     ax.set_xlabel("iteration")
     ax.set_ylabel(ylabel)
     ax.xaxis.get_major_locator().set_params(integer=True)
-    ax.set_title(f"{metric}, joint {joint}: median and 5-95 % band over {n_seeds} seed(s)",
-                 fontsize=9)
+    ax.set_title(f"{metric}, joint {joint}: median and 5-95 % band over the seeds"
+                 + (f" and {', '.join(keys[1:])}" if len(keys) > 1 else "")
+                 + "\n(trials that ran to their end)", fontsize=9)
     if ax.lines:
         ax.legend(fontsize=8)
     files += save_figure(fig, out / f"sweep_convergence_{stem}")

@@ -1,4 +1,5 @@
-"""Controllers: the paper's adaptive ILC (eq. (7)) and the baselines its introduction names.
+"""Controllers: the paper's adaptive ILC (eq. (7)), its robust variants, a full-dynamics
+regressor ILC, and the baselines the paper's introduction names.
 
 ``CONTROLLERS`` maps the scenario's ``controller`` names to classes; :func:`make_controller`
 builds one from a scenario and the nominal model it may use.
@@ -13,6 +14,8 @@ from .base import Controller
 from .computed_torque import ComputedTorque
 from .pd import PD
 from .pd_plus import PDPlus
+from .regressor_ilc import RegressorILC
+from .robust_adaptive_ilc import RobustAdaptiveILC
 
 CONTROLLERS = {
     "adaptive_ilc": AdaptiveILC,
@@ -20,6 +23,7 @@ CONTROLLERS = {
     "pd_plus": PDPlus,
     "computed_torque": ComputedTorque,
     "arimoto_ilc": ArimotoILC,
+    "regressor_ilc": RegressorILC,
 }
 
 
@@ -30,7 +34,17 @@ def make_controller(scenario, model) -> Controller:
     """
     name = scenario.controller
     if name == "adaptive_ilc":
+        adaptation = getattr(scenario, "adaptation", "plain")
+        if adaptation != "plain":
+            return RobustAdaptiveILC(scenario.kp, scenario.kd, scenario.gamma, model, adaptation,
+                                     theta_bound=scenario.theta_bound, leakage=scenario.leakage,
+                                     deadzone=scenario.deadzone)
         return AdaptiveILC(scenario.kp, scenario.kd, scenario.gamma, model)
+    if name == "regressor_ilc":
+        rate = getattr(scenario, "control_rate", None)
+        period = scenario.dt if rate is None else 1.0 / rate
+        return RegressorILC(scenario.kp, scenario.kd, scenario.gamma[4], scenario.regressor_rate,
+                            model, period, scenario.duration)
     if name == "pd":
         return PD(scenario.kp, scenario.kd)
     if name == "pd_plus":
@@ -44,4 +58,4 @@ def make_controller(scenario, model) -> Controller:
 
 
 __all__ = ["CONTROLLERS", "Controller", "AdaptiveILC", "ArimotoILC", "ComputedTorque", "PD",
-           "PDPlus", "make_controller", "psi_rows"]
+           "PDPlus", "RegressorILC", "RobustAdaptiveILC", "make_controller", "psi_rows"]
