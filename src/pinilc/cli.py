@@ -81,12 +81,23 @@ def cmd_sweep(args) -> int:
         for p in plot_sweep(out):
             print(f"wrote {p}")
         return 0
+    from .errors import ScenarioError
+
     base = load_scenario(args.scenario).with_overrides(args.set or [])
-    grid = dict(parse_grid_arg(g) for g in (args.grid or []))
-    seeds = [int(s) for s in args.seeds.split(",")] if "," in args.seeds else int(args.seeds)
+    grid = {}
+    for text in args.grid or []:
+        key, values = parse_grid_arg(text)
+        if key in grid:
+            raise ScenarioError("--grid", text, f"each key once (`{key}` is given twice)")
+        grid[key] = values
+    try:
+        seeds = ([int(s) for s in args.seeds.split(",")] if "," in args.seeds
+                 else int(args.seeds))
+    except ValueError as e:
+        raise ScenarioError("--seeds", args.seeds, "a count (10) or a comma list (0,3,7)") from e
     res = run_sweep(base, grid, seeds, out, workers=args.workers, scheduler=args.scheduler,
-                    quiet=not _progress_enabled(args))
-    print(res.summary() if hasattr(res, "summary") else f"wrote {out}")
+                    quiet=not _progress_enabled(args), retries=args.retries)
+    print(f"wrote {out}: " + ", ".join(f"{k} {v}" for k, v in res.counts.items()))
     if args.plot:
         for p in plot_sweep(out):
             print(f"wrote {p}")
@@ -143,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", required=True)
     w.add_argument("--workers", type=int, default=1)
     w.add_argument("--scheduler", default=None, help="Dask scheduler address")
+    w.add_argument("--retries", type=int, default=1, help="re-runs of a point whose worker died")
     w.add_argument("--plot", action="store_true", help="draw the sweep's figures")
     w.add_argument("--quiet", action="store_true")
     w.set_defaults(func=cmd_sweep)

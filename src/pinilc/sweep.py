@@ -1,7 +1,7 @@
 """Parameter sweeps: every combination of a grid of scenario keys and seeds, resumable.
 
-The paper's conclusion (§IV) -- the screw's friction coefficient, thread angle, pitch and
-radius shape the tracking error -- is a claim about a parameter space. :func:`run_sweep` runs
+The paper concludes (§III.C, §IV) that the screw's friction coefficient, thread angle, pitch and
+radius shape the tracking error: a claim about a parameter space. :func:`run_sweep` runs
 :func:`pinilc.simulate.run_experiment` at every point of a grid (any scenario key can be swept)
 and every seed, on a local process pool or on a Dask distributed cluster, and gathers one tidy
 table of the per-iteration metrics.
