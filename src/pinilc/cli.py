@@ -47,7 +47,7 @@ def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
     summary = reproduce(args.out, quick=args.quick, engine=args.engine,
-                        progress=_progress_enabled(args))
+                        progress=_progress_enabled(args), gallery=args.gallery)
     print(f"wrote {summary['report']}")
     return 0
 
@@ -133,6 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quick", action="store_true", help="reduced runs (smoke test)")
     r.add_argument("--engine", choices=("pinocchio", "compiled"), default=None,
                    help="simulation engine (default: compiled when numba is installed)")
+    r.add_argument("--gallery", default=None, metavar="DIR",
+                   help="also copy the README's figures into DIR (docs/gallery)")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=cmd_reproduce)
 

@@ -39,6 +39,29 @@ THREAD_ANGLES = (5.0, 10.0, 15.0, 20.0, 30.0)
 BASELINES = ("pd", "pd_plus", "computed_torque", "arimoto_ilc", "adaptive_ilc")
 
 
+#: the figures the README shows (copied by ``pinilc reproduce --gallery DIR``)
+GALLERY = ("fig3_position_errors_screw_angle", "fig4_velocity_errors_screw_angle",
+           "fig5_max_errors_screw_angle", "fig5_max_errors_direct",
+           "fig6_screw_velocity_error_screw_angle", "fig7_screw_angle_error_screw_angle",
+           "step_convergence", "baselines_direct")
+
+
+def copy_gallery(figures: dict, directory) -> list[Path]:
+    """Copy the PNGs of :data:`GALLERY` into ``directory`` (atomically, one by one)."""
+    from .results import _atomic_write
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name in GALLERY:
+        for p in figures.get(name, []):
+            if p.endswith(".png"):
+                dest = d / f"{name}.png"
+                _atomic_write(dest, Path(p).read_bytes())
+                out.append(dest)
+    return out
+
+
 def default_engine() -> str:
     """'compiled' when numba is importable, else 'pinocchio'."""
     try:
@@ -88,9 +111,11 @@ def plan(base: Scenario | None = None, quick: bool = False) -> dict[str, dict[st
 
 
 def reproduce(out, *, quick: bool = False, engine: str | None = None, progress: bool = True,
-              base: Scenario | None = None, studies: tuple[str, ...] | None = None) -> dict:
+              base: Scenario | None = None, studies: tuple[str, ...] | None = None,
+              gallery=None) -> dict:
     """Run the reproduction and write figures, tables and ``REPORT.md`` into ``out``.
 
+    ``gallery``: a directory to copy the README's figures into (:data:`GALLERY`).
     Returns a summary dict (paths and the measured tables).
     """
     from . import report as report_mod
@@ -137,12 +162,21 @@ def reproduce(out, *, quick: bool = False, engine: str | None = None, progress: 
     _write_tables(out / "tables", tables)
     figures = make_figures(results, out / "figures")
     report_path = report_mod.write_report(out, tables, figures)
+    if gallery is not None:
+        copy_gallery(figures, gallery)
     return {"report": report_path, "tables": tables, "figures": figures, "results": results}
 
 
 def _with_engine(sc: Scenario, engine: str) -> Scenario:
-    if engine == "compiled" and sc.controller not in ("adaptive_ilc", "pd"):
-        return sc  # the compiled engine covers these two; the others run on Pinocchio
+    """The scenario on ``engine``; settings the compiled engine does not cover stay on
+    Pinocchio (the report's header says which engine ran what)."""
+    if engine == "compiled":
+        from .engines import check_covered
+
+        try:
+            check_covered(sc.replace(engine="compiled"))
+        except InvalidParameterError:
+            return sc
     return sc.replace(engine=engine)
 
 

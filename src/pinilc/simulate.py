@@ -42,7 +42,8 @@ Settings beyond the paper (all off by default; the reference loop above is then 
 plant (:func:`build_plant`) while the controller gets the nominal model (model mismatch).
 ``rotor_inertia``, ``torque_limit`` and ``control_rate`` (a sampled-data controller with a
 zero-order hold) run the trial through :func:`_run_trial_actuated`, whose docstring gives the
-equations. The compiled engine does not implement any of them.
+equations. The compiled engine implements the ``plant_*_scale`` mismatch, not the actuator
+settings (``rotor_inertia``, ``torque_limit``, ``control_rate``), which it refuses.
 """
 
 from __future__ import annotations
