@@ -76,6 +76,7 @@ def render(tables: dict, figures: dict, out: Path, check_report=None) -> str:
         _lambda(L, tables["lambda"])
     if "screw" in tables:
         _screw(L, tables["screw"])
+        _which_lambda(L, tables)
     if "baselines" in tables:
         _baselines(L, tables["baselines"])
     if "steps_summary" in tables:
@@ -251,6 +252,44 @@ def _screw(L, screw):
         A("")
 
 
+def _spearman(x, y) -> float:
+    rx = np.argsort(np.argsort(x)).astype(float)
+    ry = np.argsort(np.argsort(y)).astype(float)
+    if rx.std() == 0 or ry.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def _which_lambda(L, tables):
+    """Which of Lambda_u, Lambda_d orders the final joint-1 error (screw_angle runs)."""
+    runs = [m for m in tables.get("screw", {}).values()]
+    runs += [{"lambda_up": m["lambda_up"], "lambda_down": m["lambda_down"],
+              "final_max_abs_e": [m["final_max_abs_e1"]]}
+             for m in tables.get("lambda", {}).values() if m["coordinate"] == "screw_angle"]
+    if len(runs) < 4:
+        return
+    e1 = np.array([m["final_max_abs_e"][0] for m in runs])
+    lu = np.array([m["lambda_up"] for m in runs])
+    ld = np.array([m["lambda_down"] for m in runs])
+    text = (f"Which Lambda matters: over the {len(runs)} `screw_angle` runs above (friction, "
+            f"thread angle and Lambda study), the rank correlation of the final max|e1| with "
+            f"Lambda_u is {_spearman(lu, e1):.3f} and with Lambda_d {_spearman(ld, e1):.3f}.")
+    lam = tables.get("lambda", {})
+    q = lam.get("screw_angle | quoted f=0.19 (0.3064/0.1428)")
+    e = lam.get("screw_angle | eq. (4) f=0.19")
+    if q is not None and e is not None:
+        smaller = q["final_max_abs_e1"] < e["final_max_abs_e1"]
+        text += (f" The quoted f = 0.19 pair has the larger Lambda_u ({q['lambda_up']:.4g} vs "
+                 f"{e['lambda_up']:.4g}) but the smaller Lambda_d ({q['lambda_down']:.4g} vs "
+                 f"{e['lambda_down']:.4g}) than eq. (4)'s, and its final max|e1| is the "
+                 f"{'smaller' if smaller else 'larger'} ({_fmt(q['final_max_abs_e1'])} vs "
+                 f"{_fmt(e['final_max_abs_e1'])})"
+                 + (": the error follows Lambda_d, the lowering ratio, more than Lambda_u."
+                    if smaller else "."))
+    L.append(text)
+    L.append("")
+
+
 def _baselines(L, base):
     A = L.append
     A("## Baselines named in the paper's introduction")
@@ -318,6 +357,26 @@ def _steps(L, tables):
         dt0 = next(iter(implicit.values()))["dts"][0]
         A(f"Default dt = {dt0:g} s: the rule is {'met' if first_ok else 'NOT met'} between "
           f"{dt0:g} and {dt0 / 2:g} s in every coordinate.")
+    fine = tables.get("steps_fine")
+    if fine:
+        A("Near the explicit scheme's stability limit (first iteration, `screw_angle`, compiled "
+          "engine): max|e| per joint, explicit vs implicit.")
+        A("")
+        rows = [[m["scheme"], f"{m['dt']:g}", m["status"]]
+                + ([_fmt(x) for x in m["max_abs_e"]] if m["max_abs_e"] else ["—"] * 3)
+                for m in fine.values()]
+        A(_table(["scheme", "dt [s]", "status", "max|e1|", "max|e2|", "max|e3|"], rows))
+        A("")
+        ex = [m for m in fine.values() if m["scheme"] == "explicit" and m["max_abs_e"]]
+        im = [m for m in fine.values() if m["scheme"] == "implicit" and m["max_abs_e"]]
+        if len(ex) >= 2 and im:
+            e1 = [m["max_abs_e"][0] for m in ex]
+            A(f"The explicit scheme's joint-1 error changes by a factor "
+              f"{max(e1) / min(e1):.3g} over dt = {ex[0]['dt']:g} .. {ex[-1]['dt']:g} s and is "
+              f"still {min(e1) / im[-1]['max_abs_e'][0]:.3g} x the implicit scheme's "
+              f"({_fmt(im[-1]['max_abs_e'][0])}): a finer explicit step alone does not settle "
+              "joint 1, the implicit step does.")
+            A("")
     msgs = [msg for m in tables["steps_summary"].values() for msg in m["messages"] if msg]
     if msgs:
         A("Diverged runs stop with a status, e.g.: `" + msgs[0] + "`")

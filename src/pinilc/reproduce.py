@@ -71,7 +71,13 @@ def default_engine() -> str:
     return "compiled"
 
 
-def plan(base: Scenario | None = None, quick: bool = False) -> dict[str, dict[str, Scenario]]:
+#: steps of the fine step study (explicit vs implicit near the explicit stability limit);
+#: run only with the compiled engine (8e6 steps per trial at 5e-7 s)
+FINE_STEPS = (2e-6, 1e-6, 5e-7)
+
+
+def plan(base: Scenario | None = None, quick: bool = False,
+         engine: str = "pinocchio") -> dict[str, dict[str, Scenario]]:
     """All scenarios of the reproduction, by study and label."""
     base = Scenario.paper() if base is None else base
     if quick:
@@ -101,6 +107,12 @@ def plan(base: Scenario | None = None, quick: bool = False) -> dict[str, dict[st
             name=f"steps-screw_angle-explicit-{dt:g}", coordinate="screw_angle", dt=dt,
             scheme="explicit")
     studies["steps"] = steps
+    if engine == "compiled" and not quick:
+        studies["steps_fine"] = {
+            f"screw_angle | {scheme} | dt={dt:g}": base.replace(
+                name=f"steps-fine-{scheme}-{dt:g}", coordinate="screw_angle", dt=dt,
+                scheme=scheme, iterations=1)
+            for scheme in ("explicit", "implicit") for dt in FINE_STEPS}
     screw = {}
     for f in (FRICTIONS[:3] if quick else FRICTIONS):
         screw[f"friction={f:g}"] = base.replace(name=f"screw-friction-{f:g}", friction=f)
@@ -127,7 +139,7 @@ def reproduce(out, *, quick: bool = False, engine: str | None = None, progress: 
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     (out / "tables").mkdir(parents=True, exist_ok=True)
-    all_plans = plan(base, quick)
+    all_plans = plan(base, quick, engine)
     if studies is not None:
         unknown = set(studies) - set(all_plans)
         if unknown:
@@ -235,6 +247,12 @@ def measure(results: dict) -> dict:
                              "status": exp.status, "message": exp.message})
         t["steps"] = rows
         t["steps_summary"] = _step_summary(results["steps"])
+    if "steps_fine" in results:
+        t["steps_fine"] = {label: {"scheme": exp.scenario.scheme, "dt": exp.scenario.dt,
+                                   "status": exp.status, "message": exp.message,
+                                   "max_abs_e": (exp.metric_array("max_abs_e")[0].tolist()
+                                                 if exp.trials else None)}
+                           for label, exp in results["steps_fine"].items()}
     if "screw" in results:
         t["screw"] = {label: {"friction": exp.scenario.friction,
                               "thread_angle": exp.scenario.thread_angle,
