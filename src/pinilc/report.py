@@ -170,11 +170,30 @@ def _main(L, main):
     A(_table(["coordinate", "joint 1", "joint 2", "joint 3", "(a) factor 5", "(b) monotone"],
              rows))
     A("")
-    A("Joint 1 through the screw is already at 1e-3 of its amplitude in the first iteration "
-      "(the sgn(e') term slides it on e' = 0 within a few steps), so its 'learning' is the "
-      "disturbance and Lambda switching moving it around that level; the disturbance d_m is "
-      "redrawn every iteration (column d_m above), so a non-monotone sequence is expected.")
-    A("")
+    from .scenario import Scenario
+    from .simulate import build_plant
+
+    pl = build_plant(Scenario.paper())
+    hold = pl.joint1_gravity(pl.lambda_up)
+    for c, m in main.items():
+        if c == "direct":
+            continue
+        e1 = np.array(m["max_abs_e"])[:, 0]
+        dm = np.array(m["disturbance"])
+        neg, pos = e1[dm < 0], e1[dm >= 0]
+        if len(neg) and len(pos):
+            A(f"Joint 1 in `{c}`: max|e1| is {_fmt(float(np.mean(neg)))} on average in the "
+              f"iterations with d_m < 0 and {_fmt(float(np.mean(pos)))} in those with d_m >= 0. "
+              f"The motor torque that holds the load, M g r Lambda_u = {hold:.3g} N m, is of the "
+              "order of the disturbance d_m sin(t) on the motor. The mechanism as we read it off "
+              "Fig. 3 (joint 1's error grows in steps where e2 and e3 plateau, i.e. where "
+              "|e2'| + |e3'| is small): a negative d_m pulls the nut down, and joint 1 leaves its "
+              "sliding mode whenever the switching gain theta_5 + gamma_5 (|e2'| + |e3'|) of "
+              "eq. (7) — shared with joints 2-3, and shrinking as their errors are learned — "
+              "falls below it. Joint 1's error follows the disturbance draw, not the iteration "
+              "count.")
+            A("")
+            break
     A("**'efficiently track the trajectory with high accuracy'** — the final-iteration max|e| "
       "relative to the desired amplitude (1 rad, or 1 m / 1 rad of screw rotation for joint 1). "
       "Rule: 'high accuracy' is read as below 1 % of the amplitude on every joint.")
