@@ -61,14 +61,14 @@ def main():
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak traced Python memory of one paper experiment: {peak / 2**20:.1f} MiB "
           f"(process max RSS {rss:.0f} MiB; target < 1 GiB)")
-    sc = Scenario.paper().replace(dt=1e-5)
-    tracemalloc.start()
+    # timed without tracemalloc (it slows every allocation); memory as the process's max RSS
+    sc = Scenario.paper().replace(dt=1e-5, iterations=1)
     t0 = time.perf_counter()
-    run_experiment(sc.replace(iterations=1))
+    run_experiment(sc)
     w1 = time.perf_counter() - t0
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    print(f"one 4 s trial at dt = 1e-5: {w1:.1f} s, peak traced memory {peak / 2**20:.1f} MiB")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"one 4 s trial at dt = 1e-5 (400000 steps): {w1:.1f} s, {w1 / 4e5 * 1e6:.1f} us/step; "
+          f"process max RSS so far {rss:.0f} MiB")
     if args.reproduce:
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
