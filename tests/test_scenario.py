@@ -62,7 +62,7 @@ def test_paper_values():
     assert s.arm_parameters() == ArmParameters.paper()
     assert s.screw() == ScrewNut.paper()
     assert s.disturbance_amplitude == 1.0
-    assert s.n_steps == 40000 and s.output_stride == 10
+    assert s.n_steps == 80000 and s.output_stride == 20
 
 
 def test_lambdas_from_eq4_and_overrides():
@@ -149,7 +149,7 @@ def test_parse_override_rejects_multi_key_injection():
     ({"dt": 3e-4}, r"`dt` = 0\.0003.*integer number of steps"),
     ({"dt": 0.5}, r"`dt` = 0\.5.*duration/10"),
     ({"output_rate": 3000.0}, r"`output_rate` = 3000\.0.*multiple of dt"),
-    ({"output_rate": 20000.0}, r"`output_rate` = 20000\.0.*multiple of dt"),
+    ({"output_rate": 30000.0}, r"`output_rate` = 30000\.0.*multiple of dt"),
     ({"output_rate": 0.2}, r"`output_rate` = 0\.2.*at least 2 output samples"),
     ({"output_rate": 0.25}, r"`output_rate` = 0\.25.*> 1/duration = 0\.25 Hz"),
     ({"friction": 25.0}, r"`friction` = 25\.0.*jams"),
@@ -283,7 +283,7 @@ def test_describe_keys_table():
     for line, name in zip(lines[2:], SCENARIO_KEYS, strict=True):
         assert line.startswith(f"| `{name}` |")
         assert line.count(" | ") == 6, line
-    assert "| `dt` | experiment | float | `0.0001` |" in text
+    assert "| `dt` | experiment | float | `5e-05` |" in text
     assert "| `kp` | controller | 3 floats | `[10, 10, 10]` | >= 0 |" in text
 
 

@@ -425,7 +425,7 @@ class Scenario:
     theta_bound: tuple[float, ...] = (100.0, 100.0, 100.0, 100.0, 100.0)
     leakage: float = 0.0
     deadzone: tuple[float, ...] = (0.0, 0.0, 0.0)
-    regressor_rate: float = 2.0
+    regressor_rate: float = 20.0
     control_rate: float | None = None
     # [plant]
     coordinate: str = "screw_angle"
@@ -458,7 +458,6 @@ class Scenario:
         for spec in SCENARIO_KEYS.values():
             object.__setattr__(self, spec.name, spec.check(getattr(self, spec.name)))
         self._check_steps()
-        self._check_extensions()
         for build in (self.arm_parameters, self.screw):
             try:
                 build()
@@ -466,6 +465,7 @@ class Scenario:
                 raise
             except InvalidParameterError as e:
                 raise ScenarioError(e.name, e.value, e.allowed) from e
+        self._check_extensions()
 
     def _check_steps(self) -> None:
         """dt divides duration, 1/output_rate is a multiple of dt, >= 2 output samples."""
@@ -514,6 +514,8 @@ class Scenario:
                                 "Lambda, so a friction perturbation would have no effect)")
         for key, build in (("plant_mass_scale", self.plant_arm_parameters),
                            ("plant_friction_scale", self.plant_screw)):
+            if not self.mismatched:
+                break
             try:
                 build()
             except InvalidParameterError as e:
