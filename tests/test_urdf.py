@@ -19,7 +19,6 @@ from pinilc.urdf import (
     load_urdf,
     packaged_urdf_path,
     parameters_from_urdf,
-    repo_urdf_path,
     write_urdf,
 )
 
@@ -48,7 +47,13 @@ def test_generate_has_only_primitive_geometry():
         "lift": "prismatic", "shoulder": "revolute", "elbow": "revolute", "tool_joint": "fixed"}
 
 
-@pytest.mark.parametrize("path_fn", [packaged_urdf_path, repo_urdf_path],
+def _checkout_urdf():
+    """urdf/ of this checkout, found from the test file (the package may be installed
+    elsewhere, where repo_urdf_path() has no checkout beside it)."""
+    return pathlib.Path(__file__).resolve().parents[1] / "urdf" / "pinilc_arm.urdf"
+
+
+@pytest.mark.parametrize("path_fn", [packaged_urdf_path, _checkout_urdf],
                          ids=["packaged", "repository"])
 def test_shipped_files_equal_generated(path_fn):
     path = path_fn()
