@@ -26,8 +26,6 @@ are in rad. Only the attributes of :class:`~pinilc.results.Trial` and
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -39,6 +37,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from .errors import InvalidParameterError
+from .files import atomic_open
 
 JOINT_NAMES = ("joint 1 (lift)", "joint 2 (shoulder)", "joint 3 (elbow)")
 
@@ -561,18 +560,9 @@ def save_figure(fig: Figure, stem, formats=("png", "svg"), *, dpi: float = 150) 
     written = []
     for fmt in formats:
         target = stem.parent / f"{stem.name}.{fmt}"
-        fd, tmp = tempfile.mkstemp(dir=stem.parent, prefix=f".{target.name}.", suffix=".part")
-        try:
-            with os.fdopen(fd, "wb") as fh, rc_context({"svg.hashsalt": "pinilc"}):
-                metadata = {"Date": None} if fmt in ("svg", "pdf") else None
-                fig.savefig(fh, format=fmt, dpi=dpi, metadata=metadata)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_open(target, "wb") as fh, rc_context({"svg.hashsalt": "pinilc"}):
+            metadata = {"Date": None} if fmt in ("svg", "pdf") else None
+            fig.savefig(fh, format=fmt, dpi=dpi, metadata=metadata)
         written.append(target)
     return written
 

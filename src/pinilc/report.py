@@ -405,7 +405,7 @@ def _steps(L, tables):
 def write_report(out, tables: dict, figures: dict) -> Path:
     """Render and write ``out/REPORT.md`` (atomically); returns its path."""
     from .check import run_checks
-    from .results import _atomic_write
+    from .files import atomic_write as _atomic_write
 
     out = Path(out)
     try:

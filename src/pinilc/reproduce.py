@@ -48,7 +48,7 @@ GALLERY = ("fig3_position_errors_screw_angle", "fig4_velocity_errors_screw_angle
 
 def copy_gallery(figures: dict, directory) -> list[Path]:
     """Copy the PNGs of :data:`GALLERY` into ``directory`` (atomically, one by one)."""
-    from .results import _atomic_write
+    from .files import atomic_write as _atomic_write
 
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
@@ -307,7 +307,7 @@ def _step_summary(step_results: dict) -> dict:
 
 
 def _write_tables(d: Path, tables: dict) -> None:
-    from .results import _atomic_write
+    from .files import atomic_write as _atomic_write
 
     _atomic_write(d / "measurements.json", json.dumps(tables, indent=1, default=float).encode())
 

@@ -26,14 +26,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InvalidParameterError, ResultFormatError
+from .files import atomic_write as _atomic_write
 
 METRIC_NAMES = ("max_abs_e", "max_abs_edot", "rms_e", "rms_edot")
 ARRAY_FIELDS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "motor_torque", "nut_force", "lam",
@@ -248,18 +247,3 @@ def _rows_to_csv(rows: list[dict]) -> str:
         for r in rows:
             w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
     return out.getvalue()
-
-
-def _atomic_write(path: Path, payload: bytes) -> None:
-    """Write ``payload`` to ``path`` via a temporary file in the same directory."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(payload)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

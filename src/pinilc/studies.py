@@ -1325,7 +1325,7 @@ def run_study(name: str, out, quick: bool = False, progress: bool = False,
     pathlib.Path
         The report written (``out/report.md``, or ``out/STUDIES.md`` for ``"all"``).
     """
-    from .results import _atomic_write
+    from .files import atomic_write as _atomic_write
 
     out = Path(out)
     if name == "all":

@@ -85,7 +85,6 @@ import math
 import os
 import socket
 import sys
-import tempfile
 import time
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -102,6 +101,7 @@ from .errors import (
     ResultFormatError,
     ScenarioError,
 )
+from .files import atomic_open, atomic_write
 from .results import METRIC_NAMES
 from .scenario import SCENARIO_KEYS, Scenario, load_scenario, parse_override
 
@@ -453,31 +453,10 @@ def _point_table(point: SweepPoint, payload: dict, attempts: int):
 
 
 def _atomic_parquet(table, path: Path) -> None:
-    """Write ``table`` to ``path`` via a temporary file in the same directory + os.replace."""
+    """Write ``table`` to ``path`` atomically (see :func:`pinilc.files.atomic_open`)."""
     _, pq = _pyarrow()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    os.close(fd)
-    try:
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "wb") as fh:
+        pq.write_table(table, fh)
 
 
 def _point_path(out: Path, pid: str) -> Path:
@@ -696,7 +675,7 @@ def run_sweep(base: Scenario, grid: dict[str, list], seeds: int | list[int], out
             "workers": int(workers) if scheduler is None else None,
             "scheduler": None if scheduler is None else _scheduler_text(scheduler),
             "retries": int(retries), "wall_time": wall}
-    _atomic_text(out / "sweep.json", json.dumps(info, indent=1) + "\n")
+    atomic_write(out / "sweep.json", json.dumps(info, indent=1) + "\n")
     return SweepResult(out=out, table=table, counts=dict(counts), grid=info["grid"],
                        seeds=info["seeds"], points=len(points), ran=len(todo), wall_time=wall)
 

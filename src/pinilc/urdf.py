@@ -26,15 +26,14 @@ import atexit
 import contextlib
 import importlib.resources
 import math
-import os
 import pathlib
 import sys
-import tempfile
 import xml.etree.ElementTree as ET
 
 import numpy as np
 
 from .errors import ModelError
+from .files import atomic_write
 from .parameters import ArmParameters
 
 #: Name of the robot in the URDF.
@@ -253,16 +252,7 @@ def write_urdf(path, params: ArmParameters | None = None) -> pathlib.Path:
     """
     path = pathlib.Path(path)
     text = generate_urdf(params)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic_write(path, text)
 
 
 _resource_stack = contextlib.ExitStack()

@@ -53,7 +53,6 @@ import io
 import math
 import os
 import pathlib
-import tempfile
 import warnings
 from dataclasses import dataclass
 
@@ -62,6 +61,7 @@ import pinocchio as pin
 
 from .arm import Arm
 from .errors import InvalidParameterError, OptionalDependencyError, PinilcError
+from .files import atomic_write
 from .results import Experiment
 from .urdf import MOVABLE_JOINTS
 from .validation import as_vector, check_positive
@@ -322,23 +322,6 @@ def camera_view(arm: Arm, z_low: float = 0.0, z_high: float = 0.0):
     direction = np.asarray(CAMERA_DIRECTION, dtype=float)
     eye = 1.7 * math.hypot(reach, height) * direction / np.linalg.norm(direction)
     return np.zeros(3), eye
-
-
-def _atomic_write_text(path: pathlib.Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        os.fchmod(fd, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 def _color(rgba) -> tuple[int, float]:
@@ -680,7 +663,7 @@ def export_html(result, path, iteration=None, fps: float = 30.0, *, speed: float
         html = viewer.static_html()
     finally:
         viewer.close()
-    _atomic_write_text(path, html)
+    atomic_write(path, html)
     return path
 
 

@@ -39,12 +39,12 @@ import importlib.util
 import inspect
 import os
 import sys
-import tempfile
 import threading
 from pathlib import Path
 from types import ModuleType
 
 from ..errors import InvalidParameterError, ModelError, OptionalDependencyError
+from ..files import atomic_write
 
 #: environment variable naming the cache directory
 CACHE_ENV = "PINILC_CACHE_DIR"
@@ -147,18 +147,6 @@ def _generator_key() -> str:
     return h.hexdigest()[:20]
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def cached_dynamics_source() -> str:
     """:func:`dynamics_source`, read from the cache directory when the generator is unchanged."""
     path = cache_dir() / f"dynamics_{_generator_key()}.txt"
@@ -167,7 +155,7 @@ def cached_dynamics_source() -> str:
         if text.startswith(BEGIN_MARK) and text.rstrip().endswith(END_MARK):
             return text
     text = dynamics_source()
-    _write_atomic(path, text)
+    atomic_write(path, text)
     return text
 
 
@@ -227,7 +215,7 @@ def _load_engine() -> ModuleType:
     text = engine_source()
     path = engine_path(text)
     if not path.exists() or path.read_text(encoding="utf-8") != text:
-        _write_atomic(path, text)
+        atomic_write(path, text)
     name = path.stem
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
