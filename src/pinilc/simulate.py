@@ -339,8 +339,20 @@ def run_trial(plant: Plant, ctrl, scenario, iteration: int, dm: float, n_steps: 
         k_done = k + 1
         if progress is not None and k % report_every == 0:
             progress(iteration, k / n_steps)
+    if progress is not None:
+        progress(iteration, 1.0)
+    rec.update(t=rec_t, motor_torque=rec_T, nut_force=rec_F, lam=rec_lam, theta=rec_theta)
+    return _trial_result(iteration, dm, rec, k_out, status, message, k_done, n_steps,
+                         (q, v, des), (max_e, max_ed, sum_e2, sum_ed2))
+
+
+# ------------------------------------------------------------------ actuator realism (opt-in)
+
+def _trial_result(iteration, dm, rec, k_out, status, message, k_done, n_steps, final, acc):
+    """The :class:`Trial` of a finished (or diverged) loop: the final state t_N enters the
+    metrics of a trial that ran to its end; the records are cut to the ``k_out`` samples held."""
+    (q, v, des), (max_e, max_ed, sum_e2, sum_ed2) = final, acc
     if status == "ok":
-        # the final state t_N enters the metrics too
         e = [des[0] - q[0], des[1] - q[1], des[2] - q[2]]
         ed = [des[3] - v[0], des[4] - v[1], des[5] - v[2]]
         for j in range(3):
@@ -351,22 +363,12 @@ def run_trial(plant: Plant, ctrl, scenario, iteration: int, dm: float, n_steps: 
         n_metric = n_steps + 1
     else:
         n_metric = max(1, k_done)
-    if progress is not None:
-        progress(iteration, 1.0)
-    sl = slice(0, k_out)
-    return Trial(
-        iteration=iteration, t=rec_t[sl].copy(), q=rec["q"][sl].copy(), v=rec["v"][sl].copy(),
-        qd=rec["qd"][sl].copy(), vd=rec["vd"][sl].copy(), e=rec["e"][sl].copy(),
-        edot=rec["edot"][sl].copy(), tau=rec["tau"][sl].copy(), motor_torque=rec_T[sl].copy(),
-        nut_force=rec_F[sl].copy(), lam=rec_lam[sl].copy(),
-        theta=None if rec_theta is None else rec_theta[sl].copy(),
-        edot_law=rec["edot_law"][sl].copy(), sigma=rec["sigma"][sl].copy(),
-        disturbance_amplitude=dm, max_abs_e=np.array(max_e), max_abs_edot=np.array(max_ed),
-        rms_e=np.sqrt(np.array(sum_e2) / n_metric), rms_edot=np.sqrt(np.array(sum_ed2) / n_metric),
-        status=status, message=message, steps=k_done)
+    held = {name: (None if arr is None else arr[:k_out].copy()) for name, arr in rec.items()}
+    return Trial(iteration=iteration, disturbance_amplitude=dm, max_abs_e=np.array(max_e),
+                 max_abs_edot=np.array(max_ed), rms_e=np.sqrt(np.array(sum_e2) / n_metric),
+                 rms_edot=np.sqrt(np.array(sum_ed2) / n_metric), status=status,
+                 message=message, steps=k_done, **held)
 
-
-# ------------------------------------------------------------------ actuator realism (opt-in)
 def _actuated(scenario) -> bool:
     """True when a trial needs the actuator path: rotor inertia, torque limits or a sampled-data
     controller (all off by default, and then :func:`run_trial` runs the reference loop)."""
@@ -669,27 +671,8 @@ def _run_trial_actuated(plant: Plant, ctrl, scenario, iteration: int, dm: float,
         k_done = k + 1
         if progress is not None and k % report_every == 0:
             progress(iteration, k / n_steps)
-    if status == "ok":
-        e = [des[0] - q[0], des[1] - q[1], des[2] - q[2]]
-        ed = [des[3] - v[0], des[4] - v[1], des[5] - v[2]]
-        for j in range(3):
-            max_e[j] = max(max_e[j], abs(e[j]))
-            max_ed[j] = max(max_ed[j], abs(ed[j]))
-            sum_e2[j] += e[j] * e[j]
-            sum_ed2[j] += ed[j] * ed[j]
-        n_metric = n_steps + 1
-    else:
-        n_metric = max(1, k_done)
     if progress is not None:
         progress(iteration, 1.0)
-    sl = slice(0, k_out)
-    return Trial(
-        iteration=iteration, t=rec_t[sl].copy(), q=rec["q"][sl].copy(), v=rec["v"][sl].copy(),
-        qd=rec["qd"][sl].copy(), vd=rec["vd"][sl].copy(), e=rec["e"][sl].copy(),
-        edot=rec["edot"][sl].copy(), tau=rec["tau"][sl].copy(), motor_torque=rec_T[sl].copy(),
-        nut_force=rec_F[sl].copy(), lam=rec_lam[sl].copy(),
-        theta=None if rec_theta is None else rec_theta[sl].copy(),
-        edot_law=rec["edot_law"][sl].copy(), sigma=rec["sigma"][sl].copy(),
-        disturbance_amplitude=dm, max_abs_e=np.array(max_e), max_abs_edot=np.array(max_ed),
-        rms_e=np.sqrt(np.array(sum_e2) / n_metric), rms_edot=np.sqrt(np.array(sum_ed2) / n_metric),
-        status=status, message=message, steps=k_done)
+    rec.update(t=rec_t, motor_torque=rec_T, nut_force=rec_F, lam=rec_lam, theta=rec_theta)
+    return _trial_result(iteration, dm, rec, k_out, status, message, k_done, n_steps,
+                         (q, v, des), (max_e, max_ed, sum_e2, sum_ed2))
