@@ -349,7 +349,7 @@ def test_linear_solve_port_is_exact(engine):
 
 # ------------------------------------------------------------------ tripwire
 #: SHA-256 (first 16 hex digits) of the reference functions kernel.py ports line by line.
-PORTED_SOURCE_SHA = ""
+PORTED_SOURCE_SHA = "7b5bb73110959809"
 
 
 def test_ported_reference_unchanged():
