@@ -478,13 +478,10 @@ class Scenario:
             raise ScenarioError("dt", self.dt,
                                 f"a step dividing duration = {self.duration!r} s into an integer "
                                 f"number of steps (duration/dt = {n!r})")
-        m = 1.0 / (self.output_rate * self.dt)
-        stride = round(m)
-        if stride < 1 or abs(m - stride) > STEP_TOLERANCE * stride:
-            raise ScenarioError("output_rate", self.output_rate,
-                                f"a rate [Hz] whose interval 1/output_rate is an integer multiple "
-                                f"of dt = {self.dt!r} s, i.e. 1/(dt k) for an integer k >= 1 "
-                                f"(here 1/(output_rate dt) = {m!r})")
+        stride = self._steps_per_period(
+            "output_rate", self.output_rate,
+            "a rate [Hz] whose interval 1/output_rate is an integer multiple of dt = {dt!r} s, "
+            "i.e. 1/(dt k) for an integer k >= 1 (here 1/(output_rate dt) = {m!r})")
         if stride >= n_int:
             # Output interval shorter than the trial, so that a grid of samples at t = k/rate,
             # with or without t = duration, holds at least 2 samples.
@@ -493,16 +490,22 @@ class Scenario:
                                 f"{self.duration!r} s, i.e. > 1/duration = "
                                 f"{1.0 / self.duration!r} Hz")
 
+    def _steps_per_period(self, key: str, rate: float, allowed: str) -> int:
+        """k = 1 / (rate dt) when it is an integer >= 1 (within STEP_TOLERANCE), else a
+        ScenarioError naming ``key`` (``allowed`` is formatted with ``dt`` and ``m``)."""
+        m = 1.0 / (rate * self.dt)
+        k = round(m)
+        if k < 1 or abs(m - k) > STEP_TOLERANCE * k:
+            raise ScenarioError(key, rate, allowed.format(dt=self.dt, m=m))
+        return k
+
     def _check_extensions(self) -> None:
         """Cross-key rules of the settings beyond the paper (all off by default)."""
         if self.control_rate is not None:
-            m = 1.0 / (self.control_rate * self.dt)
-            k = round(m)
-            if k < 1 or abs(m - k) > STEP_TOLERANCE * k:
-                raise ScenarioError("control_rate", self.control_rate,
-                                    f"a rate [Hz] whose period 1/control_rate is an integer "
-                                    f"multiple of dt = {self.dt!r} s (here 1/(control_rate dt) "
-                                    f"= {m!r}), or none")
+            self._steps_per_period(
+                "control_rate", self.control_rate,
+                "a rate [Hz] whose period 1/control_rate is an integer multiple of dt = {dt!r} s "
+                "(here 1/(control_rate dt) = {m!r}), or none")
         if self.rotor_inertia > 0.0 and self.coordinate == "direct":
             raise ScenarioError("rotor_inertia", self.rotor_inertia,
                                 "0 in coordinate 'direct' (the nut force is the input there: no "
