@@ -16,10 +16,10 @@ import pathlib
 import numpy as np
 import pinocchio as pin
 
-from pinilc.errors import InvalidParameterError, ModelError, ShapeError
+from pinilc.errors import ModelError, ShapeError
 from pinilc.model.parameters import ArmParameters
+from pinilc.model.robot import Robot
 from pinilc.model.urdf import MOVABLE_JOINTS, generate_urdf, load_urdf, parameters_from_urdf
-from pinilc.validation import as_vector
 
 #: Joint names in model order.
 JOINT_NAMES = tuple(name for name, _ in MOVABLE_JOINTS)
@@ -33,8 +33,8 @@ DYNAMIC_PARAMETER_ORDER = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "I
 NQ = 3
 
 
-class Arm:
-    """Pinocchio model of the three-joint arm (paper §II, eq. (1)).
+class Arm(Robot):
+    """Pinocchio model of the three-joint arm (paper §II, eq. (1)): a :class:`Robot`.
 
     Use the constructors :meth:`paper`, :meth:`from_parameters` or :meth:`from_urdf`.
 
@@ -66,12 +66,9 @@ class Arm:
         if not model.existFrame(TOOL_FRAME):
             raise ModelError(source, f"frame '{TOOL_FRAME}' is missing (need a fixed "
                                      "'tool_joint' to a link 'tool')")
-        model.gravity.linear = np.array([0.0, 0.0, -parameters.g])
-        self.model = model
-        self.data = model.createData()
+        super().__init__(model, name="paper arm", urdf_path=urdf_path, urdf_xml=urdf_xml,
+                         source=source, g=parameters.g)
         self.parameters = parameters
-        self.urdf_xml = urdf_xml
-        self.urdf_path = urdf_path
         self._tool_id = model.getFrameId(TOOL_FRAME)
         self._body_names = tuple(self._body_name(j) for j in range(1, model.njoints))
 
@@ -129,11 +126,6 @@ class Arm:
         return self.model.names[joint_id]  # pragma: no cover
 
     @property
-    def joint_names(self) -> tuple[str, ...]:
-        """('lift', 'shoulder', 'elbow')."""
-        return tuple(self.model.names[1:])
-
-    @property
     def body_names(self) -> tuple[str, ...]:
         """Links moved by each joint: ('nut', 'rear_arm', 'forearm')."""
         return self._body_names
@@ -143,74 +135,19 @@ class Arm:
         return f"Arm({self.parameters!r}, source={str(src)!r})"
 
     # ----------------------------------------------------------------- dynamics
-    def mass_matrix(self, q) -> np.ndarray:
-        """Joint-space inertia matrix M(q) of eq. (1), (3, 3), symmetric (CRBA).
-
-        Units: [kg] on (lift, lift), [kg m^2] on the revolute block.
-        """
-        q = _vec("q", q)
-        m = pin.crba(self.model, self.data, q)
-        return np.triu(m) + np.triu(m, 1).T
-
-    def coriolis_matrix(self, q, v) -> np.ndarray:
-        """Coriolis/centrifugal matrix C(q, v) of eq. (1), (3, 3) (Pinocchio's C, with
-        M' - 2C skew-symmetric)."""
-        q, v = _vec("q", q), _vec("v", v)
-        return np.array(pin.computeCoriolisMatrix(self.model, self.data, q, v))
-
-    def gravity(self, q) -> np.ndarray:
-        """Gravity vector G(q) of eq. (1), (3,): [M g, 0, 0] [N, N m, N m]."""
-        q = _vec("q", q)
-        return np.array(pin.computeGeneralizedGravity(self.model, self.data, q))
-
-    def nonlinear_effects(self, q, v) -> np.ndarray:
-        """C(q, v) v + G(q), (3,) [N, N m, N m]."""
-        q, v = _vec("q", q), _vec("v", v)
-        return np.array(pin.nonLinearEffects(self.model, self.data, q, v))
-
-    def inverse_dynamics(self, q, v, a) -> np.ndarray:
-        """tau = M(q) a + C(q, v) v + G(q), eq. (1) (RNEA), (3,) [N, N m, N m]."""
-        q, v, a = _vec("q", q), _vec("v", v), _vec("a", a)
-        return np.array(pin.rnea(self.model, self.data, q, v, a))
-
-    def forward_dynamics(self, q, v, tau) -> np.ndarray:
-        """Accelerations a = M^-1 (tau - C v - G) of eq. (1) (ABA), (3,) [m/s^2, rad/s^2]."""
-        q, v, tau = _vec("q", q), _vec("v", v), _vec("tau", tau)
-        a = np.array(pin.aba(self.model, self.data, q, v, tau))
-        if not np.all(np.isfinite(a)):
-            raise InvalidParameterError("tau", tau.tolist(), "torques whose accelerations are "
-                                        f"finite (ABA gave {a.tolist()})", "Arm.forward_dynamics")
-        return a
-
-    def regressor(self, q, v, a) -> np.ndarray:
-        """Joint-torque regressor Y(q, v, a), (3, 30), with tau = Y @ inertial_parameters().
-
-        The linear-in-parameters form behind eq. (2) (``psi zeta``); see
-        :mod:`pinilc.model.regressor` for the base parameters.
-        """
-        q, v, a = _vec("q", q), _vec("v", v), _vec("a", a)
-        return np.array(pin.computeJointTorqueRegressor(self.model, self.data, q, v, a))
-
-    def inertial_parameters(self) -> np.ndarray:
-        """The 30 inertial parameters pi, 10 per body in Pinocchio's order (see
-        :meth:`parameter_names`); first moments and inertias about each joint frame's origin."""
-        return np.concatenate([np.asarray(self.model.inertias[j].toDynamicParameters())
-                               for j in range(1, self.model.njoints)])
+    # mass_matrix, coriolis_matrix, gravity, nonlinear_effects, inverse_dynamics,
+    # forward_dynamics, regressor, coriolis_regressor, inertial_parameters, kinetic_energy:
+    # inherited from Robot (the paper's arm is one Robot; q1 = nut travel [m])
 
     def parameter_names(self) -> list[str]:
         """Names of :meth:`inertial_parameters`, e.g. 'rear_arm.m', 'rear_arm.mx', ...,
         'rear_arm.Izz'."""
         return [f"{body}.{p}" for body in self._body_names for p in DYNAMIC_PARAMETER_ORDER]
 
-    def kinetic_energy(self, q, v) -> float:
-        """Kinetic energy (1/2) v^T M(q) v [J]."""
-        q, v = _vec("q", q), _vec("v", v)
-        return float(pin.computeKineticEnergy(self.model, self.data, q, v))
-
     # ----------------------------------------------------------------- kinematics
     def tool_position(self, q) -> np.ndarray:
         """Position of the tool tip (frame ``tool``) in the base frame, (3,) [m]."""
-        q = _vec("q", q)
+        q = self._vec("q", q)
         pin.framesForwardKinematics(self.model, self.data, q)
         return np.array(self.data.oMf[self._tool_id].translation)
 
@@ -296,8 +233,3 @@ def check_link_inertias(robot, *, source: str = "URDF") -> None:
             raise ModelError(source, f"{where} has principal moments of inertia {shown} kg m^2 "
                                      f"that violate the triangle inequality ({c:.6g} > "
                                      f"{a:.6g} + {b:.6g}): no mass distribution has them")
-
-
-def _vec(name: str, value) -> np.ndarray:
-    """Validated, contiguous float copy of a length-3 vector (ShapeError naming ``name``)."""
-    return np.ascontiguousarray(as_vector(name, value, NQ))

@@ -461,6 +461,20 @@ def load_urdf(path):
     ModelError
         Naming the file and what is wrong, e.g. ``"joint 'elbow' is missing"``.
     """
+    robot = parse_urdf(path)
+    _validate(robot, str(path))
+    return robot
+
+
+def parse_urdf(path):
+    """Read any URDF with yourdfpy after a strict XML parse (no scene graph, no meshes).
+
+    Raises
+    ------
+    ModelError
+        Naming the file: missing, not a file, not well-formed XML, not a ``<robot>``, or
+        rejected by yourdfpy.
+    """
     import yourdfpy
 
     path = pathlib.Path(path)
@@ -469,13 +483,10 @@ def load_urdf(path):
         raise ModelError(src, "file does not exist" if not path.exists() else "is not a file")
     _check_xml(path)
     try:
-        robot = yourdfpy.URDF.load(src, build_scene_graph=False, load_meshes=False,
-                                   build_collision_scene_graph=False,
-                                   load_collision_meshes=False)
+        return yourdfpy.URDF.load(src, build_scene_graph=False, load_meshes=False,
+                                  build_collision_scene_graph=False, load_collision_meshes=False)
     except Exception as e:  # yourdfpy raises ValueError, KeyError, its URDFError, ...
         raise ModelError(src, f"yourdfpy cannot parse it: {type(e).__name__}: {e}") from e
-    _validate(robot, src)
-    return robot
 
 
 def _validate(robot, src: str) -> None:
