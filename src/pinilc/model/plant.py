@@ -1,4 +1,8 @@
-"""The plant: the Pinocchio arm with joint 1 driven through the screw-nut, in a chosen coordinate.
+"""The plant: a Pinocchio arm (any :class:`~pinilc.model.robot.Robot`) with its transmissions.
+
+The paper's plant is the arm with joint 1 driven through the screw-nut, in a chosen coordinate.
+Any robot may carry the screw-nut on one prismatic joint (``screw_joint``, 0-based; the paper's
+lift is joint 0) and gears on its revolute joints (:class:`~pinilc.model.transmission.Gear`).
 
 Joint-1 coordinates (the ``coordinate`` setting), with x the nut travel [m] of the Pinocchio
 model and F the axial force on the nut [N]:
@@ -15,6 +19,13 @@ Through the screw, F = T / (r Lambda) (eq. (3)), Lambda = Lambda_u while the nut
 (x' >= 0) and Lambda_d while it moves down. The disturbance acts on the actuator side
 (added to T, or to F in ``direct``). Everything the controller sees (q, q', commands) is in the
 coordinate's units; the rigid-body dynamics are Pinocchio's ABA / RNEA / CRBA on (x, q2, q3).
+For another robot "joint 1" reads "the screw joint" ``tj``; without a screw (``screw=None``)
+every command is the joint's generalised force and ``tj = -1``.
+
+A geared joint's command is the motor torque referred to the joint, N T [N m]; the gear adds
+the rotor's inertia N^2 J_m to M's diagonal (Pinocchio's ``model.armature``) and, on the joint
+side, the friction torque Fc sgn(q') + b q' (:meth:`Plant.friction`; the simulator evaluates it
+at the step's measured velocity).
 """
 
 from __future__ import annotations
@@ -37,16 +48,16 @@ def joint1_units(coordinate: str) -> tuple[str, str]:
 
 
 class Plant:
-    """Arm + ScrewNut in a joint-1 coordinate (see the module docstring).
+    """An arm with its transmissions, in a screw-joint coordinate (see the module docstring).
 
     Parameters
     ----------
-    arm : pinilc.model.arm.Arm
-        The rigid-body model (q1 = nut travel [m]).
-    screw : pinilc.model.transmission.ScrewNut
-        The transmission of joint 1.
+    arm : pinilc.model.robot.Robot
+        The rigid-body model (the paper's :class:`~pinilc.model.arm.Arm`: q1 = nut travel [m]).
+    screw : pinilc.model.transmission.ScrewNut or None
+        The screw-nut of joint ``screw_joint``; None: no screw.
     coordinate : str
-        One of ``COORDINATES``.
+        One of ``COORDINATES`` (the screw joint's coordinate; ignored without a screw).
     lambdas : (float, float) or None
         (Lambda_u, Lambda_d) to use; None takes eq. (4) from ``screw`` (Lambda_d with the
         paper's positive sign, or eq. (4)'s literal negative one under ``convention='signed'``).
@@ -54,16 +65,68 @@ class Plant:
         ``'paper'``: Lambda_d > 0 as the paper quotes it; ``'signed'``: eq. (4) as printed
         (Lambda_d < 0 for a self-locking screw), which flips the sign of the plant's gain while
         the nut moves down.
+    screw_joint : int
+        The prismatic joint the screw drives (0-based; the paper's lift: 0).
+    gears : mapping, optional
+        ``{joint index: Gear}`` on revolute or continuous joints.
     """
 
-    def __init__(self, arm, screw, coordinate: str = "screw_angle", lambdas=None,
-                 convention: str = "paper"):
+    def __init__(self, arm, screw=None, coordinate: str = "screw_angle", lambdas=None,
+                 convention: str = "paper", *, screw_joint: int = 0, gears=None):
         check_choice("coordinate", coordinate, COORDINATES, context="Plant")
         check_choice("lambda_convention", convention, LAMBDA_CONVENTIONS, context="Plant")
         self.arm = arm
         self.screw = screw
-        self.coordinate = coordinate
+        self.n = int(arm.model.nv)
         self.convention = convention
+        self.gears = dict(gears or {})
+        if screw is None:
+            self.coordinate = "direct"
+            self.tj = -1
+            self.lambda_up = self.lambda_down = 1.0
+            self.radius = 0.0
+            self.transmission = False
+            self.scale = 1.0
+        else:
+            tj = int(screw_joint)
+            kinds = getattr(arm, "joint_kinds", None)
+            if not 0 <= tj < self.n or (kinds is not None and kinds[tj] != "prismatic"):
+                allowed = [i for i, k in enumerate(kinds or ()) if k == "prismatic"]
+                raise InvalidParameterError("screw_joint", screw_joint,
+                                            f"the index of a prismatic joint (here: {allowed})",
+                                            "Plant")
+            self.tj = tj
+            self.coordinate = coordinate
+            lam_u, lam_d = self._lambdas(screw, lambdas, convention)
+            self.lambda_up = float(lam_u)
+            self.lambda_down = float(lam_d)
+            self.radius = screw.radius
+            self.transmission = coordinate != "direct"
+            # y_tj = scale * x  (y_tj the controller's coordinate of the screw joint)
+            self.scale = (1.0 / (screw.radius * screw.tan_lead) if coordinate == "screw_angle"
+                          else 1.0)
+        model = arm.model
+        if self.gears:
+            model = model.copy()
+            for j, gear in self.gears.items():
+                if not 0 <= j < self.n or arm.joint_kinds[j] == "prismatic":
+                    raise InvalidParameterError("gear_ratio", {j: gear.ratio},
+                                                "gears on revolute or continuous joints only",
+                                                "Plant")
+                model.armature[arm.model.joints[j + 1].idx_v] += gear.reflected_inertia
+        self.model = model
+        self.data = model.createData()
+        coulomb = np.zeros(self.n)
+        viscous = np.zeros(self.n)
+        for j, gear in self.gears.items():
+            coulomb[j], viscous[j] = gear.coulomb, gear.viscous
+        self.coulomb, self.viscous = coulomb, viscous
+        self.has_friction = bool(np.any(coulomb > 0) or np.any(viscous > 0))
+        self.total_mass = float(sum(model.inertias[j].mass for j in range(1, model.njoints)))
+        self.g = float(-model.gravity.linear[2])
+
+    @staticmethod
+    def _lambdas(screw, lambdas, convention):
         if lambdas is None:
             lam_u = screw.lambda_up
             lam_d = screw.lambda_down_printed if convention == "signed" else screw.lambda_down
@@ -80,127 +143,137 @@ class Plant:
             raise InvalidParameterError("lambda_down", lam_d, "non-zero (eq. (4) gives 0 at the "
                                         "self-locking limit: F = T / (r Lambda) is undefined)",
                                         "Plant")
-        self.lambda_up = float(lam_u)
-        self.lambda_down = float(lam_d)
-        self.radius = screw.radius
-        self.transmission = coordinate != "direct"
-        # y1 = scale * x  (y1 the controller's joint-1 coordinate)
-        self.scale = 1.0 / (screw.radius * screw.tan_lead) if coordinate == "screw_angle" else 1.0
-        model = arm.model
-        self.model = model
-        self.data = model.createData()
-        self.total_mass = float(sum(model.inertias[j].mass for j in range(1, model.njoints)))
-        self.g = float(-model.gravity.linear[2])
+        return lam_u, lam_d
 
-    # ----------------------------------------------------------- joint-1 maps
+    # ----------------------------------------------------------- screw-joint maps
     def lam(self, v1: float) -> float:
-        """Lambda for a joint-1 velocity (>= 0: nut moving up)."""
+        """Lambda for a screw-joint velocity (>= 0: nut moving up)."""
         return self.lambda_up if v1 >= 0.0 else self.lambda_down
 
     def force_gain(self, lam: float) -> float:
-        """F / (u1 + d1): 1 / (r Lambda) through the screw (eq. (3)), 1 in ``direct``."""
+        """F / (u_tj + d): 1 / (r Lambda) through the screw (eq. (3)), 1 in ``direct``."""
         return 1.0 / (self.radius * lam) if self.transmission else 1.0
 
     def joint1_mass(self, lam: float) -> float:
-        """m11 in the coordinate: M r^2 Lambda tan(delta) | M r Lambda | M (eq. (8))."""
+        """The paper's m11 in the coordinate: M r^2 Lambda tan(delta) | M r Lambda | M (eq. (8)),
+        M the arm's whole mass (the lift carries it all)."""
         return self.total_mass / (self.scale * self.force_gain(lam))
 
     def joint1_gravity(self, lam: float) -> float:
-        """G1 in the coordinate: M g r Lambda (screw_angle, nut_position) or M g (eq. (8))."""
+        """The paper's G1 in the coordinate: M g r Lambda (screw_angle, nut_position) or M g."""
         return self.total_mass * self.g / self.force_gain(lam)
 
     def to_nut(self, q, v):
-        """(q, v) in the coordinate -> (q, v) of the Pinocchio model (q1 = nut travel)."""
+        """(q, v) in the coordinate -> (q, v) of the Pinocchio model (q_tj = nut travel)."""
         qn = np.array(q, dtype=float)
         vn = np.array(v, dtype=float)
-        qn[..., 0] /= self.scale
-        vn[..., 0] /= self.scale
+        if self.tj >= 0:
+            qn[..., self.tj] /= self.scale
+            vn[..., self.tj] /= self.scale
         return qn, vn
 
     def from_nut(self, qn, vn):
         """Inverse of :meth:`to_nut`."""
         q = np.array(qn, dtype=float)
         v = np.array(vn, dtype=float)
-        q[..., 0] *= self.scale
-        v[..., 0] *= self.scale
+        if self.tj >= 0:
+            q[..., self.tj] *= self.scale
+            v[..., self.tj] *= self.scale
         return q, v
 
     def motor_torque(self, nut_force: float, lam: float) -> float:
         """T = F r Lambda (eq. (3)); NaN in ``direct`` (no motor modelled)."""
         return nut_force * self.radius * lam if self.transmission else math.nan
 
+    def configuration(self, q) -> np.ndarray:
+        """Pinocchio's configuration for coordinates ``q`` (nut travel from the coordinate;
+        cos/sin of a continuous joint)."""
+        qn, _ = self.to_nut(q, np.zeros(np.shape(q)))
+        return self.arm.configuration(qn)
+
     # ----------------------------------------------------------- dynamics
     def _lam_arg(self, v, lam):
-        return self.lam(float(v[0])) if lam is None else float(lam)
+        if self.tj < 0:
+            return 1.0
+        return self.lam(float(v[self.tj])) if lam is None else float(lam)
+
+    def _vec(self, label, x):
+        return as_vector(label, x, self.n)
+
+    def _to_command(self, f, lam):
+        """A generalised force (nut force on tj) in command units."""
+        if self.tj >= 0:
+            f[self.tj] = f[self.tj] / self.force_gain(lam)
+        return f
+
+    def friction(self, v) -> np.ndarray:
+        """The gears' joint-side friction torque Fc sgn(q') + b q' (n,) [N m]."""
+        v = np.asarray(v, dtype=float)
+        return self.coulomb * np.sign(v) + self.viscous * v
+
+    def _pin(self, q, v=None):
+        qn, vn = self.to_nut(self._vec("q", q),
+                             np.zeros(self.n) if v is None else self._vec("v", v))
+        return self.arm.configuration(qn), vn
 
     def mass_matrix(self, q, lam=None, v=None) -> np.ndarray:
-        """Mass matrix in the coordinate (eq. (8)), from CRBA; Lambda from ``lam`` or ``v``."""
-        q = as_vector("q", q, 3)
+        """M in the coordinate's command units (eq. (8)), from CRBA: row tj divided by F / u,
+        column tj by y / x; Lambda from ``lam`` or ``v``."""
         if lam is None:
-            lam = self.lam(0.0 if v is None else float(as_vector("v", v, 3)[0]))
-        qn, _ = self.to_nut(q, np.zeros(3))
-        M = pin.crba(self.model, self.data, qn)
+            lam = self._lam_arg(np.zeros(self.n) if v is None else self._vec("v", v), None)
+        x, _ = self._pin(q)
+        M = pin.crba(self.model, self.data, x)
         M = np.triu(M) + np.triu(M, 1).T
-        M[0, :] = 0.0
-        M[:, 0] = 0.0
-        M[0, 0] = self.joint1_mass(lam)
+        tj = self.tj
+        if tj >= 0:
+            M[tj, :] /= self.force_gain(lam)
+            M[:, tj] /= self.scale
         return M
 
     def bias(self, q, v, lam=None) -> np.ndarray:
-        """C(q, q') q' + G(q) in the coordinate's command units."""
-        q = as_vector("q", q, 3)
-        v = as_vector("v", v, 3)
-        lam = self._lam_arg(v, lam)
-        qn, vn = self.to_nut(q, v)
-        b = pin.rnea(self.model, self.data, qn, vn, np.zeros(3)).copy()
-        b[0] = b[0] / self.force_gain(lam)
-        return b
+        """C(q, q') q' + G(q) (+ the gears' friction) in the coordinate's command units."""
+        lam = self._lam_arg(self._vec("v", v), lam)
+        x, vn = self._pin(q, v)
+        b = pin.rnea(self.model, self.data, x, vn, np.zeros(self.n)).copy() + self.friction(vn)
+        return self._to_command(b, lam)
 
     def coriolis_matrix(self, q, v) -> np.ndarray:
-        """C(q, q') in the coordinate (row and column 1 vanish: joint 1 is decoupled)."""
-        q = as_vector("q", q, 3)
-        v = as_vector("v", v, 3)
-        qn, vn = self.to_nut(q, v)
-        C = pin.computeCoriolisMatrix(self.model, self.data, qn, vn).copy()
-        C[0, :] = 0.0
-        C[:, 0] = 0.0
-        return C
+        """C(q, q') in nut coordinates (the paper's: row and column 1 vanish, joint 1 is
+        decoupled)."""
+        x, vn = self._pin(q, v)
+        return pin.computeCoriolisMatrix(self.model, self.data, x, vn).copy()
 
     def gravity(self, q, lam) -> np.ndarray:
-        """G(q) in the coordinate (G2 = G3 = 0)."""
-        q = as_vector("q", q, 3)
-        qn, _ = self.to_nut(q, np.zeros(3))
-        G = pin.computeGeneralizedGravity(self.model, self.data, qn).copy()
-        G[0] = G[0] / self.force_gain(lam)
-        return G
+        """G(q) in the coordinate's command units (the paper's: G2 = G3 = 0)."""
+        x, _ = self._pin(q)
+        return self._to_command(pin.computeGeneralizedGravity(self.model, self.data, x).copy(),
+                                lam)
 
     def inverse_dynamics(self, q, v, a, lam=None) -> np.ndarray:
-        """Commands u (T or F for joint 1, torques for 2-3) giving accelerations ``a`` (RNEA)."""
-        q = as_vector("q", q, 3)
-        v = as_vector("v", v, 3)
-        a = as_vector("a", a, 3)
-        lam = self._lam_arg(v, lam)
-        qn, vn = self.to_nut(q, v)
-        an = a.copy()
-        an[0] /= self.scale
-        tau = pin.rnea(self.model, self.data, qn, vn, an).copy()
-        tau[0] = tau[0] / self.force_gain(lam)
-        return tau
+        """Commands u (T or F for the screw joint, torques for the others) giving accelerations
+        ``a`` (RNEA, plus the gears' friction)."""
+        lam = self._lam_arg(self._vec("v", v), lam)
+        x, vn = self._pin(q, v)
+        an = self._vec("a", a).copy()
+        if self.tj >= 0:
+            an[self.tj] /= self.scale
+        tau = pin.rnea(self.model, self.data, x, vn, an).copy() + self.friction(vn)
+        return self._to_command(tau, lam)
 
     def forward_dynamics(self, q, v, u, lam=None) -> np.ndarray:
         """Accelerations in the coordinate for commands ``u`` (ABA, eq. (6) without d)."""
-        q = as_vector("q", q, 3)
-        v = as_vector("v", v, 3)
-        u = as_vector("u", u, 3)
-        lam = self._lam_arg(v, lam)
-        qn, vn = self.to_nut(q, v)
-        tau = u.copy()
-        tau[0] = u[0] * self.force_gain(lam)
-        a = pin.aba(self.model, self.data, qn, vn, tau).copy()
-        a[0] *= self.scale
+        lam = self._lam_arg(self._vec("v", v), lam)
+        x, vn = self._pin(q, v)
+        tau = self._vec("u", u).copy()
+        if self.tj >= 0:
+            tau[self.tj] = tau[self.tj] * self.force_gain(lam)
+        tau -= self.friction(vn)
+        a = pin.aba(self.model, self.data, x, vn, tau).copy()
+        if self.tj >= 0:
+            a[self.tj] *= self.scale
         return a
 
     def kinetic_energy(self, q, v) -> float:
         """Kinetic energy of the arm [J] (does not depend on the coordinate)."""
-        qn, vn = self.to_nut(as_vector("q", q, 3), as_vector("v", v, 3))
-        return float(pin.computeKineticEnergy(self.model, self.data, qn, vn))
+        x, vn = self._pin(q, v)
+        return float(pin.computeKineticEnergy(self.model, self.data, x, vn))

@@ -474,3 +474,49 @@ def quoted_vs_eq4(friction: float, lead_angle_mode: str = "paper") -> dict:
         "friction_for_quoted_up": friction_for_lambda(quoted[0], "up", screw),
         "friction_for_quoted_down": friction_for_lambda(quoted[1], "down", screw),
     }
+
+
+@dataclass(frozen=True)
+class Gear:
+    """A gear (reducer) on a revolute joint: ratio, rotor inertia and joint-side friction.
+
+    The command of a geared joint is the motor torque referred to the joint, N T [N m]. The
+    rotor's inertia J_m, seen through the ratio N, adds N^2 J_m to the joint's diagonal of M
+    (Pinocchio's ``model.armature``); the friction torque opposing the motion on the joint side
+    is Fc sgn(q') + b q' (Coulomb plus viscous). An efficiency model (a loss proportional to
+    the transmitted torque, by direction) is not built: Coulomb plus viscous is the form
+    identified on industrial axes and keeps the plant's input affine.
+
+    Parameters
+    ----------
+    ratio : float
+        N > 0 (motor turns per joint turn).
+    rotor_inertia : float
+        J_m >= 0 [kg m^2] on the motor side.
+    coulomb : float
+        Fc >= 0 [N m] on the joint side.
+    viscous : float
+        b >= 0 [N m s/rad] on the joint side.
+    """
+
+    ratio: float = 1.0
+    rotor_inertia: float = 0.0
+    coulomb: float = 0.0
+    viscous: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "ratio", check_positive("gear_ratio", self.ratio,
+                                                         context="Gear"))
+        for key, field in (("gear_rotor_inertia", "rotor_inertia"), ("gear_coulomb", "coulomb"),
+                           ("gear_viscous", "viscous")):
+            object.__setattr__(self, field, check_nonnegative(key, getattr(self, field),
+                                                              context="Gear"))
+
+    @property
+    def reflected_inertia(self) -> float:
+        """N^2 J_m [kg m^2], the rotor's inertia seen at the joint."""
+        return self.ratio * self.ratio * self.rotor_inertia
+
+    def motor_torque(self, command: float) -> float:
+        """The motor torque T = command / N [N m]."""
+        return command / self.ratio
