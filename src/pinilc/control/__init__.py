@@ -14,6 +14,7 @@ from pinilc.control.computed_torque import ComputedTorque
 from pinilc.control.pd import PD
 from pinilc.control.pd_plus import PDPlus
 from pinilc.control.regressor_ilc import RegressorILC
+from pinilc.control.regressor_psi_ilc import RegressorPsiILC
 from pinilc.control.robust_adaptive_ilc import VARIANTS, RobustAdaptiveILC
 from pinilc.errors import InvalidParameterError
 
@@ -22,7 +23,7 @@ ADAPTATIONS = ("plain",) + VARIANTS
 
 #: the registry: ``controller`` name -> class (the order of pinilc.control.laws.LAWS)
 CONTROLLERS = {cls.name: cls for cls in (AdaptiveILC, PD, PDPlus, ComputedTorque, ArimotoILC,
-                                         RegressorILC)}
+                                         RegressorILC, RegressorPsiILC)}
 for _kind, _cls in enumerate(CONTROLLERS.values()):
     _cls.kind = _kind  # the law's index in pinilc.control.laws.LAWS (the registry's order)
 
@@ -36,11 +37,14 @@ def make_controller(scenario, model) -> Controller:
     if cls is None:
         raise InvalidParameterError("controller", scenario.controller,
                                     "one of " + ", ".join(CONTROLLERS))
-    if cls is AdaptiveILC and scenario.adaptation != "plain":
+    if cls is AdaptiveILC and scenario.psi_form == "regressor":
+        cls = RegressorPsiILC  # eq. (7) with psi from the regressor (key ``psi``; any robot)
+    elif cls is AdaptiveILC and scenario.adaptation != "plain":
         cls = RobustAdaptiveILC  # eq. (7) with a robust update (key ``adaptation``)
     return cls.from_scenario(scenario, model)
 
 
 __all__ = ["ADAPTATIONS", "CONTROLLERS", "Controller", "AdaptiveILC", "ArimotoILC",
-           "ComputedTorque", "PD", "PDPlus", "RegressorILC", "RobustAdaptiveILC",
+           "ComputedTorque", "PD", "PDPlus", "RegressorILC", "RegressorPsiILC",
+           "RobustAdaptiveILC",
            "make_controller"]

@@ -150,7 +150,8 @@ class AdaptiveILC(Controller):
     def from_scenario(cls, scenario, model):
         """Eq. (7) with the scenario's gains (``make_controller`` picks
         :class:`~pinilc.control.robust_adaptive_ilc.RobustAdaptiveILC` for a robust update)."""
-        return cls(scenario.kp, scenario.kd, scenario.gamma, model)
+        return cls(scenario.per_joint("kp", 3), scenario.per_joint("kd", 3),
+                   scenario.per_entry("gamma", 5, "the diagonal of Gamma"), model)
 
     @property
     def theta_prev(self):

@@ -42,17 +42,25 @@ class ArimotoILC(Controller):
     """PD feedback + D-type (optionally PD-type) learned feed-forward."""
 
     name = "arimoto_ilc"
-    memory_width = 3
 
-    def __init__(self, kp, kd, learning_gain, position_gain=(0.0, 0.0, 0.0)):
+    @property
+    def memory_width(self):
+        """One learned feed-forward per joint."""
+        return self.n
+
+    def __init__(self, kp, kd, learning_gain, position_gain=None):
         self._set_pd_gains(kp, kd)
-        self.L = [float(x) for x in as_vector("ilc_learning_gain", learning_gain, 3)]
-        self.P = [float(x) for x in as_vector("ilc_position_gain", position_gain, 3)]
+        if position_gain is None:
+            position_gain = [0.0] * self.n
+        self.L = [float(x) for x in as_vector("ilc_learning_gain", learning_gain, self.n)]
+        self.P = [float(x) for x in as_vector("ilc_position_gain", position_gain, self.n)]
 
     @classmethod
     def from_scenario(cls, scenario, model):
-        return cls(scenario.kp, scenario.kd, scenario.ilc_learning_gain,
-                   scenario.ilc_position_gain)
+        n = model.n
+        return cls(scenario.per_joint("kp", n), scenario.per_joint("kd", n),
+                   scenario.per_joint("ilc_learning_gain", n),
+                   scenario.per_joint("ilc_position_gain", n))
 
     @property
     def ff(self):

@@ -31,7 +31,10 @@ The extension contract (one numba function pair per law, one Python class per co
    measured state, in nut coordinates (q1 = nut travel), filled by the engine as the class's
    :attr:`needs` asks: M(q) (:data:`NEED_MASS`), C(q, q') q' + G(q) (:data:`NEED_BIAS`),
    C(q, q') q'_d + G(q) (:data:`NEED_CORIOLIS_VD`), the base regressor Y_b(q, q', q''_d)
-   (:data:`NEED_REGRESSOR`). :func:`to_command_units` maps them to the coordinate.
+   (:data:`NEED_REGRESSOR`), or the regressor Y_c(q, q', q'_d) of C(q, q') q'_d + G(q) on its
+   base parameters (:data:`NEED_PSI`, the psi of eq. (7) for any robot; the same field ``Y``).
+   :func:`force_to_command_units` and :func:`mass_to_command_units` map them to the
+   coordinate.
 5. The Python class validates the gains, builds ``P`` (:meth:`Controller.law_params`) and owns
    the arrays; the engines (:mod:`pinilc.sim.engines`) never look inside a law.
 """
@@ -53,6 +56,7 @@ NEED_MASS = 1
 NEED_BIAS = 2
 NEED_CORIOLIS_VD = 4
 NEED_REGRESSOR = 8
+NEED_PSI = 16
 
 def law_params_dtype(n: int, p: int = 1) -> np.dtype:
     """Every law's settings as one NumPy record (fields a law does not use stay zero); numba
@@ -66,8 +70,9 @@ def law_params_dtype(n: int, p: int = 1) -> np.dtype:
         ("nradius", "f8"),       # the nominal screw radius r [m] (F = T / (r Lambda)); 0: none
         ("kp", "f8", (n,)), ("kd", "f8", (n,)),  # diagonal PD gains
         ("gam", "f8", (5,)),     # Gamma diagonal of eq. (7) (regressor ILC: gam[4] = gamma_5)
+        ("gp", "f8", (p + 1,)),  # Gamma diagonal of eq. (7) with psi from the regressor
         ("psi13", "f8", (2,)),   # psi13 of eq. (2) for the measured direction up / down
-        ("bound", "f8", (5,)),   # projection box half-widths
+        ("bound", "f8", (max(5, p + 1),)),   # projection box half-widths
         ("leak", "f8"),          # leakage factor
         ("dz", "f8", (n,)),      # dead-zone widths
         ("L", "f8", (n,)), ("Pg", "f8", (n,)),  # Arimoto learning gains (D and P type)
@@ -177,18 +182,20 @@ class Controller:
         n = self.n
         fields = dict(kind=self.kind, variant=0, n=n, tj=-1, nscale=1.0, nradius=0.0)
         model = getattr(self, "model", None)
-        if model is not None and model.transmission:
-            fields.update(tj=0, nscale=float(model.scale), nradius=float(model.radius))
-        elif model is not None:
-            fields.update(tj=0, nscale=float(model.scale), nradius=0.0)
+        if model is not None:
+            fields.update(tj=int(model.tj), nscale=float(model.scale),
+                          nradius=float(model.radius) if model.transmission else 0.0)
         self._fill(fields, plant)
         p = max(1, int(self.n_params))
         return Record(law_params_dtype(n, p), **fields)
 
-    def _set_pd_gains(self, kp, kd) -> None:
-        """Kp, Kd diagonals (three numbers each), validated."""
-        self.kp = [float(x) for x in as_vector("kp", kp, 3)]
-        self.kd = [float(x) for x in as_vector("kd", kd, 3)]
+    def _set_pd_gains(self, kp, kd, n: int | None = None) -> None:
+        """Kp, Kd diagonals (n numbers each; n = len(kp) unless given), validated; sets
+        :attr:`n`."""
+        n = int(np.size(kp)) if n is None else int(n)
+        self.kp = [float(x) for x in as_vector("kp", kp, n)]
+        self.kd = [float(x) for x in as_vector("kd", kd, n)]
+        self.n = n
 
     def _fill(self, fields: dict, plant) -> None:
         fields["kp"] = self.kp
@@ -204,7 +211,9 @@ class GainController(Controller):
 
     @classmethod
     def from_scenario(cls, scenario, model):
-        return cls(scenario.kp, scenario.kd, model if cls.needs else None)
+        n = model.n
+        return cls(scenario.per_joint("kp", n), scenario.per_joint("kd", n),
+                   model if cls.needs else None)
 
 
 @jit_inline

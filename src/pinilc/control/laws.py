@@ -16,6 +16,7 @@ from pinilc.control import (
     pd,
     pd_plus,
     regressor_ilc,
+    regressor_psi_ilc,
 )
 from pinilc.jit import jit
 
@@ -27,6 +28,7 @@ PD_PLUS = LAWS.index("pd_plus")
 COMPUTED_TORQUE = LAWS.index("computed_torque")
 ARIMOTO_ILC = LAWS.index("arimoto_ilc")
 REGRESSOR_ILC = LAWS.index("regressor_ilc")
+REGRESSOR_PSI_ILC = LAWS.index("adaptive_ilc_regressor")
 
 
 @jit
@@ -43,6 +45,8 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
         return computed_torque.law(P, k, W, up, lam, mem_prev, mem, state, nom)
     if kind == ARIMOTO_ILC:
         return arimoto_ilc.law(P, k, W, up, lam, mem_prev, mem, state, nom)
+    if kind == REGRESSOR_PSI_ILC:
+        return regressor_psi_ilc.law(P, k, W, up, lam, mem_prev, mem, state, nom)
     return regressor_ilc.law(P, k, W, up, lam, mem_prev, mem, state, nom)
 
 
@@ -60,9 +64,11 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
         computed_torque.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
     elif kind == ARIMOTO_ILC:
         arimoto_ilc.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
+    elif kind == REGRESSOR_PSI_ILC:
+        regressor_psi_ilc.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
     else:
         regressor_ilc.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
 
 
 __all__ = ["ADAPTIVE_ILC", "ARIMOTO_ILC", "COMPUTED_TORQUE", "LAWS", "PD", "PD_PLUS",
-           "REGRESSOR_ILC", "commit", "law"]
+           "REGRESSOR_ILC", "REGRESSOR_PSI_ILC", "commit", "law"]

@@ -46,7 +46,7 @@ import pinocchio as pin
 from pinilc.control.base import LAW_OK, NEED_REGRESSOR, Controller, command_gain, diagonal_gain
 from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit
-from pinilc.model.regressor import arm_base_parameters
+from pinilc.model.regressor import arm_base_parameters, robot_base_parameters
 from pinilc.sim.trajectory import PaperTrajectory
 from pinilc.validation import as_vector, check_positive
 
@@ -147,10 +147,12 @@ class RegressorILC(Controller):
 
     def __init__(self, kp, kd, gamma_sign, rate, model, dt, duration, trajectory=None,
                  base=None, initial=None):
-        self.kp = [float(x) for x in as_vector("kp", kp, 3)]
-        kd_ = as_vector("kd", kd, 3)
+        n = model.n
+        self.n = n
+        self.kp = [float(x) for x in as_vector("kp", kp, n)]
+        kd_ = as_vector("kd", kd, n)
         if np.any(~(kd_ > 0)):
-            raise InvalidParameterError("kd", kd_.tolist(), "three numbers > 0 (the regressor "
+            raise InvalidParameterError("kd", kd_.tolist(), f"{n} numbers > 0 (the regressor "
                                         "ILC's gain normalisation uses Kd^-1)", "regressor_ilc")
         self.kd = [float(x) for x in kd_]
         gs = float(gamma_sign)
@@ -162,7 +164,10 @@ class RegressorILC(Controller):
         self.duration = check_positive("duration", duration, context="regressor_ilc")
         self.model = model
         self.trajectory = PaperTrajectory() if trajectory is None else trajectory
-        self.base = arm_base_parameters(model.arm) if base is None else base
+        if base is None:
+            base = (arm_base_parameters(model.arm) if hasattr(model.arm, "parameters")
+                    else robot_base_parameters(model.arm, "full"))
+        self.base = base
         self._cols = list(self.base.independent)
         self._pin_model = model.model
         self._pin_data = model.model.createData()
@@ -172,33 +177,35 @@ class RegressorILC(Controller):
         self.gain = self._gain_matrix()
         self.initial = (np.zeros(self.n_params) if initial is None else
                         as_vector("initial", initial, self.n_params).copy())
-        kd = self.kd
-        self._K = [[kd[0], 0.0, 0.0], [0.0, kd[1], 0.0], [0.0, 0.0, kd[2]]]
 
     # ------------------------------------------------------------------ regressor
     @classmethod
     def from_scenario(cls, scenario, model):
         """The scenario's gains; the update period is the control period (1 / control_rate
         for a sampled-data controller, else dt)."""
+        from pinilc.sim.trajectory import trajectory_of
+
         rate = scenario.control_rate
         period = scenario.dt if rate is None else 1.0 / rate
-        return cls(scenario.kp, scenario.kd, scenario.gamma[4], scenario.regressor_rate, model,
-                   period, scenario.duration)
+        n = model.n
+        return cls(scenario.per_joint("kp", n), scenario.per_joint("kd", n), scenario.gamma[-1],
+                   scenario.regressor_rate, model, period, scenario.duration,
+                   trajectory=trajectory_of(scenario, model))
 
     def regressor(self, q, v, ad, lam) -> np.ndarray:
-        """Y_b(q, q', q''_d) in the coordinate's command units, shape (3, n_params).
+        """Y_b(q, q', q''_d) in the coordinate's command units, shape (n, n_params).
 
-        Row 1 is the nut-force row times r Lambda (motor torque, eq. (3)); in ``direct`` it
-        is the nut force itself.
+        The screw joint's row is the nut-force row times r Lambda (motor torque, eq. (3)); in
+        ``direct`` it is the nut force itself.
         """
         m = self.model
-        sc = m.scale
-        qn = np.array([q[0] / sc, q[1], q[2]])
-        vn = np.array([v[0] / sc, v[1], v[2]])
-        an = np.array([ad[0] / sc, ad[1], ad[2]])
-        Y = pin.computeJointTorqueRegressor(self._pin_model, self._pin_data, qn, vn, an)
+        qn, vn = m.to_nut(q, v)
+        an, _ = m.to_nut(ad, ad)
+        x = m.arm.configuration(qn)
+        Y = pin.computeJointTorqueRegressor(self._pin_model, self._pin_data, x, vn, an)
         Yb = Y[:, self._cols]
-        Yb[0] /= m.force_gain(lam)
+        if m.tj >= 0:
+            Yb[m.tj] /= m.force_gain(lam)
         return Yb
 
     def _gain_matrix(self) -> np.ndarray:
@@ -208,7 +215,9 @@ class RegressorILC(Controller):
         w = 1.0 / np.asarray(self.kd)
         F = np.zeros((self.n_params, self.n_params))
         for k in range(t.size):
-            Y = self.regressor(qd[k], vd[k], ad[k], self.model.lam(float(vd[k, 0])))
+            tj = self.model.tj
+            lam = self.model.lam(float(vd[k, tj])) if tj >= 0 else 1.0
+            Y = self.regressor(qd[k], vd[k], ad[k], lam)
             F += Y.T @ (w[:, None] * Y)
         F /= t.size
         try:

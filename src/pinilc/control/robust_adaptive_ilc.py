@@ -112,9 +112,10 @@ class RobustAdaptiveILC(AdaptiveILC):
     @classmethod
     def from_scenario(cls, scenario, model):
         """Eq. (7) with the scenario's gains and its ``adaptation`` update."""
-        return cls(scenario.kp, scenario.kd, scenario.gamma, model, scenario.adaptation,
-                   theta_bound=scenario.theta_bound, leakage=scenario.leakage,
-                   deadzone=scenario.deadzone)
+        return cls(scenario.per_joint("kp", 3), scenario.per_joint("kd", 3),
+                   scenario.per_entry("gamma", 5, "the diagonal of Gamma"), model,
+                   scenario.adaptation, theta_bound=scenario.per_entry("theta_bound", 5),
+                   leakage=scenario.leakage, deadzone=scenario.per_joint("deadzone", 3))
 
     @property
     def steps_inside(self) -> int:

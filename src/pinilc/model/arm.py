@@ -70,7 +70,6 @@ class Arm(Robot):
                          source=source, g=parameters.g)
         self.parameters = parameters
         self._tool_id = model.getFrameId(TOOL_FRAME)
-        self._body_names = tuple(self._body_name(j) for j in range(1, model.njoints))
 
     # ----------------------------------------------------------------- constructors
     @classmethod
@@ -118,18 +117,6 @@ class Arm(Robot):
         xml = path.read_text(encoding="utf-8")
         return cls(model, params, xml, path, source=str(path))
 
-    # ----------------------------------------------------------------- helpers
-    def _body_name(self, joint_id: int) -> str:
-        for f in self.model.frames:
-            if f.parentJoint == joint_id and f.type == pin.FrameType.BODY:
-                return f.name
-        return self.model.names[joint_id]  # pragma: no cover
-
-    @property
-    def body_names(self) -> tuple[str, ...]:
-        """Links moved by each joint: ('nut', 'rear_arm', 'forearm')."""
-        return self._body_names
-
     def __repr__(self) -> str:
         src = self.urdf_path if self.urdf_path is not None else "generated URDF"
         return f"Arm({self.parameters!r}, source={str(src)!r})"
@@ -138,11 +125,6 @@ class Arm(Robot):
     # mass_matrix, coriolis_matrix, gravity, nonlinear_effects, inverse_dynamics,
     # forward_dynamics, regressor, coriolis_regressor, inertial_parameters, kinetic_energy:
     # inherited from Robot (the paper's arm is one Robot; q1 = nut travel [m])
-
-    def parameter_names(self) -> list[str]:
-        """Names of :meth:`inertial_parameters`, e.g. 'rear_arm.m', 'rear_arm.mx', ...,
-        'rear_arm.Izz'."""
-        return [f"{body}.{p}" for body in self._body_names for p in DYNAMIC_PARAMETER_ORDER]
 
     # ----------------------------------------------------------------- kinematics
     def tool_position(self, q) -> np.ndarray:

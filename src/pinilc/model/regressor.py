@@ -313,6 +313,27 @@ def arm_base_parameters(arm, n_samples: int = 200, rng=0, tol: float = 1e-9,
                            tol=tol, names=arm.parameter_names(), selection=selection)
 
 
+def robot_base_parameters(robot, kind: str = "full", n_samples: int = 200, rng=0,
+                          tol: float = 1e-9) -> BaseParameters:
+    """Base parameters of any :class:`~pinilc.model.robot.Robot`'s regressor.
+
+    ``kind = "full"``: of Y(q, v, a) (M a + C v + G); ``"coriolis"``: of Y_c(q, v, w)
+    (C(q, v) w + G, :meth:`~pinilc.model.robot.Robot.coriolis_regressor`), the psi of eq. (7)
+    generalised. Configurations are sampled uniformly inside the joint limits ([-pi, pi] for an
+    unbounded joint).
+    """
+    check_choice("kind", kind, ("full", "coriolis"))
+    lo = np.where(np.isfinite(robot.lower), robot.lower, -math.pi)
+    hi = np.where(np.isfinite(robot.upper), robot.upper, math.pi)
+
+    def sample(g):
+        return g.uniform(lo, hi)
+
+    reg = robot.regressor if kind == "full" else robot.coriolis_regressor
+    return base_parameters(reg, n_samples=n_samples, rng=rng, q_sampler=sample, tol=tol,
+                           names=robot.parameter_names())
+
+
 #: Which entry of Pinocchio's parameter vector (see :meth:`pinilc.model.arm.Arm.parameter_names`)
 #: leads each closed-form base parameter in the 'ordered' selection.
 ARM_BASE_PARAMETER_LEADS = {

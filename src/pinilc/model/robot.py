@@ -150,6 +150,18 @@ class Robot:
         self.lower, self.upper = lo, hi
         self.velocity_limit, self.effort_limit = vel, eff
         self._visual = None
+        self.body_names = tuple(self._body_name(j) for j in range(1, model.njoints))
+
+    def _body_name(self, joint_id: int) -> str:
+        for f in self.model.frames:
+            if f.parentJoint == joint_id and f.type == pin.FrameType.BODY:
+                return f.name
+        return self.model.names[joint_id]  # pragma: no cover
+
+    def parameter_names(self) -> list[str]:
+        """Names of :meth:`inertial_parameters`: '<body>.m', '<body>.mx', ..., '<body>.Izz'."""
+        order = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+        return [f"{body}.{p}" for body in self.body_names for p in order]
 
     # ------------------------------------------------------------------ constructors
     @classmethod

@@ -56,7 +56,10 @@ SCHEMES = ("implicit", "explicit")
 SIGNS = ("exact", "tanh")
 
 #: The optional tables of a scenario file, in the order :meth:`Scenario.to_toml` writes them.
-TABLES = ("experiment", "controller", "plant", "screw", "arm", "disturbance")
+TABLES = ("experiment", "controller", "plant", "screw", "arm", "disturbance", "robot")
+
+#: The most joints a per-joint key may list.
+MAX_JOINTS = 64
 
 #: Names accepted by :func:`load_scenario` for the scenarios shipped in ``pinilc/data``.
 SHIPPED_SCENARIOS = ("paper",)
@@ -87,8 +90,12 @@ class KeySpec:
         The flat key.
     table : str
         The TOML table it may be grouped in (one of :data:`TABLES`).
-    kind : {"str", "int", "float", "vector", "optional_float"}
+    kind : {"str", "int", "float", "vector", "joints", "optional_float", "optional_int", "names"}
         Value type. An int is accepted where a float is expected; bools are never numbers.
+        ``"joints"``: one number per joint (or one number for all; a vector whose numbers are
+        all equal also applies to any number of joints, so the paper's defaults serve every
+        robot), resolved against the robot by :meth:`Scenario.per_joint`. ``"names"``: a list
+        of strings, or none.
     default : object
         Default value (filled in from the :class:`Scenario` field).
     unit : str
@@ -132,8 +139,16 @@ class KeySpec:
         """Short type name for the docs: str, int, float, "3 floats", "float or none"."""
         if self.kind == "vector":
             return f"{self.length} floats" + (" or 1" if self.broadcast else "")
+        if self.kind == "joints":
+            return "floats (per joint) or 1"
+        if self.kind == "list":
+            return "floats or 1"
         if self.kind == "optional_float":
             return "float or none"
+        if self.kind == "optional_int":
+            return "int or none"
+        if self.kind == "names":
+            return "list of str or none"
         return self.kind
 
     @property
@@ -166,6 +181,14 @@ class KeySpec:
             if self.broadcast:
                 text += " (or one number for all)"
             unit = ""
+        elif self.kind in ("joints", "list"):
+            per = "per joint" if self.kind == "joints" else "per entry"
+            text = f"one number {per} (or one for all), each {rng}{unit}"
+            unit = ""
+        elif self.kind == "optional_int":
+            text = f"an integer {rng}, or none ({self.none_means})"
+        elif self.kind == "names":
+            text = f"a list of names, or none ({self.none_means})"
         elif self.kind == "optional_float":
             text = f"a number {rng}{unit}, or none ({self.none_means})"
             unit = ""
@@ -199,6 +222,38 @@ class KeySpec:
             value = int(value)
             self._check_bounds(value, value)
             return value
+        if self.kind == "names":
+            if value is None:
+                return None
+            if isinstance(value, str) or not isinstance(value, (list, tuple)) or not all(
+                    isinstance(x, str) and x for x in value):
+                raise self.error(_show(value))
+            return tuple(value)
+        if self.kind == "optional_int":
+            if value is None:
+                return None
+            if not _is_int(value):
+                raise self.error(value)
+            value = int(value)
+            self._check_bounds(value, value)
+            return value
+        if self.kind in ("joints", "list"):
+            if _is_number(value):
+                value = [value]
+            if isinstance(value, np.ndarray):
+                items = value.tolist() if value.ndim == 1 else None
+            elif isinstance(value, (list, tuple)):
+                items = list(value)
+            else:
+                items = None
+            least = 1 if self.kind == "joints" else 0
+            if items is None or not least <= len(items) <= MAX_JOINTS or not all(
+                    _is_number(x) and math.isfinite(float(x)) for x in items):
+                raise self.error(_show(value))
+            out = tuple(float(x) for x in items)
+            for x in out:
+                self._check_bounds(x, _show(value))
+            return out
         if self.kind == "vector":
             if self.broadcast and _is_number(value):
                 value = [value] * self.length
@@ -288,36 +343,36 @@ _SPECS = (
             "time discretisation of a trial (see pinilc.sim.simulate)", choices=SCHEMES),
     KeySpec("engine", "experiment", "str", "", "simulation engine", choices=ENGINES),
     # [controller]
-    KeySpec("kp", "controller", "vector", "", "diagonal of K_P, eq. (7) (§III.B: 10, 10, 10)",
-            length=3, **_NONNEG),
-    KeySpec("kd", "controller", "vector", "", "diagonal of K_D, eq. (7) (§III.B: 10, 10, 10)",
-            length=3, **_NONNEG),
-    KeySpec("gamma", "controller", "vector", "",
-            "diagonal of Gamma, the learning gain of theta in eq. (7) (§III.B: 15 x 5)",
-            length=5, **_NONNEG),
+    KeySpec("kp", "controller", "joints", "", "diagonal of K_P, eq. (7) (§III.B: 10, 10, 10)",
+            **_NONNEG),
+    KeySpec("kd", "controller", "joints", "", "diagonal of K_D, eq. (7) (§III.B: 10, 10, 10)",
+            **_NONNEG),
+    KeySpec("gamma", "controller", "list", "",
+            "diagonal of Gamma, the learning gain of theta in eq. (7) (§III.B: 15 x 5; with "
+            "psi = 'regressor' one per base parameter plus the sign gain last)", **_NONNEG),
     KeySpec("sign", "controller", "str", "",
             "sgn(e') of phi in eq. (7): exact, or the smooth tanh(e'/sign_epsilon)",
             choices=SIGNS),
     KeySpec("sign_epsilon", "controller", "float", "coordinate units/s",
             "boundary-layer width of sign = 'tanh'", **_POS),
-    KeySpec("ilc_learning_gain", "controller", "vector", "",
-            "Arimoto ILC gain L on e' (baseline arimoto_ilc)", length=3, **_NONNEG),
-    KeySpec("ilc_position_gain", "controller", "vector", "",
-            "Arimoto ILC gain P on e (baseline arimoto_ilc)", length=3, **_NONNEG),
+    KeySpec("ilc_learning_gain", "controller", "joints", "",
+            "Arimoto ILC gain L on e' (baseline arimoto_ilc)", **_NONNEG),
+    KeySpec("ilc_position_gain", "controller", "joints", "",
+            "Arimoto ILC gain P on e (baseline arimoto_ilc)", **_NONNEG),
     KeySpec("adaptation", "controller", "str", "",
             "update of theta in eq. (7): 'plain' as printed, or a robust variant: 'projection' "
             "onto the box theta_bound, 'leakage' (forgetting factor), 'deadzone' (no update "
             "while every |e'_j| < deadzone_j); see pinilc.control.robust_adaptive_ilc",
             choices=ADAPTATIONS),
-    KeySpec("theta_bound", "controller", "vector", "",
+    KeySpec("theta_bound", "controller", "list", "",
             "box |theta_j| <= theta_bound_j of adaptation = 'projection' (units of theta_j)",
-            length=5, broadcast=True, **_POS),
+            **_POS),
     KeySpec("leakage", "controller", "float", "",
             "forgetting factor of adaptation = 'leakage': theta_i = (1 - leakage) theta_{i-1} "
             "+ Gamma phi^T e'", low=0.0, high=1.0, high_open=True),
-    KeySpec("deadzone", "controller", "vector", "coordinate units/s",
+    KeySpec("deadzone", "controller", "joints", "coordinate units/s",
             "dead-zone widths of adaptation = 'deadzone' on |e'_j| (joint 1 in the coordinate's "
-            "units/s, joints 2-3 in rad/s)", length=3, broadcast=True, **_NONNEG),
+            "units/s, joints 2-3 in rad/s)", **_NONNEG),
     KeySpec("regressor_rate", "controller", "float", "1/s",
             "mean decay rate of the base-parameter errors of controller = 'regressor_ilc' "
             "(sets its adaptation gain; see pinilc.control.regressor_ilc)", **_POS),
@@ -343,12 +398,13 @@ _SPECS = (
             "motor rotor (plus screw) inertia J on joint 1's shaft, not in the paper: adds J to "
             "m11 in screw_angle and J / (r tan(delta)) in nut_position (unknown to the "
             "controllers)", note="0 in coordinate 'direct' (no motor modelled)", **_NONNEG),
-    KeySpec("torque_limit", "plant", "vector", "N m",
+    KeySpec("torque_limit", "plant", "joints", "N m",
             "saturation |u_j| <= limit_j of the applied commands (joint 1: motor torque T; the "
-            "nut force [N] in 'direct'); 0 = no limit", length=3, **_NONNEG),
-    KeySpec("plant_mass_scale", "plant", "vector", "",
+            "nut force [N] in 'direct'); 0 = no limit", **_NONNEG),
+    KeySpec("plant_mass_scale", "plant", "joints", "",
             "model mismatch: the simulated plant's m1, m2, m3 are these times the arm's (the "
-            "controller keeps the nominal values)", length=3, broadcast=True, **_POS),
+            "controller keeps the nominal values); for another robot the mass and inertia of "
+            "the body each joint moves", **_POS),
     KeySpec("plant_length_scale", "plant", "vector", "",
             "model mismatch: the simulated plant's l1, l2 are these times the arm's",
             length=2, broadcast=True, **_POS),
@@ -384,6 +440,44 @@ _SPECS = (
             "a = 1); 0 = no disturbance; units of tau", **_NONNEG),
     KeySpec("seed", "disturbance", "int", "", "seed of numpy.random.default_rng for the d_m draws",
             low=0),
+    # [robot]
+    KeySpec("robot", "robot", "str", "",
+            "the arm: 'paper' (the paper's, built from [arm]), a URDF path, or a name of "
+            "example-robot-data (`pinilc robots` lists them: ur5, panda, ...)"),
+    KeySpec("lock", "robot", "names", "",
+            "joints fixed at their reference configuration (pinocchio.buildReducedModel)",
+            none_means="the robot's default: the Panda's fingers, else none"),
+    KeySpec("screw_joint", "robot", "optional_int", "",
+            "0-based index of the prismatic joint driven through the screw-nut of [screw] "
+            "(eqs. (3)-(4)), in the joint-1 coordinate", low=0,
+            none_means="joint 0 on the paper's arm, no screw on another robot"),
+    KeySpec("psi", "robot", "str", "",
+            "psi of eq. (7): the paper's hand-derived 3 x 4 form (eq. (2)), or 'regressor': "
+            "psi zeta = C(q, q') q'_d + G(q) through Pinocchio's joint-torque regressor (base "
+            "parameters; any robot); 'auto' = paper on the paper's arm, regressor elsewhere",
+            choices=("auto", "paper", "regressor")),
+    KeySpec("gear_ratio", "robot", "joints", "",
+            "gear ratio N per joint (0 = no gear); the command is the motor torque referred to "
+            "the joint, N T", **_NONNEG),
+    KeySpec("gear_rotor_inertia", "robot", "joints", "kg m^2",
+            "motor rotor inertia J_m per geared joint, reflected as N^2 J_m (model.armature)",
+            **_NONNEG),
+    KeySpec("gear_coulomb", "robot", "joints", "N m",
+            "Coulomb friction Fc sgn(q') per geared joint (joint side)", **_NONNEG),
+    KeySpec("gear_viscous", "robot", "joints", "N m s/rad",
+            "viscous friction b q' per geared joint (joint side)", **_NONNEG),
+    KeySpec("trajectory", "robot", "str", "",
+            "q_d(t): 'paper' (§III.B's sinusoids, 3 joints), 'sine' (q_i = c_i + a_i sin(2 pi f_i "
+            "t + phi_i) inside the URDF's limits), a CSV/NPZ file of (t, q_d), or 'auto' (paper "
+            "on the paper's arm, sine elsewhere)"),
+    KeySpec("trajectory_center", "robot", "list", "rad or m",
+            "c_i of trajectory = 'sine' (empty: mid-range, or the reference configuration)"),
+    KeySpec("trajectory_amplitude", "robot", "list", "rad or m",
+            "a_i of trajectory = 'sine' (empty: from the limits)", **_NONNEG),
+    KeySpec("trajectory_frequency", "robot", "list", "Hz",
+            "f_i of trajectory = 'sine' (empty: from the velocity limits)", **_NONNEG),
+    KeySpec("trajectory_phase", "robot", "list", "rad",
+            "phi_i of trajectory = 'sine' (empty: 0, pi/2 alternating, like §III.B's sin/cos)"),
 )
 
 
@@ -453,6 +547,20 @@ class Scenario:
     # [disturbance]
     disturbance_amplitude: float = 1.0
     seed: int = 0
+    # [robot]
+    robot: str = "paper"
+    lock: tuple[str, ...] | None = None
+    screw_joint: int | None = None
+    psi: str = "auto"
+    gear_ratio: tuple[float, ...] = (0.0,)
+    gear_rotor_inertia: tuple[float, ...] = (0.0,)
+    gear_coulomb: tuple[float, ...] = (0.0,)
+    gear_viscous: tuple[float, ...] = (0.0,)
+    trajectory: str = "auto"
+    trajectory_center: tuple[float, ...] = ()
+    trajectory_amplitude: tuple[float, ...] = ()
+    trajectory_frequency: tuple[float, ...] = ()
+    trajectory_phase: tuple[float, ...] = ()
 
     def __post_init__(self):
         for spec in SCENARIO_KEYS.values():
@@ -519,6 +627,7 @@ class Scenario:
             raise ScenarioError("plant_friction_scale", self.plant_friction_scale,
                                 "1 when lambda_up or lambda_down is set (the overrides fix "
                                 "Lambda, so a friction perturbation would have no effect)")
+        self._check_robot()
         for key, build in (("plant_mass_scale", self.plant_arm_parameters),
                            ("plant_friction_scale", self.plant_screw)):
             if not self.mismatched:
@@ -528,6 +637,59 @@ class Scenario:
             except InvalidParameterError as e:
                 raise ScenarioError(key, getattr(self, key),
                                     f"a scale giving a valid plant ({e.name}: {e.allowed})") from e
+
+    def _check_robot(self) -> None:
+        """The [robot] keys: the robot loads, per-joint keys fit it, the screw is on a
+        prismatic joint, psi and the trajectory apply to it."""
+        if self.paper_robot:
+            if self.screw_joint not in (None, 0):
+                raise ScenarioError("screw_joint", self.screw_joint,
+                                    "0 or none on the paper's arm (its lift is joint 0)")
+            n = 3
+            kinds = ("prismatic", "revolute", "revolute")
+        else:
+            from pinilc.errors import ModelError, OptionalDependencyError
+
+            try:
+                robot = self.load_robot()
+            except (ModelError, OptionalDependencyError) as e:
+                raise ScenarioError("robot", self.robot, f"a loadable robot ({e})") from e
+            n, kinds = robot.n, robot.joint_kinds
+            if self.psi == "paper":
+                raise ScenarioError("psi", self.psi, "'regressor' or 'auto' for robot "
+                                    f"{self.robot!r} (the paper's psi is its arm's)")
+            if self.trajectory == "paper":
+                raise ScenarioError("trajectory", self.trajectory, "'sine', 'auto' or a file for "
+                                    f"robot {self.robot!r} (the paper's q_d is its arm's)")
+            if self.plant_length_scale != (1.0, 1.0):
+                raise ScenarioError("plant_length_scale", list(self.plant_length_scale),
+                                    "1 for a robot from a URDF (the lengths are the paper "
+                                    "arm's); use plant_mass_scale")
+        for spec in SCENARIO_KEYS.values():
+            if spec.kind == "joints":
+                self.per_joint(spec.name, n)
+        tj = self.screw_index
+        if tj >= 0 and (tj >= n or kinds[tj] != "prismatic"):
+            allowed = [i for i, k in enumerate(kinds) if k == "prismatic"]
+            raise ScenarioError("screw_joint", tj, "the 0-based index of a prismatic joint of "
+                                f"robot {self.robot!r} ({allowed or 'it has none'}), or none")
+        if tj < 0 and self.rotor_inertia > 0.0:
+            raise ScenarioError("rotor_inertia", self.rotor_inertia, "0 without a screw joint "
+                                "(rotor_inertia is the screw motor's; use gear_rotor_inertia)")
+        ratio = self.per_joint("gear_ratio", n)
+        for j, r in enumerate(ratio):
+            if r > 0 and kinds[j] == "prismatic":
+                raise ScenarioError("gear_ratio", list(self.gear_ratio),
+                                    f"0 on joint {j} (prismatic): gears drive revolute joints")
+        form = self.trajectory_form
+        if form not in ("paper", "sine") and not Path(form).is_file():
+            raise ScenarioError("trajectory", self.trajectory, "'auto', 'paper', 'sine' or an "
+                                "existing CSV / NPZ file of (t, q_d)")
+        for key in ("trajectory_center", "trajectory_amplitude", "trajectory_frequency",
+                    "trajectory_phase"):
+            value = getattr(self, key)
+            if value and len(value) not in (1, n):
+                raise ScenarioError(key, list(value), f"empty, one number, or {n} (one per joint)")
 
     # ------------------------------------------------------------ constructors
     @classmethod
@@ -668,8 +830,89 @@ class Scenario:
     @property
     def mismatched(self) -> bool:
         """True when the simulated plant differs from the nominal model (plant_*_scale)."""
-        return (self.plant_mass_scale != (1.0, 1.0, 1.0) or self.plant_length_scale != (1.0, 1.0)
-                or self.plant_friction_scale != 1.0)
+        return (any(x != 1.0 for x in self.plant_mass_scale)
+                or self.plant_length_scale != (1.0, 1.0) or self.plant_friction_scale != 1.0)
+
+    # ------------------------------------------------------------ the robot
+    @property
+    def paper_robot(self) -> bool:
+        """True for the paper's arm (``robot = "paper"``, built from the [arm] keys)."""
+        return self.robot == "paper"
+
+    def load_robot(self):
+        """The nominal :class:`~pinilc.model.robot.Robot` (the paper's :class:`Arm` from the
+        [arm] keys; another robot from its URDF, cached)."""
+        if self.paper_robot:
+            from pinilc.model.arm import Arm
+
+            return Arm.from_parameters(self.arm_parameters())
+        from pinilc.model.robots import load_robot
+
+        return load_robot(self.robot, lock=self.lock, g=self.g)
+
+    @property
+    def n_joints(self) -> int:
+        """Degrees of freedom of the robot."""
+        return 3 if self.paper_robot else self.load_robot().n
+
+    @property
+    def screw_index(self) -> int:
+        """The screw-driven joint (0-based), -1 for none."""
+        if self.screw_joint is not None:
+            return self.screw_joint
+        return 0 if self.paper_robot else -1
+
+    @property
+    def psi_form(self) -> str:
+        """'paper' or 'regressor' (``psi = "auto"`` resolved)."""
+        if self.psi != "auto":
+            return self.psi
+        return "paper" if self.paper_robot else "regressor"
+
+    @property
+    def trajectory_form(self) -> str:
+        """'paper', 'sine' or a file path (``trajectory = "auto"`` resolved)."""
+        if self.trajectory != "auto":
+            return self.trajectory
+        return "paper" if self.paper_robot else "sine"
+
+    def per_joint(self, key: str, n: int | None = None) -> tuple[float, ...]:
+        """The value of a per-joint (or per-entry) key for ``n`` joints (default: the robot's).
+
+        ``n`` numbers are used as given; one number, or numbers that are all equal (the
+        defaults), apply to every joint.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the key, its value and how many numbers the robot needs.
+        """
+        n = self.n_joints if n is None else int(n)
+        return self.per_entry(key, n, f"one per joint of robot {self.robot!r}")
+
+    def per_entry(self, key: str, count: int, what: str = "") -> tuple[float, ...]:
+        """A list key resolved to ``count`` numbers (as :meth:`per_joint`); ``what`` says what
+        the entries are, for the error."""
+        value = getattr(self, key)
+        if len(value) == count:
+            return tuple(value)
+        if len(value) >= 1 and all(x == value[0] for x in value):
+            return (value[0],) * count
+        what = f" ({what})" if what else ""
+        raise ScenarioError(key, list(value), f"{count} numbers{what} or one number for all")
+
+    def gears(self) -> dict:
+        """``{joint index: Gear}`` of the joints with gear_ratio > 0."""
+        from pinilc.model.transmission import Gear
+
+        n = self.n_joints
+        ratio = self.per_joint("gear_ratio", n)
+        if not any(r > 0 for r in ratio):
+            return {}
+        inertia, coulomb, viscous = (self.per_joint(k, n) for k in (
+            "gear_rotor_inertia", "gear_coulomb", "gear_viscous"))
+        return {j: Gear(ratio[j], inertia[j], coulomb[j], viscous[j])
+                for j in range(n) if ratio[j] > 0}
 
     def plant_arm_parameters(self) -> ArmParameters:
         """The simulated plant's masses and lengths: the arm's times ``plant_mass_scale`` and
@@ -818,7 +1061,8 @@ def parse_override(text: str) -> tuple[str, object]:
         raise _unknown_key(key, raw)
     if not raw:
         raise ScenarioError(key, raw, "a value after '=': " + SCENARIO_KEYS[key].allowed)
-    if SCENARIO_KEYS[key].kind == "optional_float" and raw.lower() in _NONE_WORDS:
+    if SCENARIO_KEYS[key].kind in ("optional_float", "optional_int", "names") and \
+            raw.lower() in _NONE_WORDS:
         return key, None
     toml = _toml_module()
     try:

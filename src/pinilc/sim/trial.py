@@ -12,17 +12,26 @@ from __future__ import annotations
 import numpy as np
 
 from pinilc.control import laws
-from pinilc.control.base import NEED_REGRESSOR, nominal_dtype
+from pinilc.control.base import NEED_PSI, NEED_REGRESSOR, nominal_dtype
 from pinilc.records import Record
 from pinilc.sim import step
 from pinilc.sim.inclusion import SIGN_TOL, TANH_MAX_ITER, TANH_TOL
 from pinilc.sim.results import Trial
-from pinilc.sim.trajectory import PaperTrajectory
+from pinilc.sim.trajectory import trajectory_of
 
 #: a trial is declared diverged when |q_j| or |q'_j| exceeds these (coordinate units), or when
 #: anything becomes non-finite
 Q_LIMIT = 1.0e4
 V_LIMIT = 1.0e6
+
+
+def _rod_parameters(arm) -> np.ndarray:
+    """(m1, m2, m3, l1, l2, g) of the paper's arm for the generated dynamics (zeros for another
+    robot: the compiled engine does not run it, :func:`pinilc.sim.engines.compiled_refusal`)."""
+    p = getattr(arm, "parameters", None)
+    if p is None:
+        return np.zeros(6)
+    return np.array([p.m1, p.m2, p.m3, p.l1, p.l2, p.g])
 
 
 def steps_of(scenario) -> tuple[int, int]:
@@ -44,7 +53,7 @@ class TrialSetup:
     """
 
     def __init__(self, scenario, plant, nominal, ctrl, trajectory=None):
-        n = 3
+        n = plant.n
         self.n = n
         self.n_steps, self.stride = steps_of(scenario)
         self.n_out = (self.n_steps + self.stride - 1) // self.stride
@@ -54,14 +63,14 @@ class TrialSetup:
         r = plant.radius
         rotor = float(scenario.rotor_inertia)
         j_y = rotor / (plant.screw.radius * plant.screw.tan_lead * plant.scale) if tr else 0.0
-        limits = np.array([float(x) for x in scenario.torque_limit], dtype=float)
+        limits = np.array(scenario.per_joint("torque_limit", n), dtype=float)
         rate = scenario.control_rate
         hold = max(1, int(round(1.0 / (rate * h)))) if rate is not None else 0
         self.settings = step.make_settings(
             n=n, n_steps=self.n_steps, stride=self.stride, h=h,
             implicit=scenario.scheme == "implicit", use_tanh=scenario.sign == "tanh",
             eps=float(scenario.sign_epsilon), switching=bool(ctrl.switching),
-            symmetric=bool(ctrl.symmetric_gain), transmission=bool(tr), tj=0,
+            symmetric=bool(ctrl.symmetric_gain), transmission=bool(tr), tj=plant.tj,
             scale=float(plant.scale), nscale=float(nominal.scale), lam_up=float(lam_up),
             lam_down=float(lam_down), gain_up=1.0 / (r * lam_up) if tr else 1.0,
             gain_down=1.0 / (r * lam_down) if tr else 1.0, rotor=float(j_y), limits=limits,
@@ -70,13 +79,14 @@ class TrialSetup:
             needs=int(ctrl.needs))
         self.law = ctrl.law_params(plant)
         self.work = step.make_work(n)
-        n_par = ctrl.n_params if ctrl.needs & NEED_REGRESSOR else 1
+        n_par = ctrl.n_params if ctrl.needs & (NEED_REGRESSOR | NEED_PSI) else 1
         self.nominal_arrays = step.Record(nominal_dtype(n, n_par))
-        traj = PaperTrajectory() if trajectory is None else trajectory
+        traj = trajectory_of(scenario, nominal) if trajectory is None else trajectory
+        self.trajectory = traj
         self.table = traj.table(self.n_steps, h)
-        p, pn = plant.arm.parameters, nominal.arm.parameters
-        self.par = np.array([p.m1, p.m2, p.m3, p.l1, p.l2, p.g])
-        self.npar = np.array([pn.m1, pn.m2, pn.m3, pn.l1, pn.l2, pn.g])
+        p, pn = plant.arm, nominal.arm
+        self.par = _rod_parameters(p)
+        self.npar = _rod_parameters(pn)
         self.records_theta = bool(ctrl.records_theta)
         self.theta_width = ctrl.memory_width if ctrl.records_theta else 1
         self.scenario = scenario
@@ -161,7 +171,7 @@ def evaluate_law(ctrl, plant, k, q, v, e, ed, qd, vd, ad, nominal=None) -> dict:
     W = step.make_work(n)
     W.e[:], W.ed[:], W.q[:], W.v[:] = e, ed, q, v
     W.d[:n], W.d[n:2 * n], W.d[2 * n:3 * n] = qd, vd, ad
-    up = float(v[0]) >= 0.0
+    up = float(v[plant.tj]) >= 0.0 if plant.tj >= 0 else True
     lam = plant.lambda_up if up else plant.lambda_down
     gamma, code, value = laws.law(P.record, int(k), W.record, up, lam, ctrl.mem_prev, ctrl.mem,
                                   ctrl.state, nom.record)

@@ -32,11 +32,22 @@ def compiled_refusal(scenario, plant=None, nominal=None) -> str | None:
     the SymPy derivation of :class:`~pinilc.model.parameters.ArmParameters`' uniform rods, and a
     file may describe other inertias.
     """
+    if not scenario.paper_robot:
+        return (f"robot {scenario.robot!r} is not the paper's arm; the compiled engine's "
+                "dynamics are generated from ArmParameters (uniform rods), so it runs on "
+                "engine = 'pinocchio'")
     for label, p in (("plant", plant), ("nominal", nominal)):
         if p is not None and getattr(p.arm, "urdf_path", None) is not None:
             return (f"the {label} arm comes from the URDF file {p.arm.urdf_path}; the compiled "
                     "engine's dynamics are generated from ArmParameters (uniform rods), so it "
                     "runs on engine = 'pinocchio'")
+        if p is not None and getattr(p, "gears", None):
+            return (f"the {label} has gears (armature and friction are not in the generated "
+                    "dynamics), so it runs on engine = 'pinocchio'")
+    if scenario.controller == "adaptive_ilc_regressor" or (
+            scenario.controller == "adaptive_ilc" and scenario.psi_form == "regressor"):
+        return ("psi = 'regressor' needs the regressor of C q'_d + G each step, which only "
+                "the Pinocchio engine computes, so it runs on engine = 'pinocchio'")
     return None
 
 

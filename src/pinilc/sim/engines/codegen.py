@@ -58,7 +58,7 @@ KERNEL_SOURCES = ("pinilc.jit", "pinilc.sim.inclusion", "pinilc.sim.step",
                   "pinilc.control.laws", "pinilc.control.adaptive_ilc", "pinilc.control.pd",
                   "pinilc.control.pd_plus", "pinilc.control.computed_torque",
                   "pinilc.control.arimoto_ilc", "pinilc.control.regressor_ilc",
-                  "pinilc.sim.engines.pinocchio")
+                  "pinilc.control.regressor_psi_ilc", "pinilc.sim.engines.pinocchio")
 
 
 def cache_dir() -> Path:

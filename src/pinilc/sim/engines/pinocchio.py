@@ -19,7 +19,8 @@ import numpy as np
 import pinocchio as pin
 from numba.core.errors import NumbaWarning
 
-from pinilc.control.base import NEED_BIAS, NEED_CORIOLIS_VD, NEED_MASS, NEED_REGRESSOR
+from pinilc.control.base import NEED_BIAS, NEED_CORIOLIS_VD, NEED_MASS, NEED_PSI, NEED_REGRESSOR
+from pinilc.model.robot import coriolis_regressor
 
 # the driver is nogil for the compiled engine; the Pinocchio block holds the GIL by design
 warnings.filterwarnings("ignore", message=".*Code running in object mode won't allow parallel",
@@ -63,24 +64,35 @@ class Dynamics:
         crba, nle = pin.crba, pin.nonLinearEffects
         cols = None if columns is None else np.asarray(columns, dtype=np.int64)
         nM, nb, nc, nY = nom.M, nom.b, nom.c, nom.Y  # views of the records, taken once
+        # joint coordinates -> Pinocchio's configuration (cos, sin of a continuous joint)
+        pconf = _configuration_map(plant.arm)
+        nconf = _configuration_map(nominal.arm)
+        coulomb, viscous = plant.coulomb, plant.viscous
+        friction = plant.has_friction
 
         def plant_only():
-            Mx[:, :] = crba(model, data, qx)
-            bx[:] = nle(model, data, qx, vx)
+            x = qx if pconf is None else pconf(qx)
+            Mx[:, :] = crba(model, data, x)
+            bx[:] = nle(model, data, x, vx)
+            if friction:
+                bx[:] += coulomb * np.sign(vx) + viscous * vx
 
         def with_nominal():
             plant_only()
+            x = qn if nconf is None else nconf(qn)
             if needs & NEED_MASS:
-                M = crba(nmodel, ndata, qn)
+                M = crba(nmodel, ndata, x)
                 nM[:, :] = np.triu(M) + np.triu(M, 1).T
             if needs & NEED_BIAS:
-                nb[:] = nle(nmodel, ndata, qn, vn)
+                nb[:] = nle(nmodel, ndata, x, vn)
             if needs & NEED_CORIOLIS_VD:
-                C = pin.computeCoriolisMatrix(nmodel, ndata, qn, vn)
-                nc[:] = C @ vdn + pin.computeGeneralizedGravity(nmodel, ndata, qn)
+                C = pin.computeCoriolisMatrix(nmodel, ndata, x, vn)
+                nc[:] = C @ vdn + pin.computeGeneralizedGravity(nmodel, ndata, x)
             if needs & NEED_REGRESSOR:
-                Y = pin.computeJointTorqueRegressor(nmodel, ndata, qn, vn, adn)
+                Y = pin.computeJointTorqueRegressor(nmodel, ndata, x, vn, adn)
                 nY[:, :] = Y[:, cols]
+            if needs & NEED_PSI:
+                nY[:, :] = coriolis_regressor(nmodel, ndata, x, vn, vdn)[:, cols]
 
         self.callback = with_nominal if needs else plant_only
 
@@ -91,6 +103,14 @@ class Dynamics:
     def __exit__(self, *exc):
         CURRENT[0] = None
         return False
+
+
+def _configuration_map(robot):
+    """None when joint coordinates are Pinocchio's configuration, else the map (a continuous
+    joint's angle -> cos, sin)."""
+    if robot.model.nq == robot.model.nv:
+        return None
+    return robot.configuration
 
 
 __all__ = ["CURRENT", "DYNAMICS_BLOCK", "Dynamics", "call"]
