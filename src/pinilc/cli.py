@@ -88,6 +88,17 @@ def cmd_check(args) -> int:
     return 0 if report.passed else 1
 
 
+def cmd_robots(args) -> int:
+    from pinilc.model.robots import ROBOTS, available_robots
+
+    found = available_robots()
+    print("robot names for `--set robot=NAME` (example-robot-data; 'paper' is always there):")
+    for name, path in found.items():
+        where = str(path) if path is not None else "not installed (pip install 'pinilc[robots]')"
+        print(f"  {name:28s} {ROBOTS[name].description}\n  {'':28s} {where}")
+    return 0 if any(p is not None for p in found.values()) else 1
+
+
 def cmd_simulate(args) -> int:
     from pinilc.sim import budget
     from pinilc.sim.progress import ProgressBar
@@ -280,6 +291,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=_int_at_least(0), default=0,
                    help="seed of the random states (an integer >= 0, default 0)")
     c.set_defaults(func=cmd_check)
+
+    b = sub.add_parser("robots", help="list the robots known by name and where they are",
+                       formatter_class=raw,
+                       epilog=_examples("pinilc robots", "pinilc simulate paper --set robot=ur5 "
+                                        "--out out/ur5"))
+    b.set_defaults(func=cmd_robots)
 
     s = sub.add_parser("simulate", help="run one scenario and save its result",
                        formatter_class=raw, epilog=_examples(

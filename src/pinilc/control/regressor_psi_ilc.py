@@ -128,6 +128,15 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
         u[i] = acc
 
 
+def _uniform(value, count):
+    """``value`` as ``count`` numbers: one number, or equal numbers, repeated; else as given
+    (the caller checks the length)."""
+    a = np.atleast_1d(np.asarray(value, dtype=float))
+    if a.ndim == 1 and a.size >= 1 and np.all(a == a[0]):
+        return np.full(count, a[0])
+    return a
+
+
 class RegressorPsiILC(Controller):
     """Eq. (7) with psi from the regressor of C(q, q') q'_d + G(q) (module docstring).
 
@@ -161,9 +170,7 @@ class RegressorPsiILC(Controller):
         self.base = robot_base_parameters(model.arm, "coriolis") if base is None else base
         self.n_params = self.base.rank
         p1 = self.n_params + 1
-        g = np.broadcast_to(np.asarray(gamma, dtype=float), (p1,)) if np.size(gamma) == 1 \
-            else np.asarray(gamma, dtype=float)
-        g = as_vector("gamma", g, p1)
+        g = as_vector("gamma", _uniform(gamma, p1), p1)
         if np.any(g < 0):
             raise InvalidParameterError("gamma", g.tolist(), f"{p1} numbers >= 0")
         self.gamma = [float(x) for x in g]
@@ -171,8 +178,7 @@ class RegressorPsiILC(Controller):
             raise InvalidParameterError("adaptation", adaptation, ", ".join(_VARIANTS))
         self.adaptation = adaptation
         self.variant = _VARIANTS[adaptation]
-        b = as_vector("theta_bound", np.broadcast_to(np.asarray(theta_bound, float), (p1,))
-                      if np.size(theta_bound) == 1 else theta_bound, p1)
+        b = as_vector("theta_bound", _uniform(theta_bound, p1), p1)
         if np.any(~(b > 0)):
             raise InvalidParameterError("theta_bound", b.tolist(), f"{p1} numbers > 0")
         self.theta_bound = b
@@ -180,8 +186,7 @@ class RegressorPsiILC(Controller):
         if not 0.0 <= lk < 1.0:
             raise InvalidParameterError("leakage", leakage, "a number in [0, 1)")
         self.leakage = lk
-        dz = as_vector("deadzone", np.broadcast_to(np.asarray(deadzone, float), (self.n,))
-                       if np.size(deadzone) == 1 else deadzone, self.n)
+        dz = as_vector("deadzone", _uniform(deadzone, self.n), self.n)
         if np.any(~(dz >= 0)):
             raise InvalidParameterError("deadzone", dz.tolist(), f"{self.n} numbers >= 0")
         self.deadzone = [float(x) for x in dz]

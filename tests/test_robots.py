@@ -1,0 +1,298 @@
+"""Any URDF arm (issue 12): Robot, robots by name, polarised C regressor, trajectories, runs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pinilc.errors import InvalidParameterError, ModelError, ScenarioError
+from pinilc.model.plant import Plant
+from pinilc.model.robot import Robot, coriolis_regressor
+from pinilc.model.robots import ROBOTS, available_robots, load_robot
+from pinilc.sim.scenario import Scenario
+from pinilc.sim.simulate import build_plant, run_experiment
+from pinilc.sim.trajectory import FileTrajectory, SineTrajectory, check_limits, trajectory_of
+
+M1, M2, L1, L2, C1, C2, I1, I2 = 1.3, 0.7, 0.5, 0.4, 0.2, 0.15, 0.03, 0.02
+
+
+def planar_urdf(joint2="revolute", extra="") -> str:
+    """Two links in the x-y plane, joints about z, gravity along -y (the links' x axis)."""
+    lim = '<limit lower="-3" upper="3" effort="100" velocity="10"/>'
+    lim2 = lim if joint2 == "revolute" else ('<limit effort="100" velocity="10"/>'
+                                             if joint2 == "continuous" else lim)
+    return f"""<?xml version="1.0"?>
+<robot name="planar2">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="{C1} 0 0"/><mass value="{M1}"/>
+    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="{I1}" iyz="0" izz="{I1}"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="{C2} 0 0"/><mass value="{M2}"/>
+    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="{I2}" iyz="0" izz="{I2}"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/>{lim}</joint>
+  <joint name="j2" type="{joint2}"><parent link="l1"/><child link="l2"/>
+    <origin xyz="{L1} 0 0"/><axis xyz="0 0 1"/>{lim2}</joint>
+  {extra}
+</robot>
+"""
+
+
+def write(tmp_path, text, name="arm.urdf"):
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def closed_form(q, v, g=9.81):
+    """M, C, G of the planar 2-link arm (Spong's textbook form, gravity along -y)."""
+    c2, s2 = math.cos(q[1]), math.sin(q[1])
+    m11 = I1 + I2 + M1 * C1**2 + M2 * (L1**2 + C2**2 + 2 * L1 * C2 * c2)
+    m12 = I2 + M2 * (C2**2 + L1 * C2 * c2)
+    m22 = I2 + M2 * C2**2
+    h = -M2 * L1 * C2 * s2
+    C = np.array([[h * v[1], h * (v[0] + v[1])], [-h * v[0], 0.0]])
+    G = np.array([(M1 * C1 + M2 * L1) * g * math.cos(q[0]) + M2 * C2 * g * math.cos(q[0] + q[1]),
+                  M2 * C2 * g * math.cos(q[0] + q[1])])
+    return np.array([[m11, m12], [m12, m22]]), C, G
+
+
+@pytest.fixture()
+def planar(tmp_path):
+    robot = Robot.from_urdf(write(tmp_path, planar_urdf()), g=0.0)
+    robot.model.gravity.linear = np.array([0.0, -9.81, 0.0])
+    return robot
+
+
+def test_planar_two_link_matches_closed_form(planar):
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        q, v = rng.uniform(-3, 3, 2), rng.normal(size=2)
+        M, C, G = closed_form(q, v)
+        assert np.allclose(planar.mass_matrix(q), M, atol=1e-12)
+        assert np.allclose(planar.coriolis_matrix(q, v) @ v, C @ v, atol=1e-12)
+        assert np.allclose(planar.gravity(q), G, atol=1e-12)
+        # Christoffel C is unique given M: compare the matrices, not only C v
+        assert np.allclose(planar.coriolis_matrix(q, v), C, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_polarised_coriolis_regressor_matches_pinocchio(name):
+    robot = load_robot(name)
+    rng = np.random.default_rng(1)
+    pi = robot.inertial_parameters()
+    lo, hi = robot.lower, robot.upper
+    worst = 0.0
+    for _ in range(100):
+        q = rng.uniform(lo, hi)
+        v, w = rng.normal(size=robot.n), rng.normal(size=robot.n)
+        ref = robot.coriolis_matrix(q, v) @ w + robot.gravity(q)
+        got = robot.coriolis_regressor(q, v, w) @ pi
+        worst = max(worst, float(np.max(np.abs(got - ref))) / max(1.0, np.max(np.abs(ref))))
+    assert worst < 1e-10
+
+
+def test_continuous_joints_coordinates_and_dynamics(tmp_path):
+    robot = Robot.from_urdf(write(tmp_path, planar_urdf("continuous")))
+    assert robot.nq == 3 and robot.n == 2
+    assert robot.joint_kinds == ("revolute", "continuous")
+    theta = np.array([0.3, 2.9])
+    x = robot.configuration(theta)
+    assert np.allclose(x, [0.3, math.cos(2.9), math.sin(2.9)])
+    assert np.allclose(robot.coordinates(x), theta)
+    ref = Robot.from_urdf(write(tmp_path, planar_urdf(), "rev.urdf"))
+    for th in ([0.3, 2.9], [-1.0, -3.1]):
+        assert np.allclose(robot.mass_matrix(th), ref.mass_matrix(th), atol=1e-13)
+        assert np.allclose(robot.gravity(th), ref.gravity(th), atol=1e-13)
+
+
+def test_continuous_joints_end_to_end(tmp_path):
+    path = write(tmp_path, planar_urdf("continuous"))
+    s = Scenario.paper().replace(robot=str(path), controller="pd_plus", iterations=2,
+                                 duration=1.0, dt=1e-3, disturbance_amplitude=0.0,
+                                 trajectory_amplitude=(0.5, 2.0))
+    exp = run_experiment(s)
+    assert exp.engine == "pinocchio" and exp.status == "ok"
+    # the continuous joint swings through +-pi without a jump in its coordinate
+    q2 = exp.trials[-1].q[:, 1]
+    assert np.max(np.abs(np.diff(q2))) < 0.1
+    assert exp.trials[-1].max_abs_e[1] < 0.05
+
+
+def test_locked_fingers_reduce_the_panda():
+    panda = load_robot("panda")
+    assert panda.n == 7 and set(panda.locked) == {"panda_finger_joint1", "panda_finger_joint2"}
+    # the reduced model's mass matrix is the full one's arm block at the locked fingers
+    path = available_robots()["panda"]
+    model = pin.buildModelFromUrdf(str(path))
+    q = pin.neutral(model)
+    q[:7] = panda.reference_coordinates()
+    M = pin.crba(model, model.createData(), q)
+    M = np.triu(M) + np.triu(M, 1).T
+    assert np.allclose(panda.mass_matrix(panda.reference_coordinates()), M[:7, :7], atol=1e-12)
+
+
+def test_mimic_joint_must_be_locked():
+    path = available_robots()["panda"]
+    with pytest.raises(ModelError, match="panda_finger_joint2.*mimic"):
+        Robot.from_urdf(path, lock=("panda_finger_joint1",))
+
+
+def test_floating_planar_and_massless_joints_are_named(tmp_path):
+    floating = planar_urdf(extra='<link name="float"/><joint name="fj" type="floating">'
+                                 '<parent link="l2"/><child link="float"/></joint>')
+    with pytest.raises(ModelError, match="'fj' is a floating joint"):
+        Robot.from_urdf(write(tmp_path, floating, "f.urdf"))
+    planar_j = planar_urdf(extra='<link name="pl"/><joint name="pj" type="planar">'
+                                 '<parent link="l2"/><child link="pl"/><axis xyz="0 0 1"/></joint>')
+    with pytest.raises(ModelError, match="'pj' is a planar joint"):
+        Robot.from_urdf(write(tmp_path, planar_j, "p.urdf"))
+    massless = planar_urdf(extra='<link name="tip"/><joint name="j3" type="revolute">'
+                                 '<parent link="l2"/><child link="tip"/><origin xyz="0.4 0 0"/>'
+                                 '<axis xyz="1 0 0"/>'
+                                 '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
+    with pytest.raises(ModelError, match="'j3' moves no mass"):
+        Robot.from_urdf(write(tmp_path, massless, "m.urdf"))
+    bad = planar_urdf().replace(f'izz="{I2}"', 'izz="-1"')
+    with pytest.raises(ModelError, match="link 'l2'"):
+        Robot.from_urdf(write(tmp_path, bad, "b.urdf"))
+
+
+def test_unknown_robot_name_and_lock_errors(tmp_path):
+    with pytest.raises(ScenarioError, match="robot.*known robot name"):
+        Scenario.paper().replace(robot="ur55")
+    with pytest.raises(ModelError, match="cannot lock joint 'nope'"):
+        Robot.from_urdf(write(tmp_path, planar_urdf()), lock=("nope",))
+
+
+def test_robots_listing_covers_the_registry():
+    found = available_robots()
+    assert set(found) == set(ROBOTS)
+    assert found["ur5"] is not None and found["panda"] is not None
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "z1", "so100", "double_pendulum"])
+def test_default_sine_trajectory_is_inside_the_limits(name):
+    robot = load_robot(name)
+    traj = SineTrajectory.for_robot(robot)
+    t = np.linspace(0.0, 8.0, 4001)
+    q, v = traj.position(t), traj.velocity(t)
+    assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
+    assert np.all(np.abs(v) <= robot.velocity_limit)
+    assert np.all(np.abs(traj.acceleration(t)) <= 10.0 + 1e-9)
+    # the table the engines read matches the closed forms (row k at t = k h)
+    table = traj.table(100, 1e-2)
+    n = robot.n
+    assert np.allclose(table[:, :n], traj.position(np.arange(101) * 1e-2), atol=1e-14)
+    assert np.allclose(table[:, n:2 * n], traj.velocity(np.arange(101) * 1e-2), atol=1e-14)
+
+
+def test_trajectory_outside_limits_is_refused():
+    robot = load_robot("panda")
+    with pytest.raises(InvalidParameterError, match="panda_joint2.*inside the limits"):
+        SineTrajectory.for_robot(robot, amplitude=(2.0,))
+    with pytest.raises(InvalidParameterError, match="velocity limit"):
+        SineTrajectory.for_robot(robot, amplitude=(0.2,), frequency=(5.0,))
+
+
+def test_file_trajectory_spline(tmp_path):
+    robot = load_robot("ur5")
+    ref = SineTrajectory.for_robot(robot)
+    t = np.linspace(0.0, 5.0, 501)
+    path = tmp_path / "qd.csv"
+    np.savetxt(path, np.column_stack([t, ref.position(t)]), delimiter=",",
+               header="t," + ",".join(robot.joint_names), comments="")
+    ft = FileTrajectory(path, robot.n)
+    tt = np.linspace(0.5, 4.5, 77)
+    assert np.allclose(ft.position(tt), ref.position(tt), atol=1e-9)
+    assert np.allclose(ft.velocity(tt), ref.velocity(tt), atol=1e-6)
+    assert np.allclose(ft.acceleration(tt), ref.acceleration(tt), atol=1e-3)
+    npz = tmp_path / "qd.npz"
+    np.savez(npz, t=t, q=ref.position(t))
+    assert np.allclose(FileTrajectory(npz).position(tt), ft.position(tt), atol=1e-12)
+    check_limits(ft, robot, 5.0)
+    s = Scenario.paper().replace(robot="ur5", trajectory=str(path), duration=4.0, dt=1e-3)
+    assert isinstance(trajectory_of(s, build_plant(s, nominal=True)), FileTrajectory)
+    with pytest.raises(InvalidParameterError, match=r"7 joint columns \(it has 6\)"):
+        FileTrajectory(path, 7)
+
+
+def test_per_joint_keys_resolve_and_name_the_robot():
+    s = Scenario.paper().replace(robot="ur5")
+    assert s.per_joint("kp") == (10.0,) * 6
+    assert Scenario.paper().replace(robot="ur5", kd=(1, 2, 3, 4, 5, 6)).per_joint("kd") == \
+        (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    with pytest.raises(ScenarioError, match="6 numbers .*ur5"):
+        Scenario.paper().replace(robot="ur5", kp=(1, 2, 3))
+    with pytest.raises(ScenarioError, match="screw_joint"):
+        Scenario.paper().replace(robot="ur5", screw_joint=0)
+    with pytest.raises(ScenarioError, match="psi"):
+        Scenario.paper().replace(robot="ur5", psi="paper")
+
+
+def test_gear_adds_armature_and_friction():
+    s = Scenario.paper().replace(robot="ur5", gear_ratio=100.0, gear_rotor_inertia=1e-5,
+                                 gear_coulomb=2.0, gear_viscous=0.5)
+    plant = build_plant(s)
+    robot = load_robot("ur5")
+    q = robot.reference_coordinates()
+    dM = plant.mass_matrix(q) - robot.mass_matrix(q)
+    assert np.allclose(dM, np.eye(6) * 100.0**2 * 1e-5, atol=1e-12)
+    v = np.linspace(-1, 1, 6)
+    fric = plant.bias(q, v) - robot.nonlinear_effects(q, v)
+    assert np.allclose(fric, 2.0 * np.sign(v) + 0.5 * v, atol=1e-12)
+
+
+def test_screw_on_a_prismatic_joint_of_a_urdf_robot(tmp_path):
+    """A URDF with a vertical prismatic lift under a revolute joint: the screw's coordinate
+    and Lambda act on the lift's row exactly as on the paper's joint 1."""
+    text = planar_urdf().replace(
+        '<joint name="j1" type="revolute"><parent link="base"/>',
+        '<link name="carriage"><inertial><mass value="2.0"/><inertia ixx="1e-3" ixy="0" '
+        'ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial></link>'
+        '<joint name="lift" type="prismatic"><parent link="base"/><child link="carriage"/>'
+        '<axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5" effort="1000" velocity="1"/></joint>'
+        '<joint name="j1" type="revolute"><parent link="carriage"/>')
+    path = write(tmp_path, text, "lift.urdf")
+    s = Scenario.paper().replace(robot=str(path), screw_joint=0, coordinate="nut_position",
+                                 iterations=2, duration=1.0, dt=1e-3, controller="pd_plus")
+    plant = build_plant(s)
+    assert plant.tj == 0 and plant.transmission
+    q = np.array([0.1, 0.2, 0.3])
+    Mx = Robot.from_urdf(path).mass_matrix(q)
+    M = plant.mass_matrix(q, lam=plant.lambda_up)
+    assert np.isclose(M[0, 0], Mx[0, 0] * plant.radius * plant.lambda_up)
+    exp = run_experiment(s)
+    assert exp.status == "ok" and not np.all(np.isnan(exp.trials[0].lam))
+    with pytest.raises(ScenarioError, match="screw_joint"):
+        Scenario.paper().replace(robot=str(path), screw_joint=1)
+
+
+@pytest.mark.slow
+def test_ur5_regressor_ilc_learns():
+    s = Scenario.paper().replace(robot="ur5", controller="regressor_ilc", iterations=4,
+                                 duration=2.0, dt=1e-3, disturbance_amplitude=0.0)
+    exp = run_experiment(s)
+    assert exp.status == "ok" and exp.engine == "pinocchio"
+    first, last = exp.trials[0].max_abs_e, exp.trials[-1].max_abs_e
+    assert np.all(last < first)
+
+
+def test_generalised_eq7_on_the_paper_arm_and_ur5():
+    s = Scenario.paper().replace(robot="ur5", iterations=3, duration=1.0, dt=1e-3,
+                                 disturbance_amplitude=0.0)
+    exp = run_experiment(s)
+    assert exp.status == "ok", exp.message
+    assert exp.trials[0].theta.shape[1] == exp.trials[0].theta.shape[1]
+    assert np.max(exp.trials[-1].max_abs_e) < np.max(exp.trials[0].max_abs_e)
+    # on the paper's arm psi = 'regressor' runs on the Pinocchio engine and stays bounded
+    p = Scenario.paper().replace(psi="regressor", iterations=2, duration=0.5, dt=1e-4)
+    e2 = run_experiment(p)
+    assert e2.engine == "pinocchio" and e2.status == "ok", e2.message
+
+
+def test_plant_without_screw_has_no_transmission():
+    plant = Plant(load_robot("ur5"), None)
+    assert plant.tj == -1 and not plant.transmission and plant.scale == 1.0
