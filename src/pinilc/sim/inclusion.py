@@ -47,6 +47,11 @@ SIGN_TOL = 1e-12
 TANH_TOL = 1e-13
 TANH_MAX_ITER = 60
 
+#: the largest n whose sign inclusion is solved by enumerating the 3^n sign patterns (the
+#: paper's arm, n = 3, keeps the enumeration and its results bit for bit); larger systems use
+#: the active-set method
+ENUMERATION_MAX_N = 3
+
 
 @jit
 def solve_linear(A, b, n, x, work):
@@ -164,11 +169,13 @@ def _pattern_digit(d):
 
 
 @jit
-def _try_pattern(A, beta, s, gamma, p, n, tol, w, sigma, ws):
-    """Solve the inclusion for the sign pattern ``p`` and check it.
+def _face_solve(A, beta, s, gamma, p, n, ws):
+    """The minimiser of the inclusion's quadratic on the face of the pattern ``p``.
 
-    Returns SOLVED (w, sigma written), NO_SOLUTION (pattern rejected) or SINGULAR.
-    ``ws`` is a tuple of scratch (idx ints, sub (n, n), rhs, sol, work).
+    With F = {j : p_j != 0} and w_j = 0 off F, the equations of F are
+    (A_FF + gamma p_F p_F') w_F = beta_F - s_F o p_F. Writes the face's indices in increasing
+    order to ``idx[:nf]`` and its solution to ``sol[:nf]`` (``ws`` = (idx, sub, rhs, sol,
+    work)); returns nf, or -1 if the face's matrix is singular.
     """
     idx, sub, rhs, sol, work = ws
     nf = 0
@@ -183,7 +190,20 @@ def _try_pattern(A, beta, s, gamma, p, n, tol, w, sigma, ws):
             sub[a, b] = A[ja, jb] + gamma * float(p[ja]) * float(p[jb])
         rhs[a] = beta[ja] - s[ja] * float(p[ja])
     if not solve_linear(sub, rhs, nf, sol, work):
-        return SINGULAR
+        return -1
+    return nf
+
+
+@jit
+def _accept(A, beta, s, gamma, p, n, tol, w, sigma, ws, nf):
+    """Check the face solution of :func:`_face_solve` against the inclusion.
+
+    Writes w (the face solution, zeros off the face) and returns NO_SOLUTION at the first
+    component whose sign contradicts ``p``; otherwise checks every j off the face,
+    |beta_j - (A w)_j| <= s_j + gamma |w|_1 (+ tol (1 + |beta_j|)), writing the selection
+    sigma_j in [-1, 1] (sigma_j = p_j on the face). Returns SOLVED or NO_SOLUTION.
+    """
+    idx, sub, rhs, sol, work = ws
     for j in range(n):
         w[j] = 0.0
     for a in range(nf):
@@ -217,13 +237,26 @@ def _try_pattern(A, beta, s, gamma, p, n, tol, w, sigma, ws):
 
 
 @jit
-def solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pattern, ws):
-    """Unique solution of 0 in A w - beta + s o Sgn(w) + gamma Sgn(w) |w|_1 (n x n, A SPD).
+def _try_pattern(A, beta, s, gamma, p, n, tol, w, sigma, ws):
+    """Solve the inclusion for the sign pattern ``p`` and check it.
+
+    Returns SOLVED (w, sigma written), NO_SOLUTION (pattern rejected) or SINGULAR.
+    ``ws`` is a tuple of scratch (idx ints, sub (n, n), rhs, sol, work).
+    """
+    nf = _face_solve(A, beta, s, gamma, p, n, ws)
+    if nf < 0:
+        return SINGULAR
+    return _accept(A, beta, s, gamma, p, n, tol, w, sigma, ws, nf)
+
+
+@jit
+def enumerate_sign_patterns(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pattern, ws):
+    """The sign inclusion solved by enumeration: the method of :func:`solve_sign_inclusion`
+    for n <= :data:`ENUMERATION_MAX_N` (arguments and return value the same).
 
     Tries the ``hint`` pattern (entries -1, 0, 1; if ``has_hint``), then the signs of
-    A^-1 beta, then all 3^n patterns in ``itertools.product((1, -1, 0), repeat=n)`` order.
-    Writes w, sigma (the selection of Sgn(w): sign of w_j, or in [-1, 1] where w_j = 0) and
-    the accepted ``pattern``; returns SOLVED, NO_SOLUTION or SINGULAR.
+    A^-1 beta, then all 3^n patterns in ``itertools.product((1, -1, 0), repeat=n)`` order,
+    and returns the first that :func:`_try_pattern` accepts.
     """
     if has_hint:
         code = _try_pattern(A, beta, s, gamma, hint, n, tol, w, sigma, ws)
@@ -252,6 +285,123 @@ def solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pa
         if code != NO_SOLUTION:
             return code
     return NO_SOLUTION
+
+
+@jit
+def active_set_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pattern,
+                              ws):
+    """The sign inclusion solved by a primal active-set method (the method of
+    :func:`solve_sign_inclusion` for n > :data:`ENUMERATION_MAX_N`; see the module docstring).
+
+    Arguments as :func:`solve_sign_inclusion`; returns ``(status, face solves)``. The current
+    point x lives in ``w`` and its sign pattern in ``pattern``. NO_SOLUTION means that
+    round-off broke the descent (a face solution that contradicts the lemma, or
+    :func:`active_set_max_solves` face solves): the caller falls back to the enumeration.
+    """
+    idx, sub, rhs, sol, work = ws
+    if has_hint:
+        for j in range(n):
+            pattern[j] = hint[j]
+    else:  # cold: the signs of the unconstrained minimiser A^-1 beta, as the enumeration
+        if not solve_linear(A, beta, n, sol, work):
+            return SINGULAR, 0
+        for j in range(n):
+            x = sol[j]
+            pattern[j] = 1 if x > 0 else (-1 if x < 0 else 0)
+    limit = active_set_max_solves(n)
+    for it in range(limit):
+        nf = _face_solve(A, beta, s, gamma, pattern, n, ws)
+        if nf < 0:
+            return SINGULAR, it + 1
+        # the step from x (in w) to the face minimiser y (sol at idx) stays in the closed
+        # orthant of the pattern up to t = min x_j / (x_j - y_j) over the sign changes
+        t_min = 2.0
+        j_min = -1
+        for a in range(nf):
+            ja = idx[a]
+            if sol[a] * float(pattern[ja]) < 0.0:
+                xa = w[ja]
+                t = xa / (xa - sol[a]) if it > 0 else 0.0
+                if t < t_min:
+                    t_min = t
+                    j_min = ja
+        if j_min < 0:  # y has the pattern's signs: x = y minimises f on span(F)
+            code = _accept(A, beta, s, gamma, pattern, n, tol, w, sigma, ws, nf)
+            if code == SOLVED:
+                return SOLVED, it + 1
+            l1 = 0.0
+            for j in range(n):
+                if w[j] == 0.0:
+                    pattern[j] = 0
+                l1 += abs(w[j])
+            # the largest violation off the support enters with the sign of descent
+            j_add = -1
+            big = 0.0
+            for j in range(n):
+                if pattern[j] != 0:
+                    continue
+                acc = 0.0
+                for m in range(n):
+                    acc += A[j, m] * w[m]
+                r = beta[j] - acc
+                excess = abs(r) - (s[j] + gamma * l1 + tol * (1.0 + abs(beta[j])))
+                if excess > big:
+                    big = excess
+                    j_add = j
+            if j_add < 0:
+                return NO_SOLUTION, it + 1
+            acc = 0.0
+            for m in range(n):
+                acc += A[j_add, m] * w[m]
+            pattern[j_add] = 1 if beta[j_add] - acc > 0.0 else -1
+        elif it == 0:  # the start: y with its contradicting components set to 0
+            for j in range(n):
+                w[j] = 0.0
+            for a in range(nf):
+                ja = idx[a]
+                if sol[a] * float(pattern[ja]) > 0.0:
+                    w[ja] = sol[a]
+                else:
+                    pattern[ja] = 0
+        else:
+            if t_min <= 0.0:  # a component that entered leaves at once: round-off
+                return NO_SOLUTION, it + 1
+            for a in range(nf):
+                ja = idx[a]
+                w[ja] += t_min * (sol[a] - w[ja])
+            w[j_min] = 0.0
+            for j in range(n):
+                if w[j] * float(pattern[j]) <= 0.0:
+                    w[j] = 0.0
+                    pattern[j] = 0
+    return NO_SOLUTION, limit
+
+
+@jit
+def active_set_max_solves(n):
+    """The active-set method's budget of face solves (a guard against round-off only)."""
+    return 10 * n + 20
+
+
+@jit
+def solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pattern, ws):
+    """Unique solution of 0 in A w - beta + s o Sgn(w) + gamma Sgn(w) |w|_1 (n x n, A SPD).
+
+    n <= :data:`ENUMERATION_MAX_N`: :func:`enumerate_sign_patterns`; larger n: the active-set
+    method :func:`active_set_sign_inclusion` started from the ``hint`` pattern (entries -1, 0,
+    1; if ``has_hint``) or the signs of A^-1 beta, and the enumeration if round-off stops it.
+    Writes w, sigma (the selection of Sgn(w): sign of w_j, or in [-1, 1] where w_j = 0) and
+    the accepted ``pattern``; returns SOLVED, NO_SOLUTION or SINGULAR.
+    """
+    if n <= ENUMERATION_MAX_N:
+        return enumerate_sign_patterns(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma,
+                                       pattern, ws)
+    code, _ = active_set_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma,
+                                        pattern, ws)
+    if code != NO_SOLUTION:
+        return code
+    return enumerate_sign_patterns(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma,
+                                   pattern, ws)
 
 
 @jit
@@ -418,7 +568,8 @@ def tanh_equation(A, beta, s, gamma, eps, w0=None):
     return w, sigma
 
 
-__all__ = ["InclusionError", "NO_SOLUTION", "SIGN_TOL", "SINGULAR", "SOLVED", "TANH_MAX_ITER",
-           "TANH_TOL", "sign_inclusion", "tanh_equation",
+__all__ = ["ENUMERATION_MAX_N", "InclusionError", "NO_SOLUTION", "SIGN_TOL", "SINGULAR", "SOLVED",
+           "TANH_MAX_ITER", "TANH_TOL", "sign_inclusion", "tanh_equation",
+           "active_set_max_solves", "active_set_sign_inclusion", "enumerate_sign_patterns",
            "solve_decoupled", "solve_linear", "solve_sign_inclusion", "solve_tanh_equation",
            "solver_scratch", "tanh_scratch"]
