@@ -11,13 +11,52 @@ inclusion
     0 in A w - beta + s o Sgn(w) + gamma Sgn(w) |w|_1,           A = M / h + K.
 
 For a symmetric positive definite A, s >= 0 and gamma >= 0 it is the optimality condition of the
-strictly convex problem  min_w  1/2 w'Aw - beta'w + sum_j s_j |w_j| + gamma/2 |w|_1^2,  whose
-unique minimiser is found exactly by enumerating the 3^n sign patterns (warm-started by the
-previous step's pattern, so one or two linear solves per step in practice). This is the implicit
-Euler discretisation of sliding-mode control (Acary & Brogliato, Systems & Control Letters 59,
-2010): a component may land exactly on w_j = 0 (sliding) with a Filippov selection
-sigma_j in [-1, 1], so there is no numerical chattering and the result does not depend on the
-step size through the switching term.
+strictly convex problem
+
+    min_w  f(w) = 1/2 w'Aw - beta'w + sum_j s_j |w_j| + gamma/2 |w|_1^2,
+
+whose unique minimiser is computed exactly. This is the implicit Euler discretisation of
+sliding-mode control (Acary & Brogliato, Systems & Control Letters 59, 2010): a component may
+land exactly on w_j = 0 (sliding) with a Filippov selection sigma_j in [-1, 1], so there is no
+numerical chattering and the result does not depend on the step size through the switching
+term.
+
+Both methods below accept a sign pattern p in {-1, 0, 1}^n the same way (:func:`_try_pattern`):
+on the face F = {j : p_j != 0}, w_j = 0 off F, f is the quadratic
+q_p(w) = 1/2 w'Aw - beta'w + sum_F s_j p_j w_j + gamma/2 (p'w)^2, whose minimiser solves
+
+    (A_FF + gamma p_F p_F') w_F = beta_F - s_F o p_F;
+
+the pattern is the solution's if sign(w_F) agrees with p_F and every j off F has
+|beta_j - (A w)_j| <= s_j + gamma |w|_1 (up to ``tol`` (1 + |beta_j|)), sigma_j being their ratio.
+
+* n <= :data:`ENUMERATION_MAX_N` (= 3, the paper's arm; its results are held bit for bit):
+  :func:`enumerate_sign_patterns` tries the previous step's pattern, the signs of A^-1 beta,
+  then all 3^n patterns (27 at n = 3).
+* n > 3: :func:`active_set_sign_inclusion`, a primal active-set method (the feature-sign search
+  of Lee, Battle, Raina & Ng, NIPS 2006, with the gamma term; Lawson & Hanson's NNLS for the
+  l1 norm). It keeps a point x with pattern p = sign(x) and, from the hinted pattern (or the
+  signs of A^-1 beta), repeats: solve the face of p for y; if y has p's signs, x = y, accept
+  or add the j off F with the largest violation |g_j| - s_j - gamma |x|_1 (g = Ax - beta)
+  with p_j = -sign(g_j); otherwise step from x towards y up to the first component that
+  reaches 0 and drop it. The first y, that of the hint, starts it with its contradicting
+  components set to 0. Each face solve is O(n^3) in the step's scratch.
+
+Why it terminates. q_p <= f on span(F) with equality on the closed orthant of p, so a y with
+p's signs minimises f over all of span(F). A step towards y stays in that orthant and strictly
+lowers q_p = f; each partial step removes a component, so at most |F| of them separate two full
+steps. At a full step x minimises f on span(F), and for the added j the directional derivative
+of q_p along p_j e_j is -(|g_j| - s_j - gamma |x|_1) < 0, which makes y_j p_j > 0 on the enlarged
+face (the NNLS lemma: the minimiser of a strictly convex quadratic on the enlarged subspace
+moves into the descent direction); so f strictly decreases from one full step to the next, no
+support set repeats and the method stops after finitely many face solves at the KKT point, i.e.
+the solution. Finitely, not provably polynomially (as for every active-set method): measured,
+one face solve when the hint is right and at most ~3 n on the random systems of
+tests/test_inclusion.py (which checks <= 4 n + 4; the budget :func:`active_set_max_solves` is
+10 n + 20). Only round-off can break the lemma: at an exactly degenerate boundary
+(sigma_j = +-1 at w_j = 0) of an ill-conditioned A (seen from cond 1e4 on, in 2 of 750 such
+systems at n = 5) a face solution can contradict it; the method then reports NO_SOLUTION and
+:func:`solve_sign_inclusion` falls back to the enumeration (exact, up to 3^n face solves).
 
 With the boundary layer (Sgn replaced by tanh(w / eps)) the equation is smooth and is solved by
 damped Newton iterations.
