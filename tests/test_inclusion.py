@@ -211,6 +211,23 @@ def test_the_solution_pattern_as_hint_costs_one_face_solve(n):
         np.testing.assert_array_equal(again[1], first[1], err_msg=f"n={n}, system {k}: w")
 
 
+@pytest.mark.parametrize("n", [3, 5, 7])
+def test_the_hint_may_be_the_pattern_array(n):
+    """The step passes one array as hint and pattern when the nut sticks."""
+    rng = np.random.default_rng(70 + n)
+    for k in range(100):
+        A, beta, s, gamma = random_problem(rng, n, KINDS[k % len(KINDS)])
+        hint = rng.integers(-1, 2, n).astype(np.int64)
+        ref = call(solve_sign_inclusion, A, beta, s, gamma, hint)
+        w, sigma, pattern = np.zeros(n), np.zeros(n), hint.copy()
+        code = solve_sign_inclusion(A, beta, s, gamma, n, pattern, True, SIGN_TOL, w, sigma,
+                                    pattern, solver_scratch(n))
+        assert code == ref[0] == SOLVED, f"n={n}, system {k}: status {code}"
+        for a, b, name in zip(ref[1:], (w, sigma, pattern), ("w", "sigma", "pattern"),
+                              strict=True):
+            np.testing.assert_array_equal(b, a, err_msg=f"n={n}, system {k}: {name}")
+
+
 # --------------------------------------------------------------------------- n = 6, 7, 9
 def scipy_minimum(A, beta, s, gamma, x0):
     """min f by L-BFGS-B on the smooth split w = u - v, u, v >= 0 (an independent solver)."""

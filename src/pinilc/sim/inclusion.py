@@ -430,7 +430,8 @@ def solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pa
     method :func:`active_set_sign_inclusion` started from the ``hint`` pattern (entries -1, 0,
     1; if ``has_hint``) or the signs of A^-1 beta, and the enumeration if round-off stops it.
     Writes w, sigma (the selection of Sgn(w): sign of w_j, or in [-1, 1] where w_j = 0) and
-    the accepted ``pattern``; returns SOLVED, NO_SOLUTION or SINGULAR.
+    the accepted ``pattern`` (which may be the ``hint`` array itself); returns SOLVED,
+    NO_SOLUTION or SINGULAR.
     """
     if n <= ENUMERATION_MAX_N:
         return enumerate_sign_patterns(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma,
@@ -439,8 +440,9 @@ def solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pa
                                         pattern, ws)
     if code != NO_SOLUTION:
         return code
-    return enumerate_sign_patterns(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma,
-                                   pattern, ws)
+    # the hint was rejected by the first face solve (and may alias ``pattern``): not again
+    return enumerate_sign_patterns(A, beta, s, gamma, n, hint, False, tol, w, sigma, pattern,
+                                   ws)
 
 
 @jit
