@@ -12,9 +12,10 @@ gamma fixed. Two ways of calling:
 Each method's CPU time per solve is the best of ``--repeat`` runs of a numba loop over the
 sequence (``time.thread_time``: the machine is shared); the enumeration's cold solves at large
 n run on every k-th system only (they cost up to 3^n face solves each). The last columns: the
-active set's mean face solves per call, the share of steps whose pattern changed, and the
-largest difference between the two methods' w (relative to max|w|). ``solve_sign_inclusion``
-itself uses the enumeration for n <= ENUMERATION_MAX_N. Run::
+active set's mean face solves per call (the cold start's solve of A^-1 beta not counted), the
+share of steps whose pattern changed, the share of zero components, and the largest difference
+between the two methods' w (relative to max|w|). ``solve_sign_inclusion`` itself uses the
+enumeration for n <= ENUMERATION_MAX_N. Run::
 
     python benchmarks/bench_inclusion.py [--steps 4000] [--repeat 5] [--nmax 9]
 """
