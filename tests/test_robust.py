@@ -144,7 +144,8 @@ def test_robust_controller_rejects_bad_settings():
         Scenario.paper().replace(leakage=1.0)
     with pytest.raises(ScenarioError, match="theta_bound"):
         Scenario.paper().with_overrides(["theta_bound=[1, 2]"])
-    assert Scenario.paper().with_overrides(["theta_bound=7"]).theta_bound == (7.0,) * 5
+    assert Scenario.paper().with_overrides(["theta_bound=7"]).per_entry("theta_bound", 5) == \
+        (7.0,) * 5
 
 
 # ----------------------------------------------------------------------------- regressor ILC

@@ -47,7 +47,8 @@ def test_paper_file_sets_every_key_in_its_table():
     data = tomllib.loads(shipped_scenario_path("paper").read_text())
     assert set(data) == set(TABLES), "paper.toml should use exactly the documented tables"
     seen = {k: t for t, keys in data.items() for k in keys}
-    optional = {k for k, s in SCENARIO_KEYS.items() if s.kind == "optional_float"}
+    optional = {k for k, s in SCENARIO_KEYS.items()
+                if s.kind in ("optional_float", "optional_int", "names")}
     assert set(seen) == set(SCENARIO_KEYS) - optional
     for key, table in seen.items():
         assert SCENARIO_KEYS[key].table == table, f"{key} is in [{table}]"
@@ -116,13 +117,13 @@ def test_overrides_are_applied_together():
 @pytest.mark.parametrize("text, match", [
     ("fricton=0.2", r"override 'fricton=0\.2'.*`fricton`.*did you mean 'friction'"),
     ("Kp=[1,1,1]", r"did you mean 'kp'"),
-    ("kp=[5,5]", r"override 'kp=\[5,5\]'.*`kp` = \[5, 5\].*list of 3 numbers"),
-    ("kp=5,5,5", r"`kp` = '5,5,5'.*list of 3 numbers"),
+    ("kp=[5,5]", r"override 'kp=\[5,5\]'.*`kp` = \[5.0, 5.0\].*3 numbers \(one per joint"),
+    ("kp=5,5,5", r"`kp` = '5,5,5'.*one number per joint"),
     ("iterations=5.0", r"`iterations` = 5\.0.*integer"),
     ("iterations=true", r"`iterations` = True.*integer"),
     ("friction=true", r"`friction` = True.*number"),
     ("friction=nan", r"`friction` = nan.*finite"),
-    ("kp=[1,true,1]", r"`kp`.*list of 3 numbers"),
+    ("kp=[1,true,1]", r"`kp`.*one number per joint"),
     ("coordinate=screw", r"`coordinate` = 'screw'.*did you mean 'screw_angle'"),
     ("lambda_up=-1", r"`lambda_up` = -1.*> 0, or none"),
     ("friction=none", r"`friction` = 'none'"),
@@ -284,7 +285,7 @@ def test_describe_keys_table():
         assert line.startswith(f"| `{name}` |")
         assert line.count(" | ") == 6, line
     assert "| `dt` | experiment | float | `5e-05` |" in text
-    assert "| `kp` | controller | 3 floats | `[10, 10, 10]` | >= 0 |" in text
+    assert "| `kp` | controller | floats (per joint) or 1 | `[10, 10, 10]` | >= 0 |" in text
 
 
 def test_allowed_texts_are_sentences():

@@ -16,13 +16,20 @@ read as the paper's (current-iteration, Tayebi 2004), i.e. in the affine-plus-si
     tau0 = Kp e + Y_cb theta_{i-1,1:p},  K = Kd + Y_cb Gamma_p Y_cb^T,
     s_j = theta_{i-1,p+1},               gamma = Gamma_{p+1},
 
-which the implicit step solves exactly (K symmetric positive definite). The screw joint's row
+which the implicit step solves exactly (K symmetric positive definite). The base parameters are
+those of the full regressor (:func:`pinilc.model.regressor.arm_base_parameters` for the paper's
+arm, :func:`~pinilc.model.regressor.robot_base_parameters` otherwise): the linear relations
+that make a column of Y dependent hold at every (q, q', q''), hence for Y_c, which is made of
+Y at q'' = 0, so C q'_d + G = Y_c[:, base] p exactly (a parameter Y_c does not see -- none on
+the paper's arm -- keeps theta_j = 0). Both engines supply Y_cb each step: Pinocchio's
+regressor polarised, or the generated regressor polarised (the compiled engine). The screw
+joint's row
 of Y_cb is a nut force; it is divided by F / u (command units), as in the regressor ILC. The
 robust updates (``adaptation``: projection, leakage, dead zone) act as in
 :mod:`pinilc.control.adaptive_ilc`. The engine supplies Y_cb each step
-(:data:`~pinilc.control.base.NEED_PSI`; the Pinocchio engine). On the paper's arm its base
-parameters (five: M, ZZ2R + ..., MX3, MY3, ZZ3 grouped as Y_c sees them) play the role of
-zeta's constant factors; theta is time-varying, as in the paper.
+(:data:`~pinilc.control.base.NEED_PSI`). On the paper's arm the five base parameters (M, ZZ2R,
+MX3, MY3, ZZ3) play the role of zeta's constant factors; theta is time-varying, as in the
+paper.
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ from pinilc.control.adaptive_ilc import DEADZONE, LEAKAGE, PLAIN, PROJECTION
 from pinilc.control.base import LAW_FAILED, LAW_OK, NEED_PSI, Controller, command_gain
 from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit
-from pinilc.model.regressor import robot_base_parameters
+from pinilc.model.regressor import arm_base_parameters, robot_base_parameters
 from pinilc.validation import as_vector
 
 _VARIANTS = {"plain": PLAIN, "projection": PROJECTION, "leakage": LEAKAGE, "deadzone": DEADZONE}
@@ -167,7 +174,10 @@ class RegressorPsiILC(Controller):
                  leakage: float = 0.0, deadzone=0.0, base=None):
         self._set_pd_gains(kp, kd, model.n)
         self.model = model
-        self.base = robot_base_parameters(model.arm, "coriolis") if base is None else base
+        if base is None:
+            base = (arm_base_parameters(model.arm) if hasattr(model.arm, "parameters")
+                    else robot_base_parameters(model.arm, "full"))
+        self.base = base
         self.n_params = self.base.rank
         p1 = self.n_params + 1
         g = as_vector("gamma", _uniform(gamma, p1), p1)
@@ -206,7 +216,7 @@ class RegressorPsiILC(Controller):
 
     @property
     def columns(self) -> list[int]:
-        """Columns of Y_c kept as the base parameters."""
+        """Columns of Pinocchio's regressor kept as the base parameters."""
         return list(self.base.independent)
 
     @property

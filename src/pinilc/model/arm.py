@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from pinilc.errors import ModelError, ShapeError
 from pinilc.model.parameters import ArmParameters
-from pinilc.model.robot import Robot
+from pinilc.model.robot import INERTIA_RTOL, Robot, check_link_inertias  # noqa: F401
 from pinilc.model.urdf import MOVABLE_JOINTS, generate_urdf, load_urdf, parameters_from_urdf
 
 #: Joint names in model order.
@@ -160,58 +160,3 @@ class Arm(Robot):
             pin.forwardKinematics(model, data, q)
             out[i] = pin.updateFramePlacement(model, data, fid).translation
         return out
-
-
-#: relative tolerance of the inertia checks (of the largest principal moment)
-INERTIA_RTOL = 1e-12
-
-
-def check_link_inertias(robot, *, source: str = "URDF") -> None:
-    """Check that every ``<inertial>`` of a URDF describes a physical rigid body.
-
-    For each link with an ``<inertial>``: the mass is finite and >= 0, the six inertia values
-    are finite, the principal moments (eigenvalues of the inertia matrix about the centre of
-    mass) are >= 0, and each is at most the sum of the other two (the triangle inequality,
-    which every real mass distribution satisfies). Zero moments are allowed (a point mass, or
-    a thin rod about its own axis); both checks use a tolerance of :data:`INERTIA_RTOL` times
-    the largest moment.
-
-    Parameters
-    ----------
-    robot : yourdfpy.URDF
-        As returned by :func:`pinilc.model.urdf.load_urdf`.
-    source : str
-        Name of the file in messages.
-
-    Raises
-    ------
-    ModelError
-        Naming the link, its values and the rule broken.
-    """
-    for link in robot.robot.links:
-        inertial = link.inertial
-        if inertial is None:
-            continue
-        where = f"link '{link.name}'"
-        mass = inertial.mass
-        if mass is not None and not (np.isfinite(mass) and mass >= 0.0):
-            raise ModelError(source, f"{where} has mass {mass}: a finite mass >= 0 is required")
-        inertia = inertial.inertia
-        if inertia is None:
-            continue
-        matrix = np.asarray(inertia, dtype=float)
-        if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
-            raise ModelError(source, f"{where} has inertia {matrix.tolist()}: six finite values "
-                                     "are required")
-        moments = np.linalg.eigvalsh(0.5 * (matrix + matrix.T))
-        tol = INERTIA_RTOL * max(1.0e-300, float(np.max(np.abs(moments))))
-        shown = ", ".join(f"{x:.6g}" for x in moments)
-        if moments[0] < -tol:
-            raise ModelError(source, f"{where} has a negative principal moment of inertia "
-                                     f"(principal moments {shown} kg m^2): the inertia matrix of "
-                                     "a rigid body is positive semi-definite")
-        a, b, c = moments  # ascending: only c <= a + b can fail
-        if c > a + b + tol:
-            raise ModelError(source, f"{where} has principal moments of inertia {shown} kg m^2 "
-                                     f"that violate the triangle inequality ({c:.6g} > "
-                                     f"{a:.6g} + {b:.6g}): no mass distribution has them")

@@ -47,6 +47,24 @@ def joint1_units(coordinate: str) -> tuple[str, str]:
     return ("rad", "rad/s") if coordinate == "screw_angle" else ("m", "m/s")
 
 
+def coordinate_units(kinds, tj: int = -1, coordinate: str = "direct") -> dict:
+    """Units per joint of "pos", "vel", "cmd" for joints of ``kinds`` ('revolute',
+    'continuous', 'prismatic'), the screw joint ``tj`` in ``coordinate``."""
+    pos, vel, cmd = [], [], []
+    for j, kind in enumerate(kinds):
+        if j == tj:
+            p, v = joint1_units(coordinate)
+            c = "N" if coordinate == "direct" else "N m"
+        elif kind == "prismatic":
+            p, v, c = "m", "m/s", "N"
+        else:
+            p, v, c = "rad", "rad/s", "N m"
+        pos.append(p)
+        vel.append(v)
+        cmd.append(c)
+    return {"pos": tuple(pos), "vel": tuple(vel), "cmd": tuple(cmd)}
+
+
 class Plant:
     """An arm with its transmissions, in a screw-joint coordinate (see the module docstring).
 

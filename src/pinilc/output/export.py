@@ -87,6 +87,18 @@ def joint_units(coordinate: str) -> dict[str, tuple[str, str, str]]:
             "cmd": (cmd, "N m", "N m")}
 
 
+def _units(experiment) -> dict:
+    """Per-joint units of an experiment: the paper's arm by its joint-1 coordinate, another
+    robot by its joint kinds."""
+    sc = experiment.scenario
+    if getattr(sc, "paper_robot", True):
+        return joint_units(_coordinate(experiment))
+    from pinilc.model.plant import coordinate_units
+
+    robot = sc.load_robot()
+    return coordinate_units(robot.joint_kinds, sc.screw_index, sc.coordinate)
+
+
 def _trials(experiment) -> list:
     trials = list(getattr(experiment, "trials", None) or [])
     if not trials:
@@ -111,15 +123,16 @@ def _field(trial, name: str, k: int, width: int | None) -> np.ndarray:
 def _columns(experiment) -> list[tuple[str, str, str, int | None, int | None]]:
     """(header, Trial field, unit, joint or None, column index or None), in table order."""
     trials = _trials(experiment)
-    units = joint_units(_coordinate(experiment))
+    units = _units(experiment)
+    nj = len(units["pos"])
     cols = []
     for name, stem, kind in _JOINT_FIELDS:
-        cols += [(f"{stem}{j + 1}", name, units[kind][j], j + 1, j) for j in range(3)]
+        cols += [(f"{stem}{j + 1}", name, units[kind][j], j + 1, j) for j in range(nj)]
     cols += [(stem, name, unit, 1, None) for name, stem, unit in _SCALAR_FIELDS]
     for name, stem, kind in _OPTIONAL_JOINT_FIELDS:
         if any(getattr(tr, name, None) is not None for tr in trials):
             cols += [(f"{stem}{j + 1}", name, kind if kind == "-" else units[kind][j], j + 1, j)
-                     for j in range(3)]
+                     for j in range(nj)]
     thetas = [np.asarray(tr.theta) for tr in trials if getattr(tr, "theta", None) is not None]
     if thetas:
         n = thetas[0].shape[1]
@@ -246,14 +259,15 @@ def to_mat(experiment, path) -> Path:
 
     trials = _trials(experiment)
     coordinate = _coordinate(experiment)
-    units = joint_units(coordinate)
+    units = _units(experiment)
+    nj = len(units["pos"])
     unit_struct: dict[str, object] = {"t": "s"}
     for _, stem, kind in _JOINT_FIELDS:
         unit_struct[stem] = np.array(units[kind], dtype=object)
     for _, stem, unit in _SCALAR_FIELDS:
         unit_struct[stem] = unit
     for _, stem, kind in _OPTIONAL_JOINT_FIELDS:
-        unit_struct[stem] = np.array((kind,) * 3 if kind == "-" else units[kind], dtype=object)
+        unit_struct[stem] = np.array((kind,) * nj if kind == "-" else units[kind], dtype=object)
     unit_struct["theta"] = THETA_UNIT
     unit_struct["max_abs_e"] = unit_struct["rms_e"] = unit_struct["e"]
     unit_struct["max_abs_edot"] = unit_struct["rms_edot"] = unit_struct["edot"]
@@ -267,12 +281,12 @@ def to_mat(experiment, path) -> Path:
                                 "disturbance_amplitude": float(tr.disturbance_amplitude),
                                 "t": t.reshape(k, 1)}
         for name, stem, _ in _JOINT_FIELDS:
-            s[stem] = _field(tr, name, k, 3)
+            s[stem] = _field(tr, name, k, nj)
         for name, stem, _ in _SCALAR_FIELDS:
             s[stem] = _field(tr, name, k, None).reshape(k, 1)
         for name, stem, _ in _OPTIONAL_JOINT_FIELDS:
             if getattr(tr, name, None) is not None:
-                s[stem] = _field(tr, name, k, 3)
+                s[stem] = _field(tr, name, k, nj)
         if getattr(tr, "theta", None) is not None:
             theta = np.asarray(tr.theta, dtype=float)
             s["theta"] = _field(tr, "theta", k, theta.shape[1] if theta.ndim == 2 else 1)

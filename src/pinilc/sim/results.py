@@ -61,9 +61,16 @@ ARRAY_FIELDS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "motor_torque", "
 OPTIONAL_FIELDS = ("theta", "edot_law", "sigma")
 #: floats per stored sample of each array of :data:`ARRAY_FIELDS` (1: shape (n,), else (n, w));
 #: the shapes :meth:`Experiment.load` checks and the sizes :mod:`pinilc.sim.budget` estimates
-ARRAY_WIDTHS = {"t": 1, "q": 3, "v": 3, "qd": 3, "vd": 3, "e": 3, "edot": 3, "tau": 3,
-                "motor_torque": 1, "nut_force": 1, "lam": 1, "theta": 5, "edot_law": 3,
-                "sigma": 3}
+def array_widths(n: int = 3, theta: int | None = 5) -> dict:
+    """Floats per stored sample of each array for an n-joint robot (``theta``: the learning
+    memory's width, None = any)."""
+    w = {name: n for name in ("q", "v", "qd", "vd", "e", "edot", "tau", "edot_law", "sigma")}
+    w.update(t=1, motor_torque=1, nut_force=1, lam=1, theta=theta)
+    return {name: w[name] for name in ARRAY_FIELDS}
+
+
+#: the paper's arm (3 joints, theta of eq. (7) with 5 entries)
+ARRAY_WIDTHS = array_widths(3, 5)
 #: statuses of a trial or an experiment
 STATUSES = ("ok", "diverged", "failed")
 #: the files of a result directory
@@ -148,10 +155,10 @@ class Experiment:
         raise InvalidParameterError("iteration", iteration, f"an integer in 1..{n} or -1..-{n}")
 
     def metric_array(self, name: str) -> np.ndarray:
-        """Metric ``name`` as an (n_iterations, 3) array."""
+        """Metric ``name`` as an (n_iterations, n_joints) array."""
         if name not in METRIC_NAMES:
             raise InvalidParameterError("name", name, "one of " + ", ".join(METRIC_NAMES))
-        return np.array([getattr(tr, name) for tr in self.trials]).reshape(-1, 3)
+        return np.array([getattr(tr, name) for tr in self.trials]).reshape(len(self.trials), -1)
 
     @property
     def final_max_abs_e(self) -> np.ndarray:
@@ -162,7 +169,7 @@ class Experiment:
         """One row per (iteration, joint) with the full-rate metrics and the trial's status."""
         rows = []
         for tr in self.trials:
-            for j in range(3):
+            for j in range(len(tr.max_abs_e)):
                 row = {"iteration": tr.iteration, "joint": j + 1}
                 for name in METRIC_NAMES:
                     row[name] = float(getattr(tr, name)[j])
@@ -286,12 +293,13 @@ class Experiment:
         _check_counts(d / "summary.json", summary, scenario)
         data = _read_npz(d / "trials.npz")
         n_out = -(-scenario.n_steps // scenario.output_stride)
+        n_joints = scenario.n_joints
         trials = []
         listed = set()
         for meta in summary["trial_meta"]:
             i = meta["iteration"]
             listed.add(i)
-            kw = _trial_arrays(d / "trials.npz", data, i, meta["status"], n_out)
+            kw = _trial_arrays(d / "trials.npz", data, i, meta["status"], n_out, n_joints)
             trials.append(Trial(iteration=i, disturbance_amplitude=meta["disturbance_amplitude"],
                                 status=meta["status"], message=meta["message"],
                                 steps=meta["steps"], **kw))
@@ -501,10 +509,15 @@ def _read_npz(path: Path) -> dict:
                                 f"{type(e).__name__}: {e}") from e
 
 
-def _trial_arrays(path: Path, data: dict, i: int, status: str, n_out: int) -> dict:
+def _trial_arrays(path: Path, data: dict, i: int, status: str, n_out: int,
+                  n_joints: int = 3) -> dict:
     """The arrays of trial ``i``, checked (shapes, dtypes, sample counts, finite metrics)."""
     kw: dict = {}
     n = None
+    # the paper's theta has 5 entries; eq. (7) with psi from the regressor has p + 1
+    widths = ARRAY_WIDTHS if n_joints == 3 and f"it{i}_theta" in data and \
+        np.ndim(data[f"it{i}_theta"]) == 2 and data[f"it{i}_theta"].shape[1] == 5 \
+        else array_widths(n_joints, None)
     for name in ARRAY_FIELDS + METRIC_NAMES:
         key = f"it{i}_{name}"
         if key not in data:
@@ -516,17 +529,18 @@ def _trial_arrays(path: Path, data: dict, i: int, status: str, n_out: int) -> di
         if a.dtype.kind not in "fiu":
             raise _bad(path, f"array {key!r} has dtype {a.dtype}, expected real numbers")
         if name in METRIC_NAMES:
-            if a.shape != (3,):
-                raise _bad(path, f"array {key!r} has shape {a.shape}, expected (3,)")
+            if a.shape != (n_joints,):
+                raise _bad(path, f"array {key!r} has shape {a.shape}, expected ({n_joints},)")
             if status == "ok" and not np.all(np.isfinite(a)):
                 raise _bad(path, f"array {key!r} of trial {i} (status 'ok') is not finite: "
                            f"{a.tolist()}")
             kw[name] = a
             continue
-        width = ARRAY_WIDTHS[name]
-        good = a.ndim == 1 if width == 1 else (a.ndim == 2 and a.shape[1] == width)
+        width = widths[name]
+        good = a.ndim == 1 if width == 1 else (a.ndim == 2 and (width is None
+                                                                 or a.shape[1] == width))
         if not good:
-            want = "(n,)" if width == 1 else f"(n, {width})"
+            want = "(n,)" if width == 1 else f"(n, {width if width is not None else 'w'})"
             raise _bad(path, f"array {key!r} has shape {a.shape}, expected {want}")
         if n is None:
             n = a.shape[0]

@@ -92,9 +92,9 @@ class KeySpec:
         The TOML table it may be grouped in (one of :data:`TABLES`).
     kind : {"str", "int", "float", "vector", "joints", "optional_float", "optional_int", "names"}
         Value type. An int is accepted where a float is expected; bools are never numbers.
-        ``"joints"``: one number per joint (or one number for all; a vector whose numbers are
-        all equal also applies to any number of joints, so the paper's defaults serve every
-        robot), resolved against the robot by :meth:`Scenario.per_joint`. ``"names"``: a list
+        ``"joints"``: one number per joint, or one number for all (the paper's defaults, the
+        same number for each of its 3 joints, apply to any robot), resolved against the robot
+        by :meth:`Scenario.per_joint`. ``"names"``: a list
         of strings, or none.
     default : object
         Default value (filled in from the :class:`Scenario` field).
@@ -668,6 +668,9 @@ class Scenario:
         for spec in SCENARIO_KEYS.values():
             if spec.kind == "joints":
                 self.per_joint(spec.name, n)
+        if self.psi_form == "paper":
+            for key in ("gamma", "theta_bound"):
+                self.per_entry(key, 5, "the paper's theta has 5 entries")
         tj = self.screw_index
         if tj >= 0 and (tj >= n or kinds[tj] != "prismatic"):
             allowed = [i for i, k in enumerate(kinds) if k == "prismatic"]
@@ -879,8 +882,8 @@ class Scenario:
     def per_joint(self, key: str, n: int | None = None) -> tuple[float, ...]:
         """The value of a per-joint (or per-entry) key for ``n`` joints (default: the robot's).
 
-        ``n`` numbers are used as given; one number, or numbers that are all equal (the
-        defaults), apply to every joint.
+        ``n`` numbers are used as given; one number applies to every joint, and so does the
+        key's default (the paper's, e.g. kp = [10, 10, 10]: the same number for every joint).
 
         Raises
         ------
@@ -896,7 +899,9 @@ class Scenario:
         value = getattr(self, key)
         if len(value) == count:
             return tuple(value)
-        if len(value) >= 1 and all(x == value[0] for x in value):
+        default = SCENARIO_KEYS[key].default
+        if len(value) == 1 or (tuple(value) == tuple(default) and len(value) >= 1
+                               and all(x == value[0] for x in value)):
             return (value[0],) * count
         what = f" ({what})" if what else ""
         raise ScenarioError(key, list(value), f"{count} numbers{what} or one number for all")
@@ -919,7 +924,7 @@ class Scenario:
         ``plant_length_scale`` (equal to :meth:`arm_parameters` by default)."""
         if not self.mismatched:
             return self.arm_parameters()
-        s, ls = self.plant_mass_scale, self.plant_length_scale
+        s, ls = self.per_joint("plant_mass_scale", 3), self.plant_length_scale
         return ArmParameters(m1=self.m1 * s[0], m2=self.m2 * s[1], m3=self.m3 * s[2],
                              l1=self.l1 * ls[0], l2=self.l2 * ls[1], g=self.g)
 
@@ -1103,7 +1108,7 @@ def toml_value(value) -> str:
 def _default_text(spec: KeySpec) -> str:
     if spec.default is None:
         return "none"
-    if spec.kind == "vector":
+    if spec.kind in ("vector", "joints", "list"):
         return "[" + ", ".join(_num(x) for x in spec.default) + "]"
     if spec.kind == "float":
         return _num(spec.default) if abs(spec.default) >= 1e-3 else repr(spec.default)

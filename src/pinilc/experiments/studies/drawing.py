@@ -12,8 +12,9 @@ def engines_line(counts: dict[str, int]) -> str:
     """The report line naming how many experiments ran on each engine (``{engine: count}``)."""
     return ("Engines: " + ", ".join(f"{n} experiment{'s' if n > 1 else ''} on `{e}`"
                                     for e, n in sorted(counts.items()))
-            + " (pinilc.sim.engines.select_engine: the compiled engine covers every "
-              "controller and setting; both engines run the same step).")
+            + " (pinilc.sim.engines.select_engine: the compiled engine wherever it covers the "
+              "scenario -- the paper's arm with any controller and setting -- else Pinocchio; "
+              "both engines run the same step).")
 
 
 def status_text(run: dict) -> str:

@@ -66,11 +66,12 @@ def summarise(exp, ctrl=None, keep=(1, -1)) -> dict:
         for tr in trials:
             th = tr.theta
             th_max.append(np.abs(th).max(axis=0).tolist() if len(th) else [math.nan] * 5)
-            th5_mean.append(float(th[:, 4].mean()) if len(th) else math.nan)
+            # the switching gain is theta's last entry (theta_5 of eq. (7))
+            th5_mean.append(float(th[:, -1].mean()) if len(th) else math.nan)
             if prev is not None and len(prev) == len(th):
-                dth5.append(float((th[:, 4] - prev[:, 4]).mean()))
+                dth5.append(float((th[:, -1] - prev[:, -1]).mean()))
             else:
-                dth5.append(float(th[:, 4].mean()) if prev is None and len(th) else math.nan)
+                dth5.append(float(th[:, -1].mean()) if prev is None and len(th) else math.nan)
             prev = th
         out["theta"] = {"abs_max": th_max, "theta5_mean": th5_mean, "dtheta5_mean": dth5}
     kept = {}
@@ -164,16 +165,20 @@ def _cost(d: dict) -> float:
 
 
 def metric_array(summary, metric="max_abs_e") -> np.ndarray:
-    """One per-iteration metric of a summary as an (iterations x 3) array."""
-    return np.asarray(summary["metrics"][metric], dtype=float).reshape(-1, 3)
+    """One per-iteration metric of a summary as an (iterations x joints) array."""
+    a = np.asarray(summary["metrics"][metric], dtype=float)
+    return a if a.ndim == 2 else a.reshape(len(summary["metrics"][metric]), -1)
 
 
 def integration_floor(sc: Scenario) -> np.ndarray:
     """The O(dt) error floor of the semi-implicit Euler position update for a velocity that
-    tracks exactly: dt/2 (max q'_d - q'_d(0) spread), per joint, in the coordinate's units."""
-    from pinilc.sim.trajectory import PaperTrajectory
+    tracks exactly: dt/2 (max q'_d - q'_d(0) spread), per joint, in the coordinate's units
+    (the scenario's desired motion on its robot)."""
+    from pinilc.sim.simulate import build_plant
+    from pinilc.sim.trajectory import PaperTrajectory, trajectory_of
 
-    tr = PaperTrajectory()
+    tr = (PaperTrajectory() if sc.trajectory_form == "paper"
+          else trajectory_of(sc, build_plant(sc, nominal=True)))
     t = np.linspace(0.0, sc.duration, 2001)
     vd = tr.velocity(t)
     spread = np.max(np.abs(vd - vd[0]), axis=0)

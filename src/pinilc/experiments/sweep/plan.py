@@ -66,9 +66,10 @@ def parse_grid_arg(text: str) -> tuple[str, list]:
         raise ScenarioError(e.name, e.value, e.allowed, where) from e
     spec = SCENARIO_KEYS[key]
     raw = text.split("=", 1)[1].strip()
-    if spec.kind == "vector":
+    if spec.kind in ("vector", "joints", "list", "names"):
         if not (isinstance(parsed, list) and parsed):
-            raise ScenarioError(key, raw, f"a list of {spec.length}-vectors as a TOML array of "
+            what = f"{spec.length}-vectors" if spec.kind == "vector" else "vectors"
+            raise ScenarioError(key, raw, f"a list of {what} as a TOML array of "
                                 "arrays, e.g. [[5, 5, 5], [10, 10, 10]], or one vector "
                                 "[5, 5, 5]", where)
         values = parsed if all(isinstance(v, list) for v in parsed) else [parsed]

@@ -99,7 +99,9 @@ def _core_schema(pa):
 def _key_type(pa, key: str):
     kind = SCENARIO_KEYS[key].kind
     return {"float": pa.float64(), "optional_float": pa.float64(), "int": pa.int64(),
-            "str": pa.string(), "vector": pa.list_(pa.float64())}[kind]
+            "optional_int": pa.int64(), "str": pa.string(), "vector": pa.list_(pa.float64()),
+            "joints": pa.list_(pa.float64()), "list": pa.list_(pa.float64()),
+            "names": pa.list_(pa.string())}[kind]
 
 
 def _point_table(point: SweepPoint, payload: dict, attempts: int):

@@ -44,10 +44,6 @@ def compiled_refusal(scenario, plant=None, nominal=None) -> str | None:
         if p is not None and getattr(p, "gears", None):
             return (f"the {label} has gears (armature and friction are not in the generated "
                     "dynamics), so it runs on engine = 'pinocchio'")
-    if scenario.controller == "adaptive_ilc_regressor" or (
-            scenario.controller == "adaptive_ilc" and scenario.psi_form == "regressor"):
-        return ("psi = 'regressor' needs the regressor of C q'_d + G each step, which only "
-                "the Pinocchio engine computes, so it runs on engine = 'pinocchio'")
     return None
 
 

@@ -175,6 +175,18 @@ def dynamics(W, nom, par, npar, needs):
         for i in range(3):
             for j in range(5):
                 nom.Y[i, j] = Yn[i][j]
+    if needs & NEED_PSI:
+        # C(q, q') q'_d + G on the base parameters, by polarisation of the regressor
+        # (pinilc.model.robot.coriolis_regressor): [Y(v + w, 0) - Y(v - w, 0)] / 4 + Y(0, 0)
+        w1, w2, w3 = W.vdxn[0], W.vdxn[1], W.vdxn[2]
+        Yp = regressor(n1, n2, n3, u1 + w1, u2 + w2, u3 + w3, 0.0, 0.0, 0.0, p1, p2, p3, p4,
+                       p5, p6)
+        Ym = regressor(n1, n2, n3, u1 - w1, u2 - w2, u3 - w3, 0.0, 0.0, 0.0, p1, p2, p3, p4,
+                       p5, p6)
+        Y0 = regressor(n1, n2, n3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, p1, p2, p3, p4, p5, p6)
+        for i in range(3):
+            for j in range(5):
+                nom.Y[i, j] = 0.25 * (Yp[i][j] - Ym[i][j]) + Y0[i][j]
 
 
 ENGINE = "compiled"

@@ -14,7 +14,13 @@ import math  # noqa: F401  (the generated block's functions)
 
 from numba import njit, objmode  # noqa: F401  (objmode: the Pinocchio block)
 
-from pinilc.control.base import NEED_BIAS, NEED_CORIOLIS_VD, NEED_MASS, NEED_REGRESSOR  # noqa: F401
+from pinilc.control.base import (  # noqa: F401  (the generated block)
+    NEED_BIAS,
+    NEED_CORIOLIS_VD,
+    NEED_MASS,
+    NEED_PSI,
+    NEED_REGRESSOR,
+)
 from pinilc.jit import jit  # noqa: F401  (the generated block's decorator)
 from pinilc.sim import step
 
