@@ -287,10 +287,15 @@ def test_generalised_eq7_on_the_paper_arm_and_ur5():
     assert exp.status == "ok", exp.message
     assert exp.trials[0].theta.shape[1] == exp.trials[0].theta.shape[1]
     assert np.max(exp.trials[-1].max_abs_e) < np.max(exp.trials[0].max_abs_e)
-    # on the paper's arm psi = 'regressor' runs on the Pinocchio engine and stays bounded
+    # on the paper's arm psi = 'regressor' runs on both engines (the compiled one polarises
+    # its generated regressor) and they agree
     p = Scenario.paper().replace(psi="regressor", iterations=2, duration=0.5, dt=1e-4)
     e2 = run_experiment(p)
-    assert e2.engine == "pinocchio" and e2.status == "ok", e2.message
+    e3 = run_experiment(p.replace(engine="pinocchio"))
+    assert e2.engine == "compiled" and e2.status == "ok" and e3.status == "ok", e2.message
+    for a, b in zip(e2.trials, e3.trials, strict=True):
+        assert np.allclose(a.q, b.q, rtol=0, atol=1e-9) and np.allclose(a.theta, b.theta,
+                                                                         rtol=1e-9, atol=1e-9)
 
 
 def test_plant_without_screw_has_no_transmission():

@@ -1,0 +1,79 @@
+"""Any robot on the Pinocchio engine, in one run: cost per step against one bare ``pin.aba``.
+
+For each robot (default: the paper's arm on the Pinocchio engine, the UR5 and the 7-DOF Panda)
+and each controller (PD, eq. (7) generalised, the regressor ILC, computed torque), the CPU time
+per integration step of the whole simulator (the compiled driver, the step, the law and the
+Pinocchio callback: CRBA, nonLinearEffects and what the law asks of the nominal model) is
+divided by the CPU time of one bare ``pin.aba`` call at a fixed state of the same robot.
+Target (issue 12): at most 5x on the Panda (for the plain-feedback laws, whose step calls CRBA
+and nonLinearEffects only; model-based laws add their nominal terms and are printed too).
+
+CPU times are the calling thread's (``time.thread_time``, best of ``--repeat``)::
+
+    python benchmarks/bench_robots.py [--repeat 3] [--robots ur5 panda]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from pinilc.sim.scenario import Scenario
+from pinilc.sim.simulate import run_experiment
+
+CONTROLLERS = ("pd", "adaptive_ilc", "regressor_ilc", "computed_torque")
+
+
+def best(fn, repeat):
+    out = []
+    for _ in range(repeat):
+        t0 = time.thread_time()
+        fn()
+        out.append(time.thread_time() - t0)
+    return min(out)
+
+
+def bare_aba_us(robot, repeat, n=100_000) -> float:
+    model, data = robot.model, robot.model.createData()
+    q = robot.configuration(robot.reference_coordinates())
+    v = np.linspace(-0.5, 0.5, robot.n)
+    tau = np.linspace(1.0, 2.0, robot.n)
+
+    def loop():
+        for _ in range(n):
+            pin.aba(model, data, q, v, tau)
+
+    return best(loop, repeat) / n * 1e6
+
+
+def step_us(scenario, repeat) -> float:
+    run_experiment(scenario.replace(iterations=1, duration=0.05))  # load / compile
+    t = best(lambda: run_experiment(scenario), repeat)
+    return t / (scenario.iterations * scenario.n_steps) * 1e6
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--robots", nargs="+", default=["paper", "ur5", "panda"])
+    args = ap.parse_args(argv)
+    print(f"{'robot':8s} {'n':>2s} {'aba [us]':>9s} " +
+          " ".join(f"{c + ' [us]':>22s} {'x aba':>6s}" for c in CONTROLLERS))
+    for name in args.robots:
+        base = Scenario.paper().replace(robot=name, iterations=2, duration=1.0, dt=1e-3,
+                                        engine="pinocchio")
+        robot = base.load_robot()
+        aba = bare_aba_us(robot, args.repeat)
+        cells = []
+        for c in CONTROLLERS:
+            us = step_us(base.replace(controller=c), args.repeat)
+            cells.append(f"{us:22.2f} {us / aba:6.2f}")
+        print(f"{name:8s} {robot.n:2d} {aba:9.3f} " + " ".join(cells))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
