@@ -1,4 +1,5 @@
-"""pinilc: adaptive iterative learning control of a screw-driven three-joint arm.
+"""pinilc: adaptive iterative learning control of a screw-driven three-joint arm, and of any
+URDF arm.
 
 The layers the data flows through (``docs/architecture.md``): :mod:`pinilc.model` (the arm, the
 screw, the paper's equations), :mod:`pinilc.control` (the laws), :mod:`pinilc.sim` (scenario,
@@ -21,6 +22,9 @@ __version__ = "0.1.0"
 #: top-level name -> module that defines it (imported on first access)
 _EXPORTS = {
     "Arm": "pinilc.model.arm",
+    "Robot": "pinilc.model.robot",
+    "load_robot": "pinilc.model.robots",
+    "Gear": "pinilc.model.transmission",
     "ArmParameters": "pinilc.model.parameters",
     "ScrewNut": "pinilc.model.transmission",
     "Plant": "pinilc.model.plant",
