@@ -301,3 +301,24 @@ def test_generalised_eq7_on_the_paper_arm_and_ur5():
 def test_plant_without_screw_has_no_transmission():
     plant = Plant(load_robot("ur5"), None)
     assert plant.tj == -1 and not plant.transmission and plant.scale == 1.0
+
+
+def test_cli_lists_the_robots(capsys):
+    from pinilc.cli import main
+
+    assert main(["robots"]) == 0
+    out = capsys.readouterr().out
+    for name in ("ur5", "panda", "double_pendulum_continuous"):
+        assert name in out
+    assert "ur5_robot.urdf" in out
+
+
+def test_saved_robot_result_loads_back(tmp_path):
+    from pinilc.sim.results import Experiment
+
+    s = Scenario.paper().replace(robot="ur5", controller="pd", iterations=2, duration=0.2,
+                                 dt=1e-3, output_rate=100.0)
+    exp = run_experiment(s)
+    back = Experiment.load(exp.save(tmp_path / "r"))
+    assert back.scenario == s and back.trials[0].q.shape == (20, 6)
+    assert np.array_equal(back.metric_array("max_abs_e"), exp.metric_array("max_abs_e"))
