@@ -163,13 +163,14 @@ def cmd_export(args) -> int:
 def cmd_view(args) -> int:
     import signal
 
-    from pinilc.model.arm import Arm
-    from pinilc.output.viz import Viewer, auto_lift_scale, export_html
+    from pinilc.output.viz import Viewer, auto_lift_scale, experiment_robot, export_html
     from pinilc.sim.results import Experiment
 
     exp = Experiment.load(args.result)
-    scale = auto_lift_scale(exp) if args.lift_scale is None else args.lift_scale
+    arm = experiment_robot(exp)  # the paper's arm, or the URDF robot the result ran on
+    scale = auto_lift_scale(exp, arm) if args.lift_scale is None else args.lift_scale
     how = "automatic; set it with --lift-scale" if args.lift_scale is None else "--lift-scale"
+    lifted = exp.scenario.screw_index >= 0  # a screw joint whose travel is drawn scaled
     if args.html is None:
         def stop(signum, frame):  # SIGTERM/SIGHUP end the serving loop like Ctrl-C
             raise KeyboardInterrupt
@@ -178,10 +179,10 @@ def cmd_view(args) -> int:
             if hasattr(signal, name):
                 signal.signal(getattr(signal, name), stop)
         try:
-            arm = Arm.from_parameters(exp.scenario.arm_parameters())
-            with Viewer(arm, lift_scale=scale) as viewer:
+            with Viewer(arm, lift_scale=scale, tool_frame=args.tool_frame) as viewer:
                 viewer.animate(exp, iteration=args.iteration, fps=args.fps)
-                print(f"nut travel drawn x{viewer.lift_scale:g} ({how})")
+                if lifted:
+                    print(f"nut travel drawn x{viewer.lift_scale:g} ({how})")
                 print(f"meshcat viewer at {viewer.url}")
                 print("serving until interrupted (Ctrl-C or SIGTERM)", flush=True)
                 if not viewer.serve():
@@ -194,8 +195,10 @@ def cmd_view(args) -> int:
         print(f"pinilc view: --html {args.html} exists; pass --overwrite to replace it",
               file=sys.stderr)
         return 2
-    path = export_html(exp, args.html, iteration=args.iteration, fps=args.fps, lift_scale=scale)
-    print(f"nut travel drawn x{scale:g} ({how})")
+    path = export_html(exp, args.html, iteration=args.iteration, fps=args.fps, lift_scale=scale,
+                       tool_frame=args.tool_frame)
+    if lifted:
+        print(f"nut travel drawn x{scale:g} ({how})")
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0
 
@@ -340,6 +343,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--lift-scale", type=float, default=None,
                    help="factor on the drawn nut travel (default: automatic, so that the lift "
                         "is seen; screw_angle moves the nut < 1 mm); the factor used is printed")
+    v.add_argument("--tool-frame", default=None, metavar="FRAME",
+                   help="frame drawn as the tool tip (default: the paper arm's 'tool', else the "
+                        "last joint's child link; e.g. tool0 on the UR5)")
     v.set_defaults(func=cmd_view)
 
     x = sub.add_parser("export", help="write a saved result's time series as CSV and/or .mat",
