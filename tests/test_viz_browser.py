@@ -305,3 +305,82 @@ def test_each_trial_is_visible_while_it_plays_with_its_lines(exported, tmp_path)
             lines
         assert lines[f"iteration_{k}/tracking_error"] == ["LineSegments", viz.ERROR_COLOR,
                                                           2 * viz.ERROR_MARKS], lines
+
+
+# ----------------------------------------------------------------------------- a URDF robot
+#: Appended to a copy of a robot's export: once the animation is loaded (the last command),
+#: reports every mesh under pinilc's root with its vertex count.
+MESH_PROBE = """<script>
+const pinilcMeshes = setInterval(() => {
+  if (viewer.animator.actions.length === 0) return;
+  clearInterval(pinilcMeshes);
+  const out = [];
+  viewer.scene_tree.find(["meshcat", "pinilc"]).object.traverse(o => {
+    if (o.isMesh && o.geometry.attributes.position)
+      out.push([o.parent.name, o.geometry.attributes.position.count]);
+  });
+  const pre = document.createElement("pre");
+  pre.id = "pinilc-probe";
+  pre.textContent = JSON.stringify(out);
+  document.body.appendChild(pre);
+}, 50);
+</script>
+</body>"""
+#: Vertices a UR5 visual mesh has at least (its Collada files hold 1e3 .. 1e5 vertices each).
+MIN_MESH_VERTICES = 500
+
+
+@pytest.fixture(scope="module")
+def ur5_exported(tmp_path_factory):
+    """(experiment, HTML file): one 0.2 s UR5 trial, exported with its meshes."""
+    from pinilc.model.robots import available_robots
+
+    _chromium()
+    if available_robots()["ur5"] is None:
+        pytest.skip("example-robot-data (the robots extra) is not installed")
+    experiment = run_experiment(Scenario.paper().replace(robot="ur5", iterations=1,
+                                                         duration=0.2, dt=1e-3))
+    path = viz.export_html(experiment, tmp_path_factory.mktemp("ur5") / "ur5.html", fps=FPS)
+    return experiment, path
+
+
+def test_ur5_meshes_load_and_are_drawn_where_pinocchio_puts_the_joints(ur5_exported, tmp_path):
+    import matplotlib.image
+
+    experiment, page = ur5_exported
+    robot = viz.experiment_robot(experiment)
+    geometry = robot.visual_model()
+    # three.js parsed every Collada file into a mesh
+    probe_page = tmp_path / "probe.html"
+    probe_page.write_text(page.read_text(encoding="utf-8").replace("</body>", MESH_PROBE),
+                          encoding="utf-8")
+    loaded = dict(_probe(probe_page, tmp_path / "profile-probe", budget_ms=20_000))
+    for obj in geometry.geometryObjects:
+        assert loaded.get(obj.name, 0) >= MIN_MESH_VERTICES, \
+            f"{obj.name}: {loaded.get(obj.name)} vertices loaded in the browser ({loaded})"
+    # and the screenshot shows the arm at the clip's last frame around its joint origins
+    png = tmp_path / "shot.png"
+    _run_chromium(page, tmp_path / "profile", f"--screenshot={png}", budget_ms=20_000)
+    img = matplotlib.image.imread(png)[..., :3]
+    corner = img[HEIGHT - 5, 5]
+    np.testing.assert_allclose(corner, viz.BACKGROUND[1], atol=COLOR_TOL,
+                               err_msg="the bottom corner is not the background: no render")
+    commands = viz.html_commands(page.read_text(encoding="utf-8"))
+    target, eye = _camera_from_commands(commands)
+    shift = [np.array(c["matrix"][12:15]) for c in commands
+             if c["type"] == "set_transform" and c["path"] == "/meshcat/pinilc"][-1]
+    tr = experiment.trials[-1]
+    t_last = viz.frame_times(tr.t, FPS)[-1]
+    q = [np.interp(t_last, tr.t, tr.q[:, j]) for j in range(robot.n)]
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, robot.configuration(np.array(q)))
+    drawn = np.abs(img - corner).max(axis=2) > COLOR_TOL
+    for j in range(2, robot.model.njoints):  # upper arm .. wrist 3 (the base hides behind)
+        point = data.oMi[j].translation + shift
+        col, row = np.round(_project(point, target, eye)[0]).astype(int)
+        assert 0 <= col < WIDTH and 0 <= row < HEIGHT, f"joint {j} projects off screen"
+        window = drawn[max(row - PIXEL_TOL, 0):row + PIXEL_TOL + 1,
+                       max(col - PIXEL_TOL, 0):col + PIXEL_TOL + 1]
+        assert window.sum() >= MIN_LINK_PIXELS, \
+            f"{robot.model.names[j]}: {window.sum()} drawn pixels within {PIXEL_TOL} px " \
+            f"of ({col}, {row})"

@@ -1,12 +1,20 @@
-"""Meshcat viewer of the arm: live display, animated trials and a self-contained HTML export.
+"""Meshcat viewer of a robot: live display, animated trials and a self-contained HTML export.
 
-Meshcat (the ``viz`` extra) is imported only inside the functions that draw; without it they
-raise :class:`~pinilc.errors.OptionalDependencyError` and the rest of the package is unaffected.
+Any robot an experiment ran on: the paper's arm, or a URDF arm (:class:`~pinilc.model.robot.Robot`,
+e.g. ``ur5`` or ``panda`` from example-robot-data) drawn with its own meshes. Meshcat (the
+``viz`` extra) is imported only inside the functions that draw; without it they raise
+:class:`~pinilc.errors.OptionalDependencyError` and the rest of the package is unaffected.
 
 Scene
 -----
-The visual geometry (boxes and cylinders, coloured per link) comes from the URDF through
-Pinocchio's visual :class:`pinocchio.GeometryModel`. The scene tree mirrors the kinematic tree::
+The visual geometry comes from the URDF through Pinocchio's visual
+:class:`pinocchio.GeometryModel` (:func:`visual_geometry`; a robot's meshes resolved in its
+package directories, reduced like the model when joints are locked, so a Panda's locked
+fingers hang on ``panda_link7``). Each geometry object becomes one node (:func:`visual_object`):
+boxes, cylinders and spheres, and meshes read from their ``.stl``, ``.obj`` or ``.dae`` files
+(embedded in the scene, so an export holds them) in the URDF's colour; a Collada file whose URDF
+visual names no material keeps its own materials (as Pinocchio's meshcat viewer draws it).
+``meshScale`` scales the node. The scene tree mirrors the kinematic tree; for the paper's arm::
 
     /meshcat/pinilc/<base visuals>                      screw rod and base plate (fixed)
     /meshcat/pinilc/nut                                 moved by the lift (position track)
@@ -20,20 +28,35 @@ Pinocchio's visual :class:`pinocchio.GeometryModel`. The scene tree mirrors the 
         .../title, .../error                            "iteration k of n", "max tool-tip error"
     /meshcat/pinilc/labels/legend, .../colours          text labels
 
+and for the UR5 ``/meshcat/pinilc/shoulder_link/upper_arm_link/.../wrist_3_link`` (one node per
+link, named after it, holding that link's visuals; :func:`scene_paths`).
+
 Each link node holds its joint placement relative to its parent (Pinocchio's ``data.liMi``):
-a prismatic joint only changes the node's position and a revolute joint only its rotation, so
-an animation needs exactly one track per moving link.
+a prismatic joint only changes the node's position and a revolute or continuous joint only its
+rotation, so an animation needs exactly one track per moving link (:func:`link_tracks`), and
+every geometry sits where ``pin.updateGeometryPlacements`` puts it. (One position and one
+rotation track per geometry object in the world would do too, at twice the tracks or more, with
+a robot's static visuals animated as well; the tree keeps the paper's layout for every robot.)
+
+Tool tip
+--------
+The origin of a frame (:func:`tool_frame_name`): the paper's ``tool``; for another robot the
+body frame of its last joint's child link (``wrist_3_link`` on the UR5, ``panda_link7`` on the
+Panda), or any frame named by ``tool_frame`` (``"tool0"``).
 
 Coordinates
 -----------
-:meth:`Viewer.display` takes q in the Pinocchio model's coordinates (q1 = nut travel [m]).
-Results hold joint 1 in the scenario's coordinate and are converted as in :mod:`pinilc.model.plant`:
-``screw_angle``: x = phi r tan(delta) (``scenario.screw().nut_travel``); ``nut_position`` and
-``direct``: x = q1. In ``screw_angle`` the paper's q1d = sin(pi t / 4) rad moves the nut by only
-0 .. 0.8 mm; ``lift_scale`` multiplies the drawn nut travel (and the drawn paths) so the lift can
-be seen. :class:`Viewer` and :func:`export_html` choose it with :func:`auto_lift_scale` unless
-told; when it is not 1 the scene carries a legend "nut travel shown x<lift_scale>". The
-tracking error printed in the scene is the tool tip's, at true scale.
+:meth:`Viewer.display` takes joint coordinates: for the paper's arm the Pinocchio model's
+(q1 = nut travel [m]); a continuous joint's angle [rad] (mapped to Pinocchio's (cos, sin) by
+:meth:`~pinilc.model.robot.Robot.configuration`). Results hold the screw joint (the paper's
+joint 1, ``scenario.screw_index``) in the scenario's coordinate and are converted as in
+:mod:`pinilc.model.plant`: ``screw_angle``: x = phi r tan(delta) (``scenario.screw().nut_travel``);
+``nut_position`` and ``direct``: x = q1. In ``screw_angle`` the paper's q1d = sin(pi t / 4) rad
+moves the nut by only 0 .. 0.8 mm; ``lift_scale`` multiplies the drawn nut travel (and the drawn
+paths) so the lift can be seen. :class:`Viewer` and :func:`export_html` choose it with
+:func:`auto_lift_scale` unless told (1 without a screw joint); when it is not 1 the scene
+carries a legend "nut travel shown x<lift_scale>". The tracking error printed in the scene is
+the tool tip's, at true scale.
 
 Playback and export
 -------------------
@@ -43,11 +66,14 @@ gives 200 frames at 50 fps whatever the step or output rate. The clip plays at `
 frames per second (``speed=1``: real time). With ``iteration=None`` all trials play back to
 back; the group of the trial playing is the one visible (its visibility is animated).
 
-:func:`export_html` writes one static HTML file holding meshcat's viewer script, the scene and
-the animation; it opens offline in any WebGL browser. The arm's static state is the clip's last
-frame, so a browser that renders late (the clip may be over before the first frame is drawn)
-still shows a consistent picture; press "play" under "Animations" in the viewer's controls to
-replay. The camera looks at the world origin (meshcat's orbit target) from :func:`camera_view`.
+:func:`export_html` writes one static HTML file holding meshcat's viewer script, the scene
+(meshes included: about 10 MB for the UR5, 15 MB for the Panda) and the animation; it opens
+offline in any WebGL browser. The robot's static state is the clip's last frame, so a browser
+that renders late (the clip may be over before the first frame is drawn) still shows a
+consistent picture; press "play" under "Animations" in the viewer's controls to replay. The
+camera looks at the world origin (meshcat's orbit target) from :func:`camera_view`; for a robot
+other than the paper's arm the scene root is shifted so that the middle of the box the robot
+moves in sits on that target (:func:`robot_view`).
 
 Server
 ------
@@ -56,7 +82,8 @@ subprocess (``python -m pinilc.output.viz``) whose sockets (HTTP and WebSocket o
 on another) listen on 127.0.0.1 only, and which exits when the process that started it dies,
 also by SIGKILL (it checks every :data:`WATCHDOG_PERIOD` seconds).
 
-In a notebook: ``v = Viewer(); v.animate(experiment); v.jupyter_cell()``.
+In a notebook: ``v = Viewer(); v.animate(experiment); v.jupyter_cell()``; for a robot's result
+``v = Viewer(experiment_robot(experiment))``.
 """
 
 from __future__ import annotations
@@ -95,7 +122,7 @@ from pinilc.validation import as_vector, check_positive
 __all__ = ["MeshcatServer", "Segment", "Viewer", "actual_tool_path", "auto_lift_scale",
            "build_animation", "camera_view", "desired_tool_path", "experiment_robot",
            "export_html", "frame_times", "html_commands", "link_tracks", "nut_coordinates",
-           "reach", "scene_paths", "tool_error", "tool_frame_name", "tool_positions",
+           "reach", "robot_view", "scene_paths", "tool_error", "tool_frame_name", "tool_positions",
            "visual_geometry", "visual_object"]
 
 #: Root of pinilc's objects in the meshcat scene tree (under ``/meshcat``).
@@ -190,6 +217,17 @@ def experiment_robot(experiment) -> Robot:
     The paper's arm is built from the scenario's [arm] keys (:class:`~pinilc.model.arm.Arm`);
     another robot is loaded from its URDF (``scenario.robot``: a name of
     :data:`pinilc.model.robots.ROBOTS` or a path) with the scenario's locked joints.
+
+    Parameters
+    ----------
+    experiment : pinilc.sim.results.Experiment
+        The result.
+
+    Returns
+    -------
+    Robot
+        The nominal model (no ``plant_*_scale`` mismatch; a robot by name is the cached one
+        of :func:`~pinilc.model.robots.load_robot`: read-only).
 
     Raises
     ------
@@ -752,6 +790,11 @@ def visual_geometry(arm: Robot):
     :meth:`~pinilc.model.robot.Robot.visual_model` (meshes resolved in its package
     directories, reduced like the model when joints are locked).
 
+    Parameters
+    ----------
+    arm : Robot
+        The robot.
+
     Raises
     ------
     ModelError
@@ -795,6 +838,15 @@ def visual_object(mc, obj, source: str = "URDF"):
     meshes read from their files (``.stl``, ``.obj``, ``.dae``) in the URDF's colour
     (``meshColor``); a Collada file whose URDF visual names no material keeps the file's own
     materials, as Pinocchio's meshcat viewer draws it. ``meshScale`` scales the placement.
+
+    Parameters
+    ----------
+    mc : module
+        meshcat (from :func:`_meshcat`).
+    obj : pinocchio.GeometryObject
+        The visual geometry object (``meshPath`` resolved).
+    source : str, optional
+        Where it comes from, for messages about a shape without a mesh file.
 
     Returns
     -------
