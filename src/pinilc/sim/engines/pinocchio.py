@@ -8,7 +8,9 @@ of the current trial (:class:`Dynamics`): ``pin.crba`` (upper triangle, mirrored
 nominal model's ``crba`` / ``nonLinearEffects`` / ``computeCoriolisMatrix`` +
 ``computeGeneralizedGravity`` / ``computeJointTorqueRegressor`` as the law needs. The callback
 reads and writes the same NumPy arrays the driver works in, so nothing is passed across the
-boundary.
+boundary. ``NEED_PSI`` (eq. (7) for any robot) is the polarisation of
+:func:`pinilc.model.robot.coriolis_regressor`, written on buffers allocated once (tested equal
+to it through the engines' agreement).
 """
 
 from __future__ import annotations
@@ -20,7 +22,6 @@ import pinocchio as pin
 from numba.core.errors import NumbaWarning
 
 from pinilc.control.base import NEED_BIAS, NEED_CORIOLIS_VD, NEED_MASS, NEED_PSI, NEED_REGRESSOR
-from pinilc.model.robot import coriolis_regressor
 
 # the driver is nogil for the compiled engine; the Pinocchio block holds the GIL by design
 warnings.filterwarnings("ignore", message=".*Code running in object mode won't allow parallel",
@@ -68,6 +69,11 @@ class Dynamics:
         pconf = _configuration_map(plant.arm)
         nconf = _configuration_map(nominal.arm)
         coulomb, viscous = plant.coulomb, plant.viscous
+        reg = pin.computeJointTorqueRegressor
+        nv = nmodel.nv
+        zero, vp, vm = np.zeros(nv), np.empty(nv), np.empty(nv)
+        width = 10 * (nmodel.njoints - 1)
+        ya, yb = np.empty((nv, width)), np.empty((nv, width))
         friction = plant.has_friction
 
         def plant_only():
@@ -92,7 +98,15 @@ class Dynamics:
                 Y = pin.computeJointTorqueRegressor(nmodel, ndata, x, vn, adn)
                 nY[:, :] = Y[:, cols]
             if needs & NEED_PSI:
-                nY[:, :] = coriolis_regressor(nmodel, ndata, x, vn, vdn)[:, cols]
+                # coriolis_regressor's polarisation, on buffers allocated once
+                np.add(vn, vdn, out=vp)
+                np.subtract(vn, vdn, out=vm)
+                ya[...] = reg(nmodel, ndata, x, vp, zero)
+                yb[...] = reg(nmodel, ndata, x, vm, zero)
+                np.subtract(ya, yb, out=ya)
+                np.multiply(ya, 0.25, out=ya)
+                np.add(ya, reg(nmodel, ndata, x, zero, zero), out=ya)
+                np.take(ya, cols, axis=1, out=nY)
 
         self.callback = with_nominal if needs else plant_only
 
