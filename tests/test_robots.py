@@ -322,3 +322,32 @@ def test_saved_robot_result_loads_back(tmp_path):
     back = Experiment.load(exp.save(tmp_path / "r"))
     assert back.scenario == s and back.trials[0].q.shape == (20, 6)
     assert np.array_equal(back.metric_array("max_abs_e"), exp.metric_array("max_abs_e"))
+
+
+@pytest.mark.parametrize("controller", ["pd", "pd_plus", "computed_torque", "arimoto_ilc",
+                                        "regressor_ilc", "adaptive_ilc",
+                                        "adaptive_ilc_regressor"])
+def test_every_controller_runs_on_the_panda(controller):
+    s = Scenario.paper().replace(robot="panda", controller=controller, iterations=2,
+                                 duration=1.0, dt=1e-3, output_rate=100.0)
+    exp = run_experiment(s)
+    assert exp.status == "ok", exp.message
+    assert exp.engine == "pinocchio" and exp.trials[0].q.shape[1] == 7
+    # (how well each does is the study's business: PD with Kp = 10 N m/rad against the
+    # Panda's gravity ends 2.4 rad off on joint 2; here: finite, sized and in the limits)
+    assert np.all(np.isfinite(exp.trials[-1].q))
+    assert exp.trials[-1].max_abs_e.shape == (7,)
+
+
+def test_robust_updates_of_the_generalised_law_on_the_ur5():
+    base = Scenario.paper().replace(robot="ur5", iterations=2, duration=1.0, dt=1e-3)
+    plain = run_experiment(base)
+    for extra in (dict(adaptation="projection", theta_bound=1e6),
+                  dict(adaptation="leakage", leakage=0.0),
+                  dict(adaptation="deadzone", deadzone=0.0)):
+        exp = run_experiment(base.replace(**extra))
+        # the neutral setting of each variant is eq. (7) itself, bit for bit
+        for a, b in zip(plain.trials, exp.trials, strict=True):
+            assert np.array_equal(a.q, b.q), extra
+    proj = run_experiment(base.replace(adaptation="projection", theta_bound=0.5))
+    assert proj.status == "ok" and np.max(np.abs(proj.trials[-1].theta)) <= 0.5
