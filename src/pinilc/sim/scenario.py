@@ -41,6 +41,7 @@ from pinilc.model.parameters import PAPER_ARM, ArmParameters
 from pinilc.model.plant import COORDINATES, LAMBDA_CONVENTIONS
 from pinilc.model.transmission import LEAD_ANGLE_MODES, PAPER_SCREW, ScrewNut
 from pinilc.sim.engines import ENGINES
+from pinilc.sim.servo import MAX_DELAY, SERVO_LAWS
 
 try:  # Python >= 3.11
     import tomllib as _toml
@@ -326,6 +327,31 @@ _SPECS = (
             "and held (zero-order hold) in between; none = continuous-time law at every step",
             note="1/(control_rate dt) an integer >= 1", none_means="law at every step",
             **_POS),
+    # servo-rate control (pinilc.sim.servo; issue 13): the sampled controller's law and realism
+    KeySpec("servo_law", "controller", "str", "",
+            "law of the sampled controller (control_rate): 'zoh' = eq. (7) at the measured "
+            "e, e', held; 'implicit' = eq. (7) with the next-sample velocity error predicted "
+            "by the nominal model and the sign term solved exactly (implicit discrete-time "
+            "sliding mode)", choices=SERVO_LAWS, note="'implicit' needs a control_rate"),
+    KeySpec("control_delay", "controller", "int", "samples",
+            "computation delay of the sampled controller: the command computed at t_k is "
+            "applied from t_k + delay / control_rate (the implicit law predicts over it)",
+            low=0, high=MAX_DELAY, note="> 0 needs a control_rate"),
+    KeySpec("encoder_counts", "controller", "int", "counts/rev",
+            "encoder counts per motor revolution of the sampled controller's position "
+            "measurement (joint 1 on the screw's motor shaft, joints 2-3 direct drive); the "
+            "velocity is the backward difference; 0 = ideal measurement",
+            low=0, note="> 0 needs a control_rate"),
+    KeySpec("q_filter_cutoff", "controller", "float", "Hz",
+            "cutoff of the zero-phase first-order Q-filter applied to the learning memory "
+            "between trials (forward-backward, unit DC gain); 0 = no filter", **_NONNEG),
+    KeySpec("servo_bandwidth", "controller", "vector", "Hz",
+            "closed-loop bandwidth per joint setting Kp = m_jj (2 pi f)^2, Kd = 2 zeta "
+            "(2 pi f) m_jj with the nominal m_jj at q_d(0) in the coordinate's units; 0 = use "
+            "kp, kd", length=3, broadcast=True, **_NONNEG),
+    KeySpec("servo_damping", "controller", "vector", "",
+            "damping ratio zeta per joint of servo_bandwidth", length=3, broadcast=True,
+            **_POS),
     # [plant]
     KeySpec("coordinate", "plant", "str", "",
             "joint-1 coordinate: screw rotation phi with motor torque (eq. (8) literally), nut "
@@ -427,6 +453,13 @@ class Scenario:
     deadzone: tuple[float, ...] = (0.0, 0.0, 0.0)
     regressor_rate: float = 20.0
     control_rate: float | None = None
+    # servo-rate control (issue 13)
+    servo_law: str = "zoh"
+    control_delay: int = 0
+    encoder_counts: int = 0
+    q_filter_cutoff: float = 0.0
+    servo_bandwidth: tuple[float, ...] = (0.0, 0.0, 0.0)
+    servo_damping: tuple[float, ...] = (1.0, 1.0, 1.0)
     # [plant]
     coordinate: str = "screw_angle"
     lambda_up: float | None = None
@@ -510,6 +543,13 @@ class Scenario:
                 "control_rate", self.control_rate,
                 "a rate [Hz] whose period 1/control_rate is an integer multiple of dt = {dt!r} s "
                 "(here 1/(control_rate dt) = {m!r}), or none")
+        if self.control_rate is None:
+            for key, off in (("servo_law", "zoh"), ("control_delay", 0),
+                             ("encoder_counts", 0)):
+                if getattr(self, key) != off:
+                    raise ScenarioError(key, getattr(self, key),
+                                        f"{off!r} without a control_rate (the setting belongs "
+                                        "to the sampled-data controller; set control_rate)")
         if self.rotor_inertia > 0.0 and self.coordinate == "direct":
             raise ScenarioError("rotor_inertia", self.rotor_inertia,
                                 "0 in coordinate 'direct' (the nut force is the input there: no "

@@ -20,6 +20,7 @@ from pinilc.model.plant import Plant
 from pinilc.sim.disturbance import draw_amplitudes
 from pinilc.sim.engines import codegen, select_engine
 from pinilc.sim.engines.pinocchio import Dynamics
+from pinilc.sim import servo
 from pinilc.sim.results import Experiment
 from pinilc.sim.trial import Q_LIMIT, V_LIMIT, TrialSetup
 
@@ -75,6 +76,8 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
     nominal = plant if nominal is None else nominal
     engine = select_engine(scenario, plant=plant, nominal=nominal)
     ctrl = make_controller(scenario, nominal) if controller is None else controller
+    if controller is None:
+        servo.apply_gains(ctrl, scenario, nominal)  # servo_bandwidth (off by default)
     setup = TrialSetup(scenario, plant, nominal, ctrl)
     driver = codegen.load_engine(engine)
     ctrl.begin_experiment(setup.n_steps, scenario.iterations)
@@ -107,6 +110,7 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
             status, message = tr.status, tr.message
             break
         ctrl.end_trial()
+        servo.end_trial(setup, ctrl)  # the Q-filter (off by default)
     return Experiment(scenario=scenario, trials=trials, status=status, message=message,
                       seed=scenario.seed, wall_time=time.perf_counter() - t0, engine=engine)
 

@@ -74,6 +74,7 @@ from pinilc.control import laws
 from pinilc.control.base import LAW_OK, mass_in_command_units
 from pinilc.jit import jit, jit_inline
 from pinilc.records import Record
+from pinilc.sim import servo
 from pinilc.sim.inclusion import (
     NO_SOLUTION,
     solve_decoupled,
@@ -125,7 +126,7 @@ def settings_dtype(n: int) -> np.dtype:
         ("q_limit", "f8"), ("v_limit", "f8"),    # divergence bounds
         ("sign_tol", "f8"), ("tanh_tol", "f8"), ("tanh_iter", "i8"),  # solver settings
         ("needs", "i8"),         # the law's nominal-model needs (pinilc.control.base.NEED_*)
-    ])
+    ] + servo.settings_fields_dtype(n))
 
 
 def work_dtype(n: int) -> np.dtype:
@@ -151,7 +152,7 @@ def work_dtype(n: int) -> np.dtype:
         ("fail_n", "i8"),                              # size of a NO_PATTERN system
         ("ws_work", "f8", (n, n + 1)), ("dec_work", "f8", (n, n + 1)),
         ("ls", "f8", (64 + 4 * n * n + 32 * n,)),      # the law's scratch
-    ])
+    ] + servo.work_fields_dtype(n))
 
 
 def make_work(n: int) -> Record:
@@ -477,16 +478,31 @@ def _implicit(S, P, W, k, dist, up, lam_c, gamma, mem_prev, mem, state, nom):
 
 
 @jit_inline
-def advance(S, P, W, k, dist, mem_prev, mem, state, nom):
+def advance(S, P, W, k, dist, mem_prev, mem, state, nom, table):
     """Law, solve, commit and the new velocities of step k: W.u, W.w, W.sigma, W.vnew,
-    W.out[force, lam, k_ctrl] written. Returns a status."""
+    W.out[force, lam, k_ctrl] written. Returns a status. (``table``: the desired motion, for
+    the servo laws' look-ahead.)"""
     n = S.n
     h = S.h
     tj = S.tj
     up = W.v[tj] >= 0.0 if tj >= 0 else True
     lam_c = _lam(S, up)
     if S.hold > 0:
-        if k % S.hold == 0:
+        if k % S.hold == 0 and S.servo:
+            # the servo laws (implicit, delay, quantisation): pinilc.sim.servo
+            code, value = servo.sample(S, P, W, k, table, mem_prev, mem, state, nom)
+            if code != servo.SAMPLE_OK:
+                if code == servo.SAMPLE_LAW_FAILED:
+                    W.out[OUT_FAIL] = value
+                    return LAW_FAILED
+                if code == NO_SOLUTION and not S.use_tanh:
+                    _store_failure(W, W.A, W.beta, W.s, 0.0, n)
+                if code == -1:
+                    W.fail_n = 0
+                    return NO_PATTERN
+                return _failure_code(S, code)
+            W.out[OUT_K_CTRL] = k
+        elif k % S.hold == 0:
             gamma, code, value = laws.law(P, k, W, up, lam_c, mem_prev, mem, state, nom)
             if code != LAW_OK:
                 W.out[OUT_FAIL] = value

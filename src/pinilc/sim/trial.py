@@ -14,7 +14,7 @@ import numpy as np
 from pinilc.control import laws
 from pinilc.control.base import NEED_REGRESSOR, nominal_dtype
 from pinilc.records import Record
-from pinilc.sim import step
+from pinilc.sim import servo, step
 from pinilc.sim.inclusion import SIGN_TOL, TANH_MAX_ITER, TANH_TOL
 from pinilc.sim.results import Trial
 from pinilc.sim.trajectory import PaperTrajectory
@@ -67,7 +67,9 @@ class TrialSetup:
             gain_down=1.0 / (r * lam_down) if tr else 1.0, rotor=float(j_y), limits=limits,
             limited=bool(np.any(limits > 0.0)), hold=hold, q_limit=Q_LIMIT, v_limit=V_LIMIT,
             sign_tol=SIGN_TOL, tanh_tol=TANH_TOL, tanh_iter=TANH_MAX_ITER,
-            needs=int(ctrl.needs))
+            needs=int(ctrl.needs) | servo.needs(scenario),
+            **servo.settings_fields(scenario, plant, h, n))
+        self.q_pole = servo.q_pole(float(scenario.q_filter_cutoff), max(1, hold) * h)
         self.law = ctrl.law_params(plant)
         self.work = step.make_work(n)
         n_par = ctrl.n_params if ctrl.needs & NEED_REGRESSOR else 1

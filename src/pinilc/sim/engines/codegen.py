@@ -54,6 +54,7 @@ KERNEL_TEMPLATE = Path(__file__).with_name("kernel.py")
 #: every module whose numba functions the driver compiles (part of the cache key; a test
 #: checks that each module importing ``pinilc.jit`` is listed)
 KERNEL_SOURCES = ("pinilc.jit", "pinilc.sim.inclusion", "pinilc.sim.step",
+                  "pinilc.sim.servo",
                   "pinilc.sim.trajectory", "pinilc.model.paper", "pinilc.control.base",
                   "pinilc.control.laws", "pinilc.control.adaptive_ilc", "pinilc.control.pd",
                   "pinilc.control.pd_plus", "pinilc.control.computed_torque",

@@ -52,7 +52,7 @@ def run_trial(S, P, W, nom, mem_prev, mem, state, table, rec, theta, par, npar, 
     for k in range(S.n_steps):
         sin_t = step.begin(S, W, table, k)
         dynamics(W, nom, par, npar, S.needs)
-        status = step.advance(S, P, W, k, dm * sin_t, mem_prev, mem, state, nom)
+        status = step.advance(S, P, W, k, dm * sin_t, mem_prev, mem, state, nom, table)
         if status != step.OK:
             k_fail = k
             break
