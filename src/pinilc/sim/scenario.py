@@ -345,6 +345,15 @@ _SPECS = (
     KeySpec("q_filter_cutoff", "controller", "float", "Hz",
             "cutoff of the zero-phase first-order Q-filter applied to the learning memory "
             "between trials (forward-backward, unit DC gain); 0 = no filter", **_NONNEG),
+    KeySpec("disturbance_observer", "controller", "float", "",
+            "gain g of the implicit servo law's disturbance estimate: the last sample's "
+            "prediction error of the nominal model, low-pass filtered d^ <- (1 - g) d^ + g "
+            "estimate, added to the prediction; 0 = none (eq. (7) alone)", low=0.0, high=1.0,
+            note="> 0 needs servo_law = 'implicit'"),
+    KeySpec("observer_order", "controller", "int", "",
+            "extrapolation of the disturbance estimate over the samples ahead: 0 = the last "
+            "sample's value held, 1 = plus its filtered slope per sample (only while the "
+            "screw keeps its direction)", low=0, high=1),
     KeySpec("servo_bandwidth", "controller", "vector", "Hz",
             "closed-loop bandwidth per joint setting Kp = m_jj (2 pi f)^2, Kd = 2 zeta "
             "(2 pi f) m_jj with the nominal m_jj at q_d(0) in the coordinate's units; 0 = use "
@@ -458,6 +467,8 @@ class Scenario:
     control_delay: int = 0
     encoder_counts: int = 0
     q_filter_cutoff: float = 0.0
+    disturbance_observer: float = 0.0
+    observer_order: int = 0
     servo_bandwidth: tuple[float, ...] = (0.0, 0.0, 0.0)
     servo_damping: tuple[float, ...] = (1.0, 1.0, 1.0)
     # [plant]
@@ -550,6 +561,11 @@ class Scenario:
                     raise ScenarioError(key, getattr(self, key),
                                         f"{off!r} without a control_rate (the setting belongs "
                                         "to the sampled-data controller; set control_rate)")
+        if self.disturbance_observer > 0.0 and (self.control_rate is None
+                                                 or self.servo_law != "implicit"):
+            raise ScenarioError("disturbance_observer", self.disturbance_observer,
+                                "0 unless servo_law = 'implicit' with a control_rate (the "
+                                "estimate is the implicit law's prediction error)")
         if self.rotor_inertia > 0.0 and self.coordinate == "direct":
             raise ScenarioError("rotor_inertia", self.rotor_inertia,
                                 "0 in coordinate 'direct' (the nut force is the input there: no "

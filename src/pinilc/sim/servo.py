@@ -90,6 +90,8 @@ def settings_fields_dtype(n: int) -> list:
         ("delay", "i8"),           # control_delay [samples]
         ("quant", "f8", (n,)),     # encoder step per joint [coordinate units], 0 = ideal
         ("hc", "f8"),              # the control period T = hold h [s]
+        ("observer", "f8"),        # disturbance_observer gain g in [0, 1] (0: none)
+        ("obs_order", "i8"),       # observer_order: 0 held, 1 extrapolated linearly
     ]
 
 
@@ -98,9 +100,10 @@ def work_fields_dtype(n: int) -> list:
     q = [(name, "f8", (SLOTS, n)) for name in ("sv_u", "sv_w", "sv_sig")]
     vec = [(name, "f8", (n,)) for name in (
         "sv_q", "sv_v", "sv_e", "sv_ed", "sv_qm", "sv_vm", "sv_qp", "sv_vp", "sv_b", "sv_a",
-        "sv_rhs", "sv_bvec")]
+        "sv_rhs", "sv_bvec", "sv_dh", "sv_vm1", "sv_b1", "sv_ds", "sv_est1")]
     return q + vec + [("sv_d", "f8", (3 * n,)), ("sv_dn", "f8", (3 * n,)),
-                      ("sv_My", "f8", (n, n))]
+                      ("sv_My", "f8", (n, n)), ("sv_My1", "f8", (n, n)),
+                      ("sv_hist", "i8", (3,))]
 
 
 def encoder_steps(scenario, plant, n: int) -> np.ndarray:
@@ -126,7 +129,8 @@ def settings_fields(scenario, plant, h: float, n: int) -> dict:
     delay = int(scenario.control_delay) if rate is not None else 0
     return dict(servo=bool(implicit or delay > 0 or np.any(quant > 0.0)),
                 servo_implicit=bool(implicit), delay=delay, quant=quant,
-                hc=float(hold * h))
+                hc=float(hold * h), observer=float(scenario.disturbance_observer),
+                obs_order=int(scenario.observer_order))
 
 
 def needs(scenario) -> int:
@@ -289,35 +293,145 @@ def _nominal(S, W, nom, up):
 
 
 @jit_inline
-def _accel(S, W, cmd):
-    """W.sv_a = M^-1 (cmd - b) with the nominal model; False if singular."""
+def _accel(S, W, cmd, i):
+    """W.sv_a = M^-1 (cmd - b + d^) with the nominal model and the disturbance estimate over
+    the i-th sample from now; False if singular."""
     for j in range(S.n):
-        W.sv_rhs[j] = cmd[j] - W.sv_b[j]
+        W.sv_rhs[j] = cmd[j] - W.sv_b[j] + _dist(S, W, j, i)
     return solve_linear(W.sv_My, W.sv_rhs, S.n, W.sv_a, W.ws_work)
 
 
 @jit_inline
-def _solve(S, W, A, beta, gamma):
-    n = S.n
+def _solve(S, W, n, A, beta, s, gamma, w, sigma, w0, hint, has_hint, pattern):
+    """The inclusion of size n (the step's solvers): returns the solver's status."""
     if not S.switching:
-        if not solve_linear(A, beta, n, W.w, W.ws_work):
+        if not solve_linear(A, beta, n, w, W.ws_work):
             return SOLVER_SINGULAR
         for j in range(n):
-            W.sigma[j] = 0.0
+            sigma[j] = 0.0
         return 1
     ws = (W.ws_idx, W.ws_sub, W.ws_rhs, W.ws_sol, W.ws_work)
     if S.use_tanh:
         ts = (W.ts_F, W.ts_sg, W.ts_dsig, W.ts_dw, W.ts_wtry, W.ts_Ftry, W.ts_sgtry, W.ts_pat,
               W.ts_J)
-        return solve_tanh_equation(A, beta, W.s, gamma, S.eps, n, W.w_prev, S.tanh_tol,
-                                   S.tanh_iter, S.sign_tol, W.w, W.sigma, ts, ws)
-    code = solve_sign_inclusion(A, beta, W.s, gamma, n, W.pattern, W.flags[0] != 0, S.sign_tol,
-                                W.w, W.sigma, W.pattern2, ws)
-    if code == 1:
+        return solve_tanh_equation(A, beta, s, gamma, S.eps, n, w0, S.tanh_tol,
+                                   S.tanh_iter, S.sign_tol, w, sigma, ts, ws)
+    return solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, S.sign_tol, w, sigma,
+                                pattern, ws)
+
+
+@jit_inline
+def _inclusion(S, W, jj, gamma):
+    """A = M^ / T + K, beta = M^ (q'_d(t + T) - v - T a^) / T at the predicted state, solved
+    for w, sigma (the pattern kept as the next hint). Returns the solver's status."""
+    n = S.n
+    T = S.hc
+    if not _accel(S, W, W.tau0, jj):
+        return SOLVER_SINGULAR
+    for i in range(n):
+        W.sv_bvec[i] = W.dn[n + i] - W.sv_vp[i] - T * W.sv_a[i]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            W.A[i, j] = W.sv_My[i, j] / T + W.K[i, j]
+            acc += W.sv_My[i, j] * W.sv_bvec[j]
+        W.beta[i] = acc / T
+    code = _solve(S, W, n, W.A, W.beta, W.s, gamma, W.w, W.sigma, W.w_prev, W.pattern,
+                  W.flags[0] != 0, W.pattern2)
+    if code == 1 and S.switching and not S.use_tanh:
         for j in range(n):
             W.pattern[j] = W.pattern2[j]
         W.flags[0] = 1
     return code
+
+
+@jit_inline
+def _stuck(S, W, gamma):
+    """The prediction with the nut held (v_tj = 0 at the next sample: the self-locking band),
+    the other joints from the last system without row and column tj (as the step does)."""
+    n = S.n
+    tj = S.tj
+    w1 = W.dn[n + tj]
+    ia = 0
+    for i in range(n):
+        if i == tj:
+            continue
+        ib = 0
+        for j in range(n):
+            if j == tj:
+                continue
+            W.A2[ia, ib] = W.A[i, j]
+            ib += 1
+        W.beta2[ia] = W.beta[i] - W.A[i, tj] * w1
+        W.s2[ia] = W.s[i] + gamma * abs(w1)
+        W.w02[ia] = W.w_prev[i]
+        ia += 1
+    code = _solve(S, W, n - 1, W.A2, W.beta2, W.s2, gamma, W.w2, W.sig2, W.w02, W.pattern2,
+                  False, W.pattern2)
+    if code != 1:
+        return code
+    ia = 0
+    for j in range(n):
+        if j == tj:
+            W.w[j] = w1
+            W.sigma[j] = (_sgn(w1) if not S.use_tanh else math.tanh(w1 / S.eps)) \
+                if S.switching else 0.0
+        else:
+            W.w[j] = W.w2[ia]
+            W.sigma[j] = W.sig2[ia]
+            ia += 1
+    W.flags[0] = 0
+    return 1
+
+
+@jit_inline
+def _observe(S, W, k, nom):
+    """W.sv_dh: the disturbance estimate, the last sample's prediction error of the nominal
+    model (M^, b^ of the last sample's measured state, as that sample's prediction used),
+    M^ (v_k - v_{k-1}) / T - (u_{k-1} - b^), filtered d^ <- (1 - g) d^ + g estimate
+    (g = S.observer; d^ = 0 at t = 0); with ``observer_order`` 1 also its slope per sample
+    W.sv_ds (filtered the same way; 0 unless the screw's direction was the same over the last
+    two samples: a Lambda switch is a jump, not a trend). Then M^, b^ of this sample are kept
+    for the next."""
+    n = S.n
+    tj = S.tj
+    up = W.sv_vm[tj] >= 0.0 if tj >= 0 else True
+    hist = W.sv_hist
+    if k > 0:
+        slot = (k // S.hold - 1) % SLOTS
+        g = S.observer
+        steady = hist[2] >= 2 and hist[0] == hist[1] and hist[0] == (1 if up else 0)
+        turned = hist[0] != (1 if up else 0)
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += W.sv_My1[i, j] * (W.sv_vm[j] - W.sv_vm1[j])
+            est = acc / S.hc - W.sv_u[slot, i] + W.sv_b1[i]
+            if turned and S.transmission and i == tj:
+                # the screw turned over the last sample: its Lambda switched inside it, the
+                # estimate is of the switch, not of a disturbance; d^ is held
+                est = W.sv_dh[i]
+            W.sv_dh[i] = (1.0 - g) * W.sv_dh[i] + g * est
+            if S.obs_order == 1:
+                slope = est - W.sv_est1[i] if steady else 0.0
+                W.sv_ds[i] = (1.0 - g) * W.sv_ds[i] + g * slope if steady else 0.0
+            W.sv_est1[i] = est
+    hist[1] = hist[0]
+    hist[0] = 1 if up else 0
+    hist[2] = hist[2] + 1 if k > 0 else 1
+    _nominal(S, W, nom, up)
+    for i in range(n):
+        W.sv_vm1[i] = W.sv_vm[i]
+        W.sv_b1[i] = W.sv_b[i]
+        for j in range(n):
+            W.sv_My1[i, j] = W.sv_My[i, j]
+
+
+@jit
+def _dist(S, W, j, i):
+    """The disturbance estimate of joint j over the i-th sample from now (0: [t_k, t_k+1]):
+    d^, plus (i + 1) slopes with observer_order 1 (d^ is of the last sample)."""
+    return W.sv_dh[j] + (i + 1.0) * W.sv_ds[j]
 
 
 @jit_inline
@@ -342,7 +456,7 @@ def _implicit_command(S, P, W, k, jj, table, mem_prev, mem, state, nom):
     for i in range(jj):
         slot = (base + i) % SLOTS
         for j in range(n):
-            W.sv_rhs[j] = W.sv_u[slot, j] - W.sv_b[j]
+            W.sv_rhs[j] = W.sv_u[slot, j] - W.sv_b[j] + _dist(S, W, j, i)
         if not solve_linear(W.sv_My, W.sv_rhs, n, W.sv_a, W.ws_work):
             return SOLVER_SINGULAR, 0.0
         for j in range(n):
@@ -364,21 +478,25 @@ def _implicit_command(S, P, W, k, jj, table, mem_prev, mem, state, nom):
     gamma, code, value = laws.law(P, r, W, up, lam, mem_prev, mem, state, nom)
     if code != LAW_OK:
         return SAMPLE_LAW_FAILED, value
-    if not _accel(S, W, W.tau0):
-        return SOLVER_SINGULAR, 0.0
-    for i in range(n):
-        W.sv_bvec[i] = W.dn[n + i] - W.sv_vp[i] - T * W.sv_a[i]
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            W.A[i, j] = W.sv_My[i, j] / T + W.K[i, j]
-            acc += W.sv_My[i, j] * W.sv_bvec[j]
-        W.beta[i] = acc / T
     if S.switching and not S.use_tanh and not S.symmetric:
         return -1, 0.0
-    code = _solve(S, W, W.A, W.beta, gamma)
-    if code != 1:
-        return code, 0.0
+    # the screw's Lambda by the predicted direction over the sample, as the step picks it:
+    # the measured direction first, then the other, else the nut is predicted to stick
+    for attempt in range(2):
+        if attempt == 1 and not S.transmission:
+            break
+        is_up = up if attempt == 0 else not up
+        if attempt == 1:
+            _nominal(S, W, nom, is_up)
+        code = _inclusion(S, W, jj, gamma)
+        if code != 1:
+            return code, 0.0
+        if tj < 0 or not S.transmission or ((W.dn[n + tj] - W.w[tj]) >= 0.0) == is_up:
+            break
+        if attempt == 1:
+            code = _stuck(S, W, gamma)
+            if code != 1:
+                return code, 0.0
     laws.commit(P, r, W, gamma, up, lam, mem_prev, mem, state, nom)
     _clip(S, W.u)
     slot = (r // m) % SLOTS
@@ -430,9 +548,16 @@ def sample(S, P, W, k, table, mem_prev, mem, state, nom):
     W.u_hold, W.w_hold, W.sig_hold. Returns (code, value) as :func:`_implicit_command`."""
     n = S.n
     _measure(S, W, k)
+    if k == 0:
+        for j in range(n):
+            W.sv_dh[j] = 0.0
+            W.sv_ds[j] = 0.0
+            W.sv_est1[j] = 0.0
     _save(S, W)
     code = SAMPLE_OK
     value = 0.0
+    if S.servo_implicit and S.observer > 0.0:
+        _observe(S, W, k, nom)
     if S.servo_implicit:
         first = 0 if k == 0 else S.delay
         for jj in range(first, S.delay + 1):
