@@ -455,13 +455,31 @@ def _implicit_command(S, P, W, k, jj, table, mem_prev, mem, state, nom):
     base = k // m
     for i in range(jj):
         slot = (base + i) % SLOTS
+        is_up = up
+        stuck = False
+        for attempt in range(3):
+            # the screw's direction over the sample as the step picks it (the measured one,
+            # the other, else the nut holds: v_tj = 0; the lift is decoupled in M)
+            if attempt == 1 and not S.transmission:
+                break
+            if attempt == 2:
+                stuck = True
+                break
+            is_up = up if attempt == 0 else not up
+            _nominal(S, W, nom, is_up)
+            if not _accel(S, W, W.sv_u[slot], i):
+                return SOLVER_SINGULAR, 0.0
+            if tj < 0 or not S.transmission or (W.sv_vp[tj] + T * W.sv_a[tj] >= 0.0) == is_up:
+                break
         for j in range(n):
-            W.sv_rhs[j] = W.sv_u[slot, j] - W.sv_b[j] + _dist(S, W, j, i)
-        if not solve_linear(W.sv_My, W.sv_rhs, n, W.sv_a, W.ws_work):
-            return SOLVER_SINGULAR, 0.0
-        for j in range(n):
-            W.sv_qp[j] += T * W.sv_vp[j] + 0.5 * T * T * W.sv_a[j]
-            W.sv_vp[j] += T * W.sv_a[j]
+            if stuck and j == tj:
+                W.sv_qp[j] += 0.5 * T * W.sv_vp[j]
+                W.sv_vp[j] = 0.0
+            else:
+                W.sv_qp[j] += T * W.sv_vp[j] + 0.5 * T * T * W.sv_a[j]
+                W.sv_vp[j] += T * W.sv_a[j]
+        if tj >= 0:
+            up = W.sv_vp[tj] >= 0.0
     if jj > 0 and tj >= 0:
         up = W.sv_vp[tj] >= 0.0
         lam = (S.lam_up if up else S.lam_down) if S.transmission else S.lam_up

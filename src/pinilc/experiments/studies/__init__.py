@@ -36,6 +36,8 @@ mismatch       plant masses, lengths, friction +-20 % with the nominal controlle
                adaptive ILC against computed torque and PD+
 actuator       rotor inertia, torque limits and a sampled-data controller           item 6
                (1-10 kHz, zero-order hold): which of the paper's gains survive
+servo_rate     eq. (7) at 1-10 kHz: zero-order hold against the implicit law        issue 13
+               (pinilc.sim.servo), delay 0 and 1, 100 iterations
 =============  ===================================================================  ==========
 
 ``quick=True`` shrinks every study (a few iterations of fractions of a second at coarse steps)
@@ -52,7 +54,15 @@ from pathlib import Path
 import numpy as np
 
 from pinilc.errors import InvalidParameterError
-from pinilc.experiments.studies import actuator, long_run, mismatch, monte_carlo, regressor, robust
+from pinilc.experiments.studies import (
+    actuator,
+    long_run,
+    mismatch,
+    monte_carlo,
+    regressor,
+    robust,
+    servo_rate,
+)
 from pinilc.experiments.studies.actuator import sampled_gain_bound, torque_need
 from pinilc.experiments.studies.mismatch import MISMATCH_CASES, MISMATCH_CONTROLLERS
 from pinilc.experiments.studies.robust import RECOMMENDED, ROBUST_SETTINGS
@@ -61,7 +71,7 @@ from pinilc.output.markdown import machine, table
 
 #: every study: name -> (module, one-line description)
 STUDIES = {m.__name__.rsplit(".", 1)[1]: (m, m.DESCRIPTION)
-           for m in (long_run, robust, regressor, monte_carlo, mismatch, actuator)}
+           for m in (long_run, robust, regressor, monte_carlo, mismatch, actuator, servo_rate)}
 
 
 @dataclass
@@ -173,4 +183,4 @@ def run_study(name: str, out, quick: bool = False, progress: bool = False,
 __all__ = ["MISMATCH_CASES", "MISMATCH_CONTROLLERS", "RECOMMENDED", "ROBUST_SETTINGS",
            "STUDIES", "StudyResult", "actuator", "default_workers", "long_run", "mismatch",
            "monte_carlo", "regressor", "robust", "run", "run_many", "run_study",
-           "sampled_gain_bound", "summarise", "torque_need", "with_engine"]
+           "sampled_gain_bound", "servo_rate", "summarise", "torque_need", "with_engine"]
