@@ -20,8 +20,9 @@ KEEP = (-1,)
 RATES = (1000.0, 2000.0, 4000.0, 10000.0)
 #: computation delays [samples]
 DELAYS = (0, 1)
-#: the Q-filter's cutoff [Hz] of the last law
-Q_CUTOFF = 50.0
+#: the Q-filter's cutoff [Hz] of the last law (50 Hz measured: joint 2 4.5x worse at 1 kHz;
+#: 200 Hz: 0.8x, in `nut_position` with the observer and a one-sample delay)
+Q_CUTOFF = 200.0
 #: the sampled laws: label -> scenario changes
 LAWS = {
     "zoh eq. (7)": dict(servo_law="zoh"),
@@ -107,6 +108,9 @@ def measure(runs: dict, quick: bool = False) -> dict:
                 at[str(it)] = e[it - 1].tolist()
                 ratio[str(it)] = (e[it - 1] / cont[c][it - 1]).tolist()
         t["max_abs_e_at"], t["ratio_at"] = at, ratio
+        half = len(e) // 2
+        t["e_growth"] = (float(np.max(e[half:].max(axis=0) / e[:half].max(axis=0)))
+                         if half >= 1 else None)
         out[label] = t
     goal_rate = GOAL_RATE if GOAL_RATE in rates else rates[0]
     goals = {}
@@ -170,13 +174,17 @@ def render(tables: dict) -> tuple[list[str], list]:
                 r = t["ratio_at"].get(it)
                 row.append(", ".join(fmt(x) for x in e) if e else "-")
                 row.append(", ".join(f"{x:.3g}" for x in r) if r else "-")
+            row.append(f"{t['e_growth']:.3g}" if t.get("e_growth") is not None else "-")
             g = goals[f"{c} | {law}"]
             row.append("**reached**" if g["reached"] else "not reached")
             rows.append(row)
     head = ["coordinate", "law", "bounded"]
     for it in compare:
         head += [f"max|e| it. {it} (j1, j2, j3)", f"ratio to continuous it. {it}"]
-    L.append(table(head + ["goal"], rows))
+    L.append(table(head + ["max|e| growth", "goal"], rows))
+    L.append("")
+    L.append("max|e| growth: the largest over the joints of max|e_j| over the second half of the "
+             "iterations divided by the first half's (> 1: the error grows).")
     L.append("")
     L.append("Continuous-time law (implicit step at dt), max|e| at iterations "
              + " and ".join(str(i) for i in compare) + ": "
