@@ -14,12 +14,13 @@ what it computes at a sample t_k:
     affine in the velocity error w plus sign terms, u(w) = tau0 + K w + s o Sgn(w) +
     gamma Sgn(w) |w|_1 (:mod:`pinilc.control.base`); the controller predicts the velocity
     error at the *next sample* with its nominal model (M^, b^ = C^ q' + G^ at the measured
-    state, in the coordinate's command units, plus the rotor's J_y), held command u over T:
+    state, in the coordinate's command units, plus the rotor's J_y; d^ the observer's
+    disturbance estimate, 0 without it), held command u over T:
 
-        M^ (v_{k+1} - v_k) / T = u - b^,   w = q'_d(t_{k+1}) - v_{k+1}
+        M^ (v_{k+1} - v_k) / T = u - b^ + d^,   w = q'_d(t_{k+1}) - v_{k+1}
 
     which gives the inclusion 0 in A w - beta + s o Sgn(w) + gamma Sgn(w) |w|_1 with
-    A = M^ / T + K, beta = M^ (q'_d(t_{k+1}) - v_k - T a^) / T, a^ = M^-1 (tau0 - b^): the one
+    A = M^ / T + K, beta = M^ (q'_d(t_{k+1}) - v_k - T a^) / T, a^ = M^-1 (tau0 - b^ + d^): the one
     the simulator's implicit step solves, with T for h and the nominal model for the plant,
     solved exactly by the same solvers (:mod:`pinilc.sim.inclusion`). Its linear part is
     stable at any T (A is SPD for every T > 0) and the sign term does not chatter: it can rest
@@ -29,9 +30,21 @@ what it computes at a sample t_k:
     and a nominal model equal to the plant (``direct``, no disturbance) it *is* the
     continuous-time implicit step (tested).
 
+The screw's Lambda (and so M^, b^ in command units) is taken for the predicted direction over
+the sample as the step takes it: the measured direction first, then the other, else the nut is
+predicted to stick (v_tj = 0 at the next sample, the other joints from the reduced system).
+
+The disturbance observer (``disturbance_observer`` g > 0, implicit law only): d^ is added to the
+prediction, M^ a^ = u - b^ + d^, with d^ <- (1 - g) d^ + g (M^ (v_k - v_{k-1}) / T -
+(u_{k-1} - b^)), the last sample's prediction error (M^, b^ of the last sample, so that the
+estimate is not biased by T db/dt); held over a sample in which the screw turned. With
+``observer_order = 1`` its filtered slope per sample is added once per sample ahead (only
+while the screw keeps its direction).
+
 ``control_delay`` d (whole samples): the command computed at t_k is applied from t_{k+d}.
 The implicit law compensates it with its model (a predictor): from the measured state it
-integrates the nominal model (M^, b^ frozen at t_k) over the d commands already queued, and
+integrates the nominal model (M^, b^ at the measured state, the Lambda and the stick chosen
+per sample as above, d^ extrapolated) over the d commands already queued, and
 solves the law for row t_{k+d} of the memory at the predicted state. So theta_i(t_{k+d}) is
 built from theta_{i-1}(t_{k+d}) -- the previous trial's error d samples ahead (ILC's
 look-ahead). At t = 0 the pipeline is filled from the initial state (the controller runs from
