@@ -38,6 +38,8 @@ actuator       rotor inertia, torque limits and a sampled-data controller       
                (1-10 kHz, zero-order hold): which of the paper's gains survive
 robots         the paper's experiment on the UR5 and the Panda (eq. (7)              issue 12
                generalised, regressor ILC, PD+, computed torque, +-20 % masses)
+servo_rate     eq. (7) at 1-10 kHz: zero-order hold against the implicit law        issue 13
+               (pinilc.sim.servo), delay 0 and 1, 100 iterations
 =============  ===================================================================  ==========
 
 ``quick=True`` shrinks every study (a few iterations of fractions of a second at coarse steps)
@@ -62,6 +64,7 @@ from pinilc.experiments.studies import (
     regressor,
     robots,
     robust,
+    servo_rate,
 )
 from pinilc.experiments.studies.actuator import sampled_gain_bound, torque_need
 from pinilc.experiments.studies.mismatch import MISMATCH_CASES, MISMATCH_CONTROLLERS
@@ -71,7 +74,8 @@ from pinilc.output.markdown import machine, table
 
 #: every study: name -> (module, one-line description)
 STUDIES = {m.__name__.rsplit(".", 1)[1]: (m, m.DESCRIPTION)
-           for m in (long_run, robust, regressor, monte_carlo, mismatch, actuator, robots)}
+           for m in (long_run, robust, regressor, monte_carlo, mismatch, actuator, robots,
+                     servo_rate)}
 
 
 @dataclass
@@ -183,4 +187,4 @@ def run_study(name: str, out, quick: bool = False, progress: bool = False,
 __all__ = ["MISMATCH_CASES", "MISMATCH_CONTROLLERS", "RECOMMENDED", "ROBUST_SETTINGS",
            "STUDIES", "StudyResult", "actuator", "default_workers", "long_run", "mismatch",
            "monte_carlo", "regressor", "robots", "robust", "run", "run_many", "run_study",
-           "sampled_gain_bound", "summarise", "torque_need", "with_engine"]
+           "sampled_gain_bound", "servo_rate", "summarise", "torque_need", "with_engine"]
