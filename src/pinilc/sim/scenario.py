@@ -409,13 +409,12 @@ _SPECS = (
             "extrapolation of the disturbance estimate over the samples ahead: 0 = the last "
             "sample's value held, 1 = plus its filtered slope per sample (only while the "
             "screw keeps its direction)", low=0, high=1),
-    KeySpec("servo_bandwidth", "controller", "vector", "Hz",
+    KeySpec("servo_bandwidth", "controller", "joints", "Hz",
             "closed-loop bandwidth per joint setting Kp = m_jj (2 pi f)^2, Kd = 2 zeta "
             "(2 pi f) m_jj with the nominal m_jj at q_d(0) in the coordinate's units; 0 = use "
-            "kp, kd", length=3, broadcast=True, **_NONNEG),
-    KeySpec("servo_damping", "controller", "vector", "",
-            "damping ratio zeta per joint of servo_bandwidth", length=3, broadcast=True,
-            **_POS),
+            "kp, kd", **_NONNEG),
+    KeySpec("servo_damping", "controller", "joints", "",
+            "damping ratio zeta per joint of servo_bandwidth", **_POS),
     # [plant]
     KeySpec("coordinate", "plant", "str", "",
             "joint-1 coordinate: screw rotation phi with motor torque (eq. (8) literally), nut "

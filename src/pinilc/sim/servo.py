@@ -128,8 +128,11 @@ def encoder_steps(scenario, plant, n: int) -> np.ndarray:
     if counts <= 0:
         return out
     out[:] = 2.0 * math.pi / counts
-    # joint 1: the encoder on the screw's motor shaft (in `direct` too: the screw turns)
-    out[0] = 2.0 * math.pi / counts * plant.screw.radius * plant.screw.tan_lead * plant.scale
+    # the screw joint: the encoder on the screw's motor shaft (in `direct` too: the screw
+    # turns)
+    if plant.tj >= 0 and plant.screw is not None:
+        out[plant.tj] = (2.0 * math.pi / counts * plant.screw.radius * plant.screw.tan_lead
+                         * plant.scale)
     return out
 
 
@@ -186,12 +189,13 @@ def bandwidth_gains(scenario, nominal) -> tuple[list[float], list[float]] | None
     """(Kp, Kd) from ``servo_bandwidth`` / ``servo_damping`` with the nominal model's m_jj at
     q_d(0) (command units), or None where every bandwidth is 0 (the scenario's kp, kd kept;
     a joint with bandwidth 0 keeps its kp, kd)."""
-    fb = np.asarray(scenario.servo_bandwidth, dtype=float)
+    n = nominal.n
+    fb = np.asarray(scenario.per_joint("servo_bandwidth", n), dtype=float)
     if not np.any(fb > 0.0):
         return None
-    m = _diagonal_mass(nominal)
-    zeta = np.asarray(scenario.servo_damping, dtype=float)
-    kp, kd = list(scenario.kp), list(scenario.kd)
+    m = _diagonal_mass(nominal, scenario)
+    zeta = np.asarray(scenario.per_joint("servo_damping", n), dtype=float)
+    kp, kd = list(scenario.per_joint("kp", n)), list(scenario.per_joint("kd", n))
     for j in range(fb.size):
         if fb[j] > 0.0:
             wb = 2.0 * math.pi * fb[j]
@@ -200,21 +204,22 @@ def bandwidth_gains(scenario, nominal) -> tuple[list[float], list[float]] | None
     return kp, kd
 
 
-def bandwidth_of(kp, kd, nominal) -> tuple[np.ndarray, np.ndarray]:
-    """The (bandwidth [Hz], damping) a PD pair means with the nominal m_jj at q_d(0)."""
-    m = _diagonal_mass(nominal)
+def bandwidth_of(kp, kd, nominal, scenario=None) -> tuple[np.ndarray, np.ndarray]:
+    """The (bandwidth [Hz], damping) a PD pair means with the nominal m_jj at q_d(0) (of the
+    scenario's desired motion; the paper's without one)."""
+    m = _diagonal_mass(nominal, scenario)
     kp, kd = np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)
     wb = np.sqrt(kp / m)
     return wb / (2.0 * math.pi), kd / (2.0 * np.sqrt(kp * m))
 
 
-def _diagonal_mass(nominal) -> np.ndarray:
-    from pinilc.sim.trajectory import PaperTrajectory
+def _diagonal_mass(nominal, scenario=None) -> np.ndarray:
+    from pinilc.sim.trajectory import PaperTrajectory, trajectory_of
 
-    tr = PaperTrajectory()
+    tr = PaperTrajectory() if scenario is None else trajectory_of(scenario, nominal)
     q0 = tr.position(np.array([0.0]))[0]
     v0 = tr.velocity(np.array([0.0]))[0]
-    lam = nominal.lam(float(v0[0]))
+    lam = nominal.lam(float(v0[nominal.tj])) if nominal.tj >= 0 else None
     return np.diag(nominal.mass_matrix(q0, lam=lam)).copy()
 
 
