@@ -329,7 +329,7 @@ def test_saved_robot_result_loads_back(tmp_path):
                                         "adaptive_ilc_regressor"])
 def test_every_controller_runs_on_the_panda(controller):
     s = Scenario.paper().replace(robot="panda", controller=controller, iterations=2,
-                                 duration=1.0, dt=1e-3, output_rate=100.0)
+                                 duration=2.0, dt=1e-3, output_rate=100.0)
     exp = run_experiment(s)
     assert exp.status == "ok", exp.message
     assert exp.engine == "pinocchio" and exp.trials[0].q.shape[1] == 7
@@ -351,3 +351,10 @@ def test_robust_updates_of_the_generalised_law_on_the_ur5():
             assert np.array_equal(a.q, b.q), extra
     proj = run_experiment(base.replace(adaptation="projection", theta_bound=0.5))
     assert proj.status == "ok" and np.max(np.abs(proj.trials[-1].theta)) <= 0.5
+
+
+def test_regressor_ilc_refuses_a_motion_too_short_to_excite_its_parameters():
+    s = Scenario.paper().replace(robot="panda", controller="regressor_ilc", duration=1.0,
+                                 dt=1e-3)
+    with pytest.raises(InvalidParameterError, match=r"duration.*condition number is 1.\d+e\+10"):
+        run_experiment(s)

@@ -52,6 +52,10 @@ from pinilc.validation import as_vector, check_positive
 
 #: samples of the desired trajectory used to build the gain normalisation Fbar
 GAIN_SAMPLES = 400
+#: the largest condition number of Fbar accepted. Measured: the paper's arm 5.8e6 at most (4 s,
+#: any coordinate), the UR5 6.1e6 (4 s) and 1.4e8 (1 s), the Panda 3.6e7 (4 s) -- all learn;
+#: the Panda's 1 s motion, 1.3e10, diverges in its first iteration
+FBAR_MAX_CONDITION = 1e9
 
 
 @jit
@@ -220,6 +224,15 @@ class RegressorILC(Controller):
             Y = self.regressor(qd[k], vd[k], ad[k], lam)
             F += Y.T @ (w[:, None] * Y)
         F /= t.size
+        ev = np.linalg.eigvalsh(0.5 * (F + F.T))
+        cond = ev[-1] / ev[0] if ev[0] > 0.0 else np.inf
+        if not cond <= FBAR_MAX_CONDITION:
+            raise InvalidParameterError(
+                "duration", self.duration,
+                f"a trial whose desired motion excites every base parameter: Fbar's condition "
+                f"number is {cond:.3g} > {FBAR_MAX_CONDITION:g}, and the gain lambda_p Fbar^-1 "
+                "would make the explicit parameter update explode in the weak directions "
+                "(lengthen the trial or raise the trajectory's frequencies)", "regressor_ilc")
         try:
             Finv = np.linalg.inv(F)
         except np.linalg.LinAlgError as e:
