@@ -52,7 +52,7 @@ def bare_aba_us(robot, repeat, n=100_000) -> float:
 def step_us(scenario, repeat) -> float:
     """Per step: (3 trials - 1 trial) / (2 trials' steps), so that the set-up (the controller's
     base parameters, the gain normalisation, the tables) cancels."""
-    run_experiment(scenario.replace(iterations=1, duration=0.05))  # load / compile
+    run_experiment(scenario.replace(iterations=1))  # load / compile
     t3 = best(lambda: run_experiment(scenario.replace(iterations=3)), repeat)
     t1 = best(lambda: run_experiment(scenario.replace(iterations=1)), repeat)
     return (t3 - t1) / (2 * scenario.n_steps) * 1e6
@@ -66,7 +66,8 @@ def main(argv=None) -> int:
     print(f"{'robot':8s} {'n':>2s} {'aba [us]':>9s} " +
           " ".join(f"{c + ' [us]':>22s} {'x aba':>6s}" for c in CONTROLLERS))
     for name in args.robots:
-        base = Scenario.paper().replace(robot=name, iterations=1, duration=1.0, dt=1e-3,
+        # 2 s: the regressor ILC refuses the Panda's 1 s motion (cond(Fbar) > 1e9)
+        base = Scenario.paper().replace(robot=name, iterations=1, duration=2.0, dt=1e-3,
                                         engine="pinocchio")
         robot = base.load_robot()
         aba = bare_aba_us(robot, args.repeat)
