@@ -10,7 +10,7 @@ import pytest
 
 from pinilc.errors import InvalidParameterError, ModelError, ScenarioError
 from pinilc.model.plant import Plant
-from pinilc.model.robot import Robot, coriolis_regressor
+from pinilc.model.robot import Robot
 from pinilc.model.robots import ROBOTS, available_robots, load_robot
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import build_plant, run_experiment
