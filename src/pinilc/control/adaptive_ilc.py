@@ -25,12 +25,31 @@ import numpy as np
 
 from pinilc.control.base import LAW_FAILED, LAW_OK, Controller
 from pinilc.errors import InvalidParameterError
-from pinilc.jit import jit
+from pinilc.jit import jit, jit_inline
 from pinilc.model.paper import psi_entries
 from pinilc.validation import as_vector
 
 #: the variants of the update (P.variant)
 PLAIN, PROJECTION, LEAKAGE, DEADZONE = 0, 1, 2, 3
+
+
+@jit_inline
+def modify_previous(P, th, m):
+    """theta_{i-1}(t_k) (its first m entries) as the robust update enters it into the law, in
+    place: leakage (1 - gamma_l) theta or the projection onto the box (``P.variant``)."""
+    if P.variant == LEAKAGE:
+        for j in range(m):
+            th[j] *= 1.0 - P.leak
+    elif P.variant == PROJECTION:
+        project(P, th, m)
+
+
+@jit_inline
+def project(P, th, m):
+    """The first m entries of theta projected onto the box |theta_j| <= P.bound[j], in place."""
+    for j in range(m):
+        b = P.bound[j]
+        th[j] = min(max(th[j], -b), b)
 
 
 @jit
@@ -40,13 +59,7 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
     th = mem_prev[k]
     # theta_{i-1}(t_k) entering the law, modified in place for leakage / projection: the row
     # is read only here in this trial and is overwritten by commit() in the next one
-    if P.variant == LEAKAGE:
-        for j in range(5):
-            th[j] *= 1.0 - P.leak
-    elif P.variant == PROJECTION:
-        for j in range(5):
-            b = P.bound[j]
-            th[j] = min(max(th[j], -b), b)
+    modify_previous(P, th, 5)
     p13 = P.psi13[0] if up else P.psi13[1]
     p21, p22, p31 = psi_entries(q[2], v[1], v[2])
     ls[0], ls[1], ls[2], ls[3] = p13, p21, p22, p31
@@ -112,9 +125,7 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
     u[2] = kp[2] * e[2] + kd[2] * w[2] + p31 * n0 + sigma[2] * n4
     new[0], new[1], new[2], new[3], new[4] = n0, n1, n2, th[3], n4
     if P.variant == PROJECTION:
-        for j in range(5):
-            b = P.bound[j]
-            new[j] = min(max(new[j], -b), b)
+        project(P, new, 5)
 
 
 class AdaptiveILC(Controller):

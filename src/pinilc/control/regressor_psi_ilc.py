@@ -36,7 +36,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from pinilc.control.adaptive_ilc import DEADZONE, LEAKAGE, PLAIN, PROJECTION
+from pinilc.control.adaptive_ilc import (
+    DEADZONE,
+    LEAKAGE,
+    PLAIN,
+    PROJECTION,
+    modify_previous,
+    project,
+)
 from pinilc.control.base import LAW_FAILED, LAW_OK, NEED_PSI, Controller, command_gain
 from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit
@@ -54,13 +61,7 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
     n = P.n
     npar = P.gp.shape[0] - 1
     th = mem_prev[k]
-    if P.variant == LEAKAGE:
-        for j in range(npar + 1):
-            th[j] *= 1.0 - P.leak
-    elif P.variant == PROJECTION:
-        for j in range(npar + 1):
-            b = P.bound[j]
-            th[j] = min(max(th[j], -b), b)
+    modify_previous(P, th, npar + 1)
     g = command_gain(P, lam)
     for i in range(n):
         for j in range(npar):
@@ -125,9 +126,7 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
             acc += sigma[i] * w[i]
         new[npar] = th[npar] + P.gp[npar] * acc
     if P.variant == PROJECTION:
-        for j in range(npar + 1):
-            b = P.bound[j]
-            new[j] = min(max(new[j], -b), b)
+        project(P, new, npar + 1)
     for i in range(n):
         acc = P.kp[i] * e[i] + P.kd[i] * w[i] + sigma[i] * new[npar]
         for a in range(npar):

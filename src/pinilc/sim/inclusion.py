@@ -74,7 +74,7 @@ import math
 
 import numpy as np
 
-from pinilc.jit import jit
+from pinilc.jit import jit, jit_inline
 
 #: status codes of the solvers
 SOLVED = 1
@@ -552,6 +552,39 @@ def solve_tanh_equation(A, beta, s, gamma, eps, n, w0, tol, max_iter, sign_tol, 
                     sigma[j] = sg[j]
                 return SOLVED
     return NO_SOLUTION
+
+
+# --------------------------------------------------------------------------- the step's problem
+@jit_inline
+def step_scratch(W):
+    """The solvers' scratch arrays of a step's work record (``pinilc.sim.step.work_dtype``)."""
+    return W.ws_idx, W.ws_sub, W.ws_rhs, W.ws_sol, W.ws_work
+
+
+@jit_inline
+def tanh_step_scratch(W):
+    """The tanh solver's scratch arrays of a step's work record."""
+    return (W.ts_F, W.ts_sg, W.ts_dsig, W.ts_dw, W.ts_wtry, W.ts_Ftry, W.ts_sgtry, W.ts_pat,
+            W.ts_J)
+
+
+@jit_inline
+def solve_step(S, W, n, A, beta, s, gamma, w, sigma, w0, pattern, hint, has_hint):
+    """The implicit step's problem of size n, by the settings ``S`` (no switching terms: linear;
+    ``S.use_tanh``: the tanh equation from ``w0``; else the exact sign inclusion warm-started by
+    ``hint``): returns a solver status. The one dispatch the step (:mod:`pinilc.sim.step`) and
+    the servo law (:mod:`pinilc.sim.servo`) call."""
+    if not S.switching:
+        if not solve_linear(A, beta, n, w, W.ws_work):
+            return SINGULAR
+        for j in range(n):
+            sigma[j] = 0.0
+        return 1
+    if S.use_tanh:
+        return solve_tanh_equation(A, beta, s, gamma, S.eps, n, w0, S.tanh_tol, S.tanh_iter,
+                                   S.sign_tol, w, sigma, tanh_step_scratch(W), step_scratch(W))
+    return solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, S.sign_tol, w, sigma,
+                                pattern, step_scratch(W))
 
 
 def solver_scratch(n: int):

@@ -81,7 +81,7 @@ from pinilc.control.base import (
 )
 from pinilc.jit import jit, jit_inline
 from pinilc.sim.inclusion import SINGULAR as SOLVER_SINGULAR
-from pinilc.sim.inclusion import solve_linear, solve_sign_inclusion, solve_tanh_equation
+from pinilc.sim.inclusion import solve_linear, solve_step
 
 #: the sampled-data laws (scenario key ``servo_law``)
 SERVO_LAWS = ("zoh", "implicit")
@@ -320,25 +320,6 @@ def _accel(S, W, cmd, i):
 
 
 @jit_inline
-def _solve(S, W, n, A, beta, s, gamma, w, sigma, w0, hint, has_hint, pattern):
-    """The inclusion of size n (the step's solvers): returns the solver's status."""
-    if not S.switching:
-        if not solve_linear(A, beta, n, w, W.ws_work):
-            return SOLVER_SINGULAR
-        for j in range(n):
-            sigma[j] = 0.0
-        return 1
-    ws = (W.ws_idx, W.ws_sub, W.ws_rhs, W.ws_sol, W.ws_work)
-    if S.use_tanh:
-        ts = (W.ts_F, W.ts_sg, W.ts_dsig, W.ts_dw, W.ts_wtry, W.ts_Ftry, W.ts_sgtry, W.ts_pat,
-              W.ts_J)
-        return solve_tanh_equation(A, beta, s, gamma, S.eps, n, w0, S.tanh_tol,
-                                   S.tanh_iter, S.sign_tol, w, sigma, ts, ws)
-    return solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, S.sign_tol, w, sigma,
-                                pattern, ws)
-
-
-@jit_inline
 def _inclusion(S, W, jj, gamma):
     """A = M^ / T + K, beta = M^ (q'_d(t + T) - v - T a^) / T at the predicted state, solved
     for w, sigma (the pattern kept as the next hint). Returns the solver's status."""
@@ -354,8 +335,8 @@ def _inclusion(S, W, jj, gamma):
             W.A[i, j] = W.sv_My[i, j] / T + W.K[i, j]
             acc += W.sv_My[i, j] * W.sv_bvec[j]
         W.beta[i] = acc / T
-    code = _solve(S, W, n, W.A, W.beta, W.s, gamma, W.w, W.sigma, W.w_prev, W.pattern,
-                  W.flags[0] != 0, W.pattern2)
+    code = solve_step(S, W, n, W.A, W.beta, W.s, gamma, W.w, W.sigma, W.w_prev, W.pattern2,
+                      W.pattern, W.flags[0] != 0)
     if code == 1 and S.switching and not S.use_tanh:
         for j in range(n):
             W.pattern[j] = W.pattern2[j]
@@ -384,8 +365,8 @@ def _stuck(S, W, gamma):
         W.s2[ia] = W.s[i] + gamma * abs(w1)
         W.w02[ia] = W.w_prev[i]
         ia += 1
-    code = _solve(S, W, n - 1, W.A2, W.beta2, W.s2, gamma, W.w2, W.sig2, W.w02, W.pattern2,
-                  False, W.pattern2)
+    code = solve_step(S, W, n - 1, W.A2, W.beta2, W.s2, gamma, W.w2, W.sig2, W.w02, W.pattern2,
+                      W.pattern2, False)
     if code != 1:
         return code
     ia = 0

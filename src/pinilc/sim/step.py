@@ -82,9 +82,7 @@ from pinilc.sim import servo
 from pinilc.sim.inclusion import (
     NO_SOLUTION,
     solve_decoupled,
-    solve_linear,
-    solve_sign_inclusion,
-    solve_tanh_equation,
+    solve_step,
 )
 from pinilc.sim.inclusion import SINGULAR as SOLVER_SINGULAR
 
@@ -171,17 +169,6 @@ def make_settings(**values) -> Record:
     if missing:
         raise TypeError(f"make_settings: missing {sorted(missing)}")
     return Record(dt, **values)
-
-
-@jit_inline
-def _ws(W):
-    return W.ws_idx, W.ws_sub, W.ws_rhs, W.ws_sol, W.ws_work
-
-
-@jit_inline
-def _ts(W):
-    return (W.ts_F, W.ts_sg, W.ts_dsig, W.ts_dw, W.ts_wtry, W.ts_Ftry, W.ts_sgtry, W.ts_pat,
-            W.ts_J)
 
 
 # --------------------------------------------------------------------------- small pieces
@@ -364,22 +351,6 @@ def _stick(S, W, dist, cmd):
 
 
 @jit_inline
-def _solve(S, W, n, A, beta, s, gamma, w, sigma, w0, pattern, hint, has_hint):
-    """The step's algebraic problem of size n: returns a solver status."""
-    if not S.switching:
-        if not solve_linear(A, beta, n, w, W.ws_work):
-            return SOLVER_SINGULAR
-        for j in range(n):
-            sigma[j] = 0.0
-        return 1
-    if S.use_tanh:
-        return solve_tanh_equation(A, beta, s, gamma, S.eps, n, w0, S.tanh_tol, S.tanh_iter,
-                                   S.sign_tol, w, sigma, _ts(W), _ws(W))
-    return solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, S.sign_tol, w, sigma,
-                                pattern, _ws(W))
-
-
-@jit_inline
 def _store_failure(W, A, beta, s, gamma, n):
     W.fail_n = n
     for i in range(n):
@@ -427,7 +398,7 @@ def _implicit(S, P, W, k, dist, up, lam_c, gamma, mem_prev, mem, state, nom):
             W.beta[i] = acc / h
         if S.switching and not S.use_tanh and not S.symmetric:
             return NO_PATTERN, False, gain, lam
-        code = _solve(S, W, n, W.A, W.beta, W.s, gamma, W.w, W.sigma, W.w_prev, W.pattern2,
+        code = solve_step(S, W, n, W.A, W.beta, W.s, gamma, W.w, W.sigma, W.w_prev, W.pattern2,
                       W.pattern, has)
         if code != 1:
             if code == NO_SOLUTION and not S.use_tanh:
@@ -453,7 +424,7 @@ def _implicit(S, P, W, k, dist, up, lam_c, gamma, mem_prev, mem, state, nom):
         W.w02[m] = W.w_prev[i]
         W.pattern2[m] = W.pattern[i]
         m += 1
-    code = _solve(S, W, n - 1, W.A2, W.beta2, W.s2, gamma, W.w2, W.sig2, W.w02,
+    code = solve_step(S, W, n - 1, W.A2, W.beta2, W.s2, gamma, W.w2, W.sig2, W.w02,
                   W.pattern2, W.pattern2, W.flags[0] != 0)
     if code != 1:
         if code == NO_SOLUTION and not S.use_tanh:
