@@ -102,11 +102,12 @@ def run_all(quick: bool = False) -> dict[str, np.ndarray]:
     for name, over in cases().items():
         for engine in ("compiled", "pinocchio"):
             jobs.append((f"{name}/{engine}", dict(SHORT, **over, engine=engine)))
-    try:
-        import example_robot_data  # noqa: F401
+    from pinilc.model.robots import available_robots
+
+    if available_robots().get("ur5") is not None:
         for name, over in robot_cases().items():
             jobs.append((f"{name}/pinocchio", dict(over, engine="pinocchio")))
-    except ImportError:
+    else:
         print("example-robot-data missing: robot cases skipped", file=sys.stderr)
     if quick:
         jobs = jobs[::7]
