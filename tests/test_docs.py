@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import pytest
+
 from pinilc.sim.scenario import describe_keys
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,24 +24,15 @@ def test_architecture_names_every_module():
     assert not missing, f"docs/architecture.md does not mention: {missing}"
 
 
-def test_old_import_paths_warn_and_alias_the_moved_modules():
-    """pinilc 0.1's flat paths (``pinilc.simulate``, ...) still import, as the same module
-    object, with a DeprecationWarning naming the new path."""
+def test_the_unreleased_flat_import_paths_are_gone():
+    """pinilc 0.1 was never released with flat module paths (``pinilc.simulate``, ...): they
+    do not import, and no module exists twice under two names."""
     import importlib
-    import sys
-    import warnings
 
-    from pinilc._moved import MOVED
-
-    for old, new in MOVED.items():
-        sys.modules.pop(old, None)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            mod = importlib.import_module(old)
-        assert mod is importlib.import_module(new), f"{old} is not {new}"
-        assert mod.__spec__.name == new, f"{old} overwrote the spec of {new}"
-        assert any(issubclass(w.category, DeprecationWarning) and new in str(w.message)
-                   for w in caught), f"importing {old} did not warn about {new}"
+    for old in ("pinilc.simulate", "pinilc.scenario", "pinilc.engines", "pinilc.controllers",
+                "pinilc.viz", "pinilc.step"):
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(old)
 
 
 def _import_graph():
@@ -70,7 +63,6 @@ def _import_graph():
             elif isinstance(node, ast.Import):
                 targets = [resolve(a.name) for a in node.names if a.name.startswith("pinilc")]
             graph[m].update(t for t in targets if t and t != m)
-    graph.pop("pinilc._moved", None)  # the old-path aliases: imported by nothing
     return graph
 
 

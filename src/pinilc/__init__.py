@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import importlib
 
-from pinilc import _moved
-
 __version__ = "0.1.0"
 
 #: top-level name -> module that defines it (imported on first access)
@@ -34,6 +32,11 @@ _EXPORTS = {
     "Experiment": "pinilc.sim.results",
     "Trial": "pinilc.sim.results",
     "PaperTrajectory": "pinilc.sim.trajectory",
+    "ServoController": "pinilc.sim.runtime",
+    "TrialReport": "pinilc.sim.runtime",
+    "ControllerFault": "pinilc.sim.runtime",
+    "BuiltinPlant": "pinilc.sim.loop",
+    "run_loop": "pinilc.sim.loop",
     "generate_urdf": "pinilc.model.urdf",
     "PinilcError": "pinilc.errors",
     "InvalidParameterError": "pinilc.errors",
@@ -54,5 +57,3 @@ def __getattr__(name: str):
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_EXPORTS))
 
-
-_moved.install()

@@ -1,6 +1,7 @@
 """The ``pinilc`` command line: parse, build the scenario, call the library, write files.
 
-Sub-commands: ``check``, ``simulate``, ``reproduce``, ``view``, ``sweep``, ``study``.
+Sub-commands: ``check``, ``robots``, ``simulate``, ``reproduce``, ``view``, ``export``,
+``sweep``, ``learn``, ``study``.
 """
 
 from __future__ import annotations
@@ -97,6 +98,47 @@ def cmd_robots(args) -> int:
         where = str(path) if path is not None else "not installed (pip install 'pinilc[robots]')"
         print(f"  {name:28s} {ROBOTS[name].description}\n  {'':28s} {where}")
     return 0 if any(p is not None for p in found.values()) else 1
+
+
+def cmd_learn(args) -> int:
+    import csv
+
+    from pinilc.sim.log_learning import learn_from_log, memory_table, read_log
+    from pinilc.sim.runtime import ServoController
+    from pinilc.sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.set or []) if args.scenario else None
+    state = Path(args.state)
+    out = Path(args.out) if args.out else state
+    if state.exists():
+        ctrl = ServoController.load(state, scenario)
+    elif scenario is not None:
+        ctrl = ServoController.from_scenario(scenario)  # the first trial: nothing learnt yet
+    else:
+        raise InvalidParameterError("--state", str(state), "an existing state file, or a "
+                                    "--scenario to start learning from")
+    for path in (out, Path(args.table) if args.table else None):
+        if path is not None and path.exists() and path != state and not args.overwrite:
+            raise InvalidParameterError("output", str(path), "a path that does not exist "
+                                        "(or --overwrite)")
+    res = learn_from_log(ctrl, read_log(args.log), source=args.log)
+    ctrl.save(out)
+    if args.table:
+        names, rows = memory_table(ctrl)
+        from pinilc.files import atomic_open
+
+        with atomic_open(Path(args.table), "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(names)
+            w.writerows([[repr(float(x)) for x in r] for r in rows])
+    rep = res["report"]
+    print(f"learnt trial {rep.iteration} from {args.log}: {rep.samples} samples "
+          f"({rep.missed} missed); max|e| = "
+          + ", ".join(f"{x:.3g}" for x in rep.max_abs_e)
+          + "; max |u_log - u_controller| = "
+          + ", ".join(f"{x:.3g}" for x in res["max_command_difference"]))
+    print(f"wrote {out}" + (f" and {args.table}" if args.table else ""))
+    return 0
 
 
 def cmd_simulate(args) -> int:
@@ -389,6 +431,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start a sweep estimated to take longer than the time limit")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=cmd_sweep)
+
+    lr = sub.add_parser("learn", help="commit the learning of a trial logged elsewhere into a "
+                        "learned state (pinilc.ServoController)")
+    lr.add_argument("log", help="the recorded trial: CSV or NPZ of t, q, qdot, u per sample")
+    lr.add_argument("--state", required=True, help="the learned state file (.npz; created "
+                    "with --scenario when absent)")
+    lr.add_argument("--scenario", help="the scenario (name or TOML) the state must match")
+    lr.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key")
+    lr.add_argument("--out", help="where to write the new state (default: --state itself)")
+    lr.add_argument("--table", help="also write the next trial's memory on the sample grid "
+                    "(CSV)")
+    lr.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    lr.set_defaults(func=cmd_learn)
 
     t = sub.add_parser("study", help="run a study beyond the paper (see docs/studies.md)",
                        formatter_class=raw, epilog_factory=_study_epilog)

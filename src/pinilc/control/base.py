@@ -43,13 +43,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from pinilc import status
 from pinilc.jit import jit, jit_inline
 from pinilc.records import Record
 from pinilc.validation import as_vector
 
-#: status codes of a law
-LAW_OK = 0
-LAW_FAILED = 1
+#: status codes of a law (the one namespace, :mod:`pinilc.status`: the step passes them on)
+LAW_OK = status.OK
+LAW_FAILED = status.LAW_FAILED
 
 #: what a law needs from its nominal model each step (bit flags; see the module docstring)
 NEED_MASS = 1

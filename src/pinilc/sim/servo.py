@@ -5,9 +5,14 @@ T = m dt, and its command is held in between (:mod:`pinilc.sim.step`). ``servo_l
 what it computes at a sample t_k:
 
 ``"zoh"`` (default)
-    eq. (7) evaluated at the measured e(t_k), e'(t_k) (explicitly: sgn(e'(t_k)), the memory
-    updated with e'(t_k)). Without delay or quantisation this is the step's own sampled branch,
-    unchanged; with them it runs here (the same law, delayed / quantised).
+    eq. (7) (or any law) evaluated at the measured e(t_k), e'(t_k) (explicitly: sgn(e'(t_k)),
+    the memory updated with e'(t_k)), delayed and quantised as the settings say.
+
+The controller works in a record of its own (:mod:`pinilc.sim.work`): :func:`measure` writes
+the measured state into it, the engine evaluates the nominal model's terms there, and
+:func:`sample` computes the command. It never writes the plant's state; the simulator's
+sampled regime (:mod:`pinilc.sim.engines.kernel`) and the run-time controller
+(:class:`pinilc.sim.runtime.ServoController`) call the same compiled ``control_sample``.
 ``"implicit"``
     the implicit discrete-time sliding-mode implementation (Acary, Brogliato & Orlov, IEEE TAC
     2012; Huber, Acary & Brogliato, IEEE TAC 2016) of eq. (7) at the control rate. The law is
@@ -73,52 +78,25 @@ import math
 import numpy as np
 
 from pinilc.control import laws
-from pinilc.control.base import (
-    LAW_OK,
-    NEED_BIAS,
-    NEED_MASS,
-    mass_in_command_units,
-)
+from pinilc.control.base import NEED_BIAS, NEED_MASS
 from pinilc.jit import jit, jit_inline
-from pinilc.sim.inclusion import SINGULAR as SOLVER_SINGULAR
-from pinilc.sim.inclusion import solve_linear, solve_step
+from pinilc.sim.implicit import (
+    clip,
+    explicit_step,
+    gain,
+    lam,
+    mass_in_coordinate,
+    sign_of,
+    solve_directional,
+)
+from pinilc.sim.step import OK, nut_coordinates
+from pinilc.sim.work import MAX_DELAY, OUT_FAIL, SLOTS
 
 #: the sampled-data laws (scenario key ``servo_law``)
 SERVO_LAWS = ("zoh", "implicit")
-#: the largest ``control_delay`` [samples] (the command queue's length - 1)
-MAX_DELAY = 8
-SLOTS = MAX_DELAY + 1
-
-#: codes of :func:`sample` besides 1 = solved (the solver's codes otherwise)
-SAMPLE_OK = 1
-SAMPLE_LAW_FAILED = -100
 
 
-# --------------------------------------------------------------------------- records
-def settings_fields_dtype(n: int) -> list:
-    """The step settings' fields of this module (appended to ``step.settings_dtype``)."""
-    return [
-        ("servo", "?"),            # the sampled branch runs here (implicit, delay or counts)
-        ("servo_implicit", "?"),   # servo_law = "implicit"
-        ("delay", "i8"),           # control_delay [samples]
-        ("quant", "f8", (n,)),     # encoder step per joint [coordinate units], 0 = ideal
-        ("hc", "f8"),              # the control period T = hold h [s]
-        ("observer", "f8"),        # disturbance_observer gain g in [0, 1] (0: none)
-        ("obs_order", "i8"),       # observer_order: 0 held, 1 extrapolated linearly
-    ]
-
-
-def work_fields_dtype(n: int) -> list:
-    """The work record's fields of this module (appended to ``step.work_dtype``)."""
-    q = [(name, "f8", (SLOTS, n)) for name in ("sv_u", "sv_w", "sv_sig")]
-    vec = [(name, "f8", (n,)) for name in (
-        "sv_q", "sv_v", "sv_e", "sv_ed", "sv_qm", "sv_vm", "sv_qp", "sv_vp", "sv_b", "sv_a",
-        "sv_rhs", "sv_bvec", "sv_dh", "sv_vm1", "sv_b1", "sv_ds", "sv_est1")]
-    return q + vec + [("sv_d", "f8", (3 * n,)), ("sv_dn", "f8", (3 * n,)),
-                      ("sv_My", "f8", (n, n)), ("sv_My1", "f8", (n, n)),
-                      ("sv_hist", "i8", (3,))]
-
-
+# --------------------------------------------------------------------------- settings
 def encoder_steps(scenario, plant, n: int) -> np.ndarray:
     """The quantisation step of each joint's measured position in the coordinate's units
     (0 = ideal): 2 pi / counts of motor angle; joint 1's motor turns the screw, y = scale x,
@@ -137,14 +115,14 @@ def encoder_steps(scenario, plant, n: int) -> np.ndarray:
 
 
 def settings_fields(scenario, plant, h: float, n: int) -> dict:
-    """The values of :func:`settings_fields_dtype` for a scenario."""
+    """The sampled controller's fields of the settings record (:func:`pinilc.sim.work.
+    settings_dtype`) for a scenario."""
     rate = scenario.control_rate
     hold = max(1, int(round(1.0 / (rate * h)))) if rate is not None else 0
     implicit = rate is not None and scenario.servo_law == "implicit"
     quant = encoder_steps(scenario, plant, n) if rate is not None else np.zeros(n)
     delay = int(scenario.control_delay) if rate is not None else 0
-    return dict(servo=bool(implicit or delay > 0 or np.any(quant > 0.0)),
-                servo_implicit=bool(implicit), delay=delay, quant=quant,
+    return dict(servo_implicit=bool(implicit), delay=delay, quant=quant,
                 hc=float(hold * h), observer=float(scenario.disturbance_observer),
                 obs_order=int(scenario.observer_order))
 
@@ -238,164 +216,102 @@ def end_trial(setup, ctrl) -> None:
 
 
 # --------------------------------------------------------------------------- numba
-@jit
-def _sgn(x):
-    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+@jit_inline
+def start(S, X):
+    """Reset the controller's record X for a trial (the queue is filled by the first sample)."""
+    for j in range(S.n):
+        X.w_prev[j] = 0.0
+        X.pattern[j] = 0
+        X.sv_dh[j] = 0.0
+        X.sv_ds[j] = 0.0
+        X.sv_est1[j] = 0.0
+        for r in range(4):
+            X.metrics[r, j] = 0.0
+    for j in range(3):
+        X.sv_hist[j] = 0
+    X.flags[0] = 0
+    X.fail_n = 0
+    for j in range(X.out.shape[0]):
+        X.out[j] = 0.0
 
 
 @jit_inline
-def _clip(S, u):
-    for j in range(S.n):
-        lim = S.limits[j]
-        if lim > 0.0:
-            u[j] = max(-lim, min(lim, u[j]))
-
-
-@jit_inline
-def _measure(S, W, k):
-    """W.sv_qm, W.sv_vm: the measured position (quantised) and velocity (backward difference
-    of the quantised positions over T; the true one at t = 0 or without quantisation)."""
-    for j in range(S.n):
+def measure(S, X, k, table, q, v):
+    """The controller's view of the sample at step k: the measured position (quantised to the
+    encoder's step) and velocity (the backward difference of the quantised positions over T;
+    the given one at t = 0 or without quantisation) into X.q, X.v (and X.sv_qm, X.sv_vm), the
+    desired motion X.d = q_d(t_k), the errors X.e, X.ed, their metrics over the samples
+    (X.metrics, as :func:`pinilc.sim.step.begin` keeps the plant's) and the nut coordinates
+    the nominal model is evaluated at."""
+    n = S.n
+    for j in range(3 * n):
+        X.d[j] = table[k, j]
+    for j in range(n):
         dq = S.quant[j]
         if dq > 0.0:
-            qm = math.floor(W.q[j] / dq + 0.5) * dq
+            qm = math.floor(q[j] / dq + 0.5) * dq
             if k == 0:
-                W.sv_vm[j] = W.v[j]
+                X.sv_vm[j] = v[j]
             else:
-                W.sv_vm[j] = (qm - W.sv_qm[j]) / S.hc
-            W.sv_qm[j] = qm
+                X.sv_vm[j] = (qm - X.sv_qm[j]) / S.hc
+            X.sv_qm[j] = qm
         else:
-            W.sv_qm[j] = W.q[j]
-            W.sv_vm[j] = W.v[j]
+            X.sv_qm[j] = q[j]
+            X.sv_vm[j] = v[j]
+        X.q[j] = X.sv_qm[j]
+        X.v[j] = X.sv_vm[j]
+        e = X.d[j] - X.q[j]
+        ed = X.d[n + j] - X.v[j]
+        X.e[j] = e
+        X.ed[j] = ed
+        m = X.metrics
+        if abs(e) > m[0, j]:
+            m[0, j] = abs(e)
+        if abs(ed) > m[1, j]:
+            m[1, j] = abs(ed)
+        m[2, j] += e * e
+        m[3, j] += ed * ed
+    nut_coordinates(S, X)
 
 
 @jit_inline
-def _save(S, W):
-    n = S.n
-    for j in range(n):
-        W.sv_q[j] = W.q[j]
-        W.sv_v[j] = W.v[j]
-        W.sv_e[j] = W.e[j]
-        W.sv_ed[j] = W.ed[j]
-    for j in range(3 * n):
-        W.sv_d[j] = W.d[j]
-        W.sv_dn[j] = W.dn[j]
-
-
-@jit_inline
-def _restore(S, W):
-    n = S.n
-    for j in range(n):
-        W.q[j] = W.sv_q[j]
-        W.v[j] = W.sv_v[j]
-        W.e[j] = W.sv_e[j]
-        W.ed[j] = W.sv_ed[j]
-    for j in range(3 * n):
-        W.d[j] = W.sv_d[j]
-        W.dn[j] = W.sv_dn[j]
-
-
-@jit_inline
-def _nominal(S, W, nom, up):
-    """W.sv_My, W.sv_b: the nominal M and bias (nut coordinates) in the coordinate's command
-    units (the screw's F / u for the direction ``up``, the nominal scale), plus the rotor's
-    J_y."""
-    n = S.n
+def _in_command_units(S, X, nom, up):
+    """X.My, X.sv_b: the nominal M (plus the rotor's J_y) and bias in the coordinate's command
+    units, for the screw's direction ``up``."""
     tj = S.tj
-    gain = (S.gain_up if up else S.gain_down) if tj >= 0 else 1.0
-    mass_in_command_units(nom.M, n, tj, gain, S.nscale, W.sv_My)
-    for j in range(n):
-        W.sv_b[j] = nom.b[j] / gain if j == tj else nom.b[j]
-    if tj >= 0:
-        W.sv_My[tj, tj] += S.rotor
-
-
-@jit_inline
-def _accel(S, W, cmd, i):
-    """W.sv_a = M^-1 (cmd - b + d^) with the nominal model and the disturbance estimate over
-    the i-th sample from now; False if singular."""
+    g = gain(S, up) if tj >= 0 else 1.0
+    mass_in_coordinate(S, X, nom.M, S.nscale, g)
     for j in range(S.n):
-        W.sv_rhs[j] = cmd[j] - W.sv_b[j] + _dist(S, W, j, i)
-    return solve_linear(W.sv_My, W.sv_rhs, S.n, W.sv_a, W.ws_work)
+        X.sv_b[j] = nom.b[j] / g if j == tj else nom.b[j]
+
+
+@jit
+def _dist(S, X, j, i):
+    """The disturbance estimate of joint j over the i-th sample from now (0: [t_k, t_k+1]):
+    d^, plus (i + 1) slopes with observer_order 1 (d^ is of the last sample)."""
+    return X.sv_dh[j] + (i + 1.0) * X.sv_ds[j]
 
 
 @jit_inline
-def _inclusion(S, W, jj, gamma):
-    """A = M^ / T + K, beta = M^ (q'_d(t + T) - v - T a^) / T at the predicted state, solved
-    for w, sigma (the pattern kept as the next hint). Returns the solver's status."""
-    n = S.n
-    T = S.hc
-    if not _accel(S, W, W.tau0, jj):
-        return SOLVER_SINGULAR
-    for i in range(n):
-        W.sv_bvec[i] = W.dn[n + i] - W.sv_vp[i] - T * W.sv_a[i]
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            W.A[i, j] = W.sv_My[i, j] / T + W.K[i, j]
-            acc += W.sv_My[i, j] * W.sv_bvec[j]
-        W.beta[i] = acc / T
-    code = solve_step(S, W, n, W.A, W.beta, W.s, gamma, W.w, W.sigma, W.w_prev, W.pattern2,
-                      W.pattern, W.flags[0] != 0)
-    if code == 1 and S.switching and not S.use_tanh:
-        for j in range(n):
-            W.pattern[j] = W.pattern2[j]
-        W.flags[0] = 1
-    return code
+def _with_estimate(S, X, cmd, i):
+    """X.cmdx = cmd + the disturbance estimate over the i-th sample from now."""
+    for j in range(S.n):
+        X.cmdx[j] = cmd[j] + _dist(S, X, j, i)
 
 
 @jit_inline
-def _stuck(S, W, gamma):
-    """The prediction with the nut held (v_tj = 0 at the next sample: the self-locking band),
-    the other joints from the last system without row and column tj (as the step does)."""
-    n = S.n
-    tj = S.tj
-    w1 = W.dn[n + tj]
-    ia = 0
-    for i in range(n):
-        if i == tj:
-            continue
-        ib = 0
-        for j in range(n):
-            if j == tj:
-                continue
-            W.A2[ia, ib] = W.A[i, j]
-            ib += 1
-        W.beta2[ia] = W.beta[i] - W.A[i, tj] * w1
-        W.s2[ia] = W.s[i] + gamma * abs(w1)
-        W.w02[ia] = W.w_prev[i]
-        ia += 1
-    code = solve_step(S, W, n - 1, W.A2, W.beta2, W.s2, gamma, W.w2, W.sig2, W.w02, W.pattern2,
-                      W.pattern2, False)
-    if code != 1:
-        return code
-    ia = 0
-    for j in range(n):
-        if j == tj:
-            W.w[j] = w1
-            W.sigma[j] = (_sgn(w1) if not S.use_tanh else math.tanh(w1 / S.eps)) \
-                if S.switching else 0.0
-        else:
-            W.w[j] = W.w2[ia]
-            W.sigma[j] = W.sig2[ia]
-            ia += 1
-    W.flags[0] = 0
-    return 1
-
-
-@jit_inline
-def _observe(S, W, k, nom):
-    """W.sv_dh: the disturbance estimate, the last sample's prediction error of the nominal
+def _observe(S, X, k, nom):
+    """X.sv_dh: the disturbance estimate, the last sample's prediction error of the nominal
     model (M^, b^ of the last sample's measured state, as that sample's prediction used),
     M^ (v_k - v_{k-1}) / T - (u_{k-1} - b^), filtered d^ <- (1 - g) d^ + g estimate
     (g = S.observer; d^ = 0 at t = 0); with ``observer_order`` 1 also its slope per sample
-    W.sv_ds (filtered the same way; 0 unless the screw's direction was the same over the last
+    X.sv_ds (filtered the same way; 0 unless the screw's direction was the same over the last
     two samples: a Lambda switch is a jump, not a trend). Then M^, b^ of this sample are kept
     for the next."""
     n = S.n
     tj = S.tj
-    up = W.sv_vm[tj] >= 0.0 if tj >= 0 else True
-    hist = W.sv_hist
+    up = X.sv_vm[tj] >= 0.0 if tj >= 0 else True
+    hist = X.sv_hist
     if k > 0:
         slot = (k // S.hold - 1) % SLOTS
         g = S.observer
@@ -404,40 +320,44 @@ def _observe(S, W, k, nom):
         for i in range(n):
             acc = 0.0
             for j in range(n):
-                acc += W.sv_My1[i, j] * (W.sv_vm[j] - W.sv_vm1[j])
-            est = acc / S.hc - W.sv_u[slot, i] + W.sv_b1[i]
+                acc += X.sv_My1[i, j] * (X.sv_vm[j] - X.sv_vm1[j])
+            est = acc / S.hc - X.sv_u[slot, i] + X.sv_b1[i]
             if turned and S.transmission and i == tj:
                 # the screw turned over the last sample: its Lambda switched inside it, the
                 # estimate is of the switch, not of a disturbance; d^ is held
-                est = W.sv_dh[i]
-            W.sv_dh[i] = (1.0 - g) * W.sv_dh[i] + g * est
+                est = X.sv_dh[i]
+            X.sv_dh[i] = (1.0 - g) * X.sv_dh[i] + g * est
             if S.obs_order == 1:
-                slope = est - W.sv_est1[i] if steady else 0.0
-                W.sv_ds[i] = (1.0 - g) * W.sv_ds[i] + g * slope if steady else 0.0
-            W.sv_est1[i] = est
+                slope = est - X.sv_est1[i] if steady else 0.0
+                X.sv_ds[i] = (1.0 - g) * X.sv_ds[i] + g * slope if steady else 0.0
+            X.sv_est1[i] = est
     hist[1] = hist[0]
     hist[0] = 1 if up else 0
     hist[2] = hist[2] + 1 if k > 0 else 1
-    _nominal(S, W, nom, up)
+    _in_command_units(S, X, nom, up)
     for i in range(n):
-        W.sv_vm1[i] = W.sv_vm[i]
-        W.sv_b1[i] = W.sv_b[i]
+        X.sv_vm1[i] = X.sv_vm[i]
+        X.sv_b1[i] = X.sv_b[i]
         for j in range(n):
-            W.sv_My1[i, j] = W.sv_My[i, j]
-
-
-@jit
-def _dist(S, W, j, i):
-    """The disturbance estimate of joint j over the i-th sample from now (0: [t_k, t_k+1]):
-    d^, plus (i + 1) slopes with observer_order 1 (d^ is of the last sample)."""
-    return W.sv_dh[j] + (i + 1.0) * W.sv_ds[j]
+            X.sv_My1[i, j] = X.My[i, j]
 
 
 @jit_inline
-def _implicit_command(S, P, W, k, jj, table, mem_prev, mem, state, nom):
+def _queue(S, X, r):
+    """The solved command, w, sigma of the sample at step r into its queue slot."""
+    slot = (r // S.hold) % SLOTS
+    for j in range(S.n):
+        X.sv_u[slot, j] = X.u[j]
+        X.sv_w[slot, j] = X.w[j]
+        X.sv_sig[slot, j] = X.sigma[j]
+
+
+@jit_inline
+def _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom):
     """The implicit law's command for the sample jj samples after t_k (row r = k + jj m), from
-    the state predicted over the jj queued commands; stored in its queue slot. Returns
-    (code, value): SAMPLE_OK, SAMPLE_LAW_FAILED (value: the law's number) or a solver code."""
+    the state predicted over the jj queued commands (the nominal model's explicit step over T
+    per queued command, :func:`pinilc.sim.implicit.explicit_step`); queued. Returns a
+    status."""
     n = S.n
     m = S.hold
     T = S.hc
@@ -446,156 +366,101 @@ def _implicit_command(S, P, W, k, jj, table, mem_prev, mem, state, nom):
     tj = S.tj
     # the prediction: the measured state, the nominal model frozen at t_k, the queued commands
     for j in range(n):
-        W.sv_qp[j] = W.sv_qm[j]
-        W.sv_vp[j] = W.sv_vm[j]
-    up = W.sv_vm[tj] >= 0.0 if tj >= 0 else True
-    lam = (S.lam_up if up else S.lam_down) if S.transmission else S.lam_up
-    _nominal(S, W, nom, up)
+        X.sv_qp[j] = X.sv_qm[j]
+        X.sv_vp[j] = X.sv_vm[j]
+    up = X.sv_vm[tj] >= 0.0 if tj >= 0 else True
     base = k // m
     for i in range(jj):
-        slot = (base + i) % SLOTS
-        is_up = up
-        stuck = False
-        for attempt in range(3):
-            # the screw's direction over the sample as the step picks it (the measured one,
-            # the other, else the nut holds: v_tj = 0; the lift is decoupled in M)
-            if attempt == 1 and not S.transmission:
-                break
-            if attempt == 2:
-                stuck = True
-                break
-            is_up = up if attempt == 0 else not up
-            _nominal(S, W, nom, is_up)
-            if not _accel(S, W, W.sv_u[slot], i):
-                return SOLVER_SINGULAR, 0.0
-            if tj < 0 or not S.transmission or (W.sv_vp[tj] + T * W.sv_a[tj] >= 0.0) == is_up:
-                break
+        _with_estimate(S, X, X.sv_u[(base + i) % SLOTS], i)
+        code, force, lam_s = explicit_step(S, X, nom.M, nom.b, S.nscale, X.sv_vp, T, 0.0, up,
+                                           X.cmdx)
+        if code != OK:
+            return code
         for j in range(n):
-            if stuck and j == tj:
-                W.sv_qp[j] += 0.5 * T * W.sv_vp[j]
-                W.sv_vp[j] = 0.0
-            else:
-                W.sv_qp[j] += T * W.sv_vp[j] + 0.5 * T * T * W.sv_a[j]
-                W.sv_vp[j] += T * W.sv_a[j]
+            X.sv_qp[j] += 0.5 * T * (X.sv_vp[j] + X.vnew[j])
+            X.sv_vp[j] = X.vnew[j]
         if tj >= 0:
-            up = W.sv_vp[tj] >= 0.0
-    if jj > 0 and tj >= 0:
-        up = W.sv_vp[tj] >= 0.0
-        lam = (S.lam_up if up else S.lam_down) if S.transmission else S.lam_up
-        _nominal(S, W, nom, up)
+            up = X.sv_vp[tj] >= 0.0
+    lam_c = lam(S, up)
     # the law at the predicted state and the desired motion at t_r (and q'_d at t_r + T)
     for j in range(3 * n):
-        W.d[j] = table[r, j]
-        W.dn[j] = table[rn, j]
+        X.d[j] = table[r, j]
+        X.dn[j] = table[rn, j]
     for j in range(n):
-        W.q[j] = W.sv_qp[j]
-        W.v[j] = W.sv_vp[j]
-        W.e[j] = W.d[j] - W.sv_qp[j]
-        W.ed[j] = W.d[n + j] - W.sv_vp[j]
-    gamma, code, value = laws.law(P, r, W, up, lam, mem_prev, mem, state, nom)
-    if code != LAW_OK:
-        return SAMPLE_LAW_FAILED, value
-    if S.switching and not S.use_tanh and not S.symmetric:
-        return -1, 0.0
-    # the screw's Lambda by the predicted direction over the sample, as the step picks it:
-    # the measured direction first, then the other, else the nut is predicted to stick
-    for attempt in range(2):
-        if attempt == 1 and not S.transmission:
-            break
-        is_up = up if attempt == 0 else not up
-        if attempt == 1:
-            _nominal(S, W, nom, is_up)
-        code = _inclusion(S, W, jj, gamma)
-        if code != 1:
-            return code, 0.0
-        if tj < 0 or not S.transmission or ((W.dn[n + tj] - W.w[tj]) >= 0.0) == is_up:
-            break
-        if attempt == 1:
-            code = _stuck(S, W, gamma)
-            if code != 1:
-                return code, 0.0
-    laws.commit(P, r, W, gamma, up, lam, mem_prev, mem, state, nom)
-    _clip(S, W.u)
-    slot = (r // m) % SLOTS
-    for j in range(n):
-        W.sv_u[slot, j] = W.u[j]
-        W.sv_w[slot, j] = W.w[j]
-        W.sv_sig[slot, j] = W.sigma[j]
-    return SAMPLE_OK, 0.0
+        X.q[j] = X.sv_qp[j]
+        X.v[j] = X.sv_vp[j]
+        X.e[j] = X.d[j] - X.sv_qp[j]
+        X.ed[j] = X.d[n + j] - X.sv_vp[j]
+    gamma, code, value = laws.law(P, r, X, up, lam_c, mem_prev, mem, state, nom)
+    if code != OK:
+        X.out[OUT_FAIL] = value
+        return code
+    # the implicit step of the nominal model over T, Lambda by the predicted direction
+    _with_estimate(S, X, X.tau0, jj)
+    code, stuck, is_up = solve_directional(S, X, up, gamma, nom.M, nom.b, S.nscale, X.sv_vp,
+                                           T, X.cmdx, 0.0)
+    if code != OK:
+        return code
+    laws.commit(P, r, X, gamma, up, lam_c, mem_prev, mem, state, nom)
+    clip(S, X.u)
+    _queue(S, X, r)
+    return OK
 
 
 @jit_inline
-def _zoh_command(S, P, W, k, mem_prev, mem, state, nom):
-    """Eq. (7) at the measured (quantised) state of t_k, queued d samples ahead (at t = 0 also
-    into the d slots before)."""
+def _zoh_command(S, P, X, k, mem_prev, mem, state, nom):
+    """Eq. (7) (any law) at the measured state of t_k, explicitly (w = e', sigma = sgn(e')),
+    queued d samples ahead (at t = 0 also into the d slots before)."""
     n = S.n
     tj = S.tj
+    up = X.v[tj] >= 0.0 if tj >= 0 else True
+    lam_c = lam(S, up)
+    gamma, code, value = laws.law(P, k, X, up, lam_c, mem_prev, mem, state, nom)
+    if code != OK:
+        X.out[OUT_FAIL] = value
+        return code
     for j in range(n):
-        W.q[j] = W.sv_qm[j]
-        W.v[j] = W.sv_vm[j]
-        W.e[j] = W.d[j] - W.sv_qm[j]
-        W.ed[j] = W.d[n + j] - W.sv_vm[j]
-    up = W.v[tj] >= 0.0 if tj >= 0 else True
-    lam = (S.lam_up if up else S.lam_down) if S.transmission else S.lam_up
-    gamma, code, value = laws.law(P, k, W, up, lam, mem_prev, mem, state, nom)
-    if code != LAW_OK:
-        return SAMPLE_LAW_FAILED, value
-    for j in range(n):
-        W.w[j] = W.ed[j]
-        W.sigma[j] = _sgn(W.ed[j]) if S.switching else 0.0
-        if S.switching and S.use_tanh:
-            W.sigma[j] = math.tanh(W.ed[j] / S.eps)
-    laws.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
-    _clip(S, W.u)
-    base = k // S.hold
+        X.w[j] = X.ed[j]
+        X.sigma[j] = sign_of(S, X.ed[j])
+    laws.commit(P, k, X, gamma, up, lam_c, mem_prev, mem, state, nom)
+    clip(S, X.u)
     first = 0 if k == 0 else S.delay
     for i in range(first, S.delay + 1):
-        slot = (base + i) % SLOTS
-        for j in range(n):
-            W.sv_u[slot, j] = W.u[j]
-            W.sv_w[slot, j] = W.w[j]
-            W.sv_sig[slot, j] = W.sigma[j]
-    return SAMPLE_OK, 0.0
+        _queue(S, X, k + i * S.hold)
+    return OK
 
 
 @jit_inline
-def sample(S, P, W, k, table, mem_prev, mem, state, nom):
-    """The controller's work at the sample t_k (k a multiple of S.hold): measure, compute the
-    command(s) of the law (:data:`SERVO_LAWS`), and put the command of *this* sample into
-    W.u_hold, W.w_hold, W.sig_hold. Returns (code, value) as :func:`_implicit_command`."""
+def sample(S, P, X, k, table, mem_prev, mem, state, nom):
+    """The controller's work at the sample t_k (k a multiple of S.hold), after :func:`measure`
+    and the nominal model's terms at the measured state: the command(s) of the law
+    (:data:`SERVO_LAWS`), and the command of *this* sample into X.u_hold, X.w_hold,
+    X.sig_hold. Returns a status of :mod:`pinilc.status`."""
     n = S.n
-    _measure(S, W, k)
-    if k == 0:
-        for j in range(n):
-            W.sv_dh[j] = 0.0
-            W.sv_ds[j] = 0.0
-            W.sv_est1[j] = 0.0
-    _save(S, W)
-    code = SAMPLE_OK
-    value = 0.0
-    if S.servo_implicit and S.observer > 0.0:
-        _observe(S, W, k, nom)
+    code = OK
     if S.servo_implicit:
+        if S.observer > 0.0:
+            _observe(S, X, k, nom)
         first = 0 if k == 0 else S.delay
         for jj in range(first, S.delay + 1):
             if k + jj * S.hold >= S.n_steps:
                 break
-            code, value = _implicit_command(S, P, W, k, jj, table, mem_prev, mem, state, nom)
-            if code != SAMPLE_OK:
+            code = _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom)
+            if code != OK:
                 break
     else:
-        code, value = _zoh_command(S, P, W, k, mem_prev, mem, state, nom)
-    _restore(S, W)
-    if code != SAMPLE_OK:
-        return code, value
+        code = _zoh_command(S, P, X, k, mem_prev, mem, state, nom)
+    if code != OK:
+        return code
     slot = (k // S.hold) % SLOTS
     for j in range(n):
-        W.u_hold[j] = W.sv_u[slot, j]
-        W.w_hold[j] = W.sv_w[slot, j]
-        W.sig_hold[j] = W.sv_sig[slot, j]
-    return SAMPLE_OK, 0.0
+        X.u_hold[j] = X.sv_u[slot, j]
+        X.w_hold[j] = X.sv_w[slot, j]
+        X.sig_hold[j] = X.sv_sig[slot, j]
+        X.w_prev[j] = X.w_hold[j]
+    return OK
 
 
 __all__ = ["MAX_DELAY", "SERVO_LAWS", "apply_gains", "bandwidth_gains", "bandwidth_of",
-           "encoder_steps", "end_trial", "needs", "q_filter", "q_pole", "sample",
-           "settings_fields", "settings_fields_dtype", "work_fields_dtype"]
+           "encoder_steps", "end_trial", "measure", "needs", "q_filter", "q_pole", "sample",
+           "settings_fields", "start"]

@@ -10,7 +10,7 @@ describes the discretisation); they differ only in where M(q) and the bias come 
 
 from __future__ import annotations
 
-import threading
+import contextlib
 import time
 
 from pinilc.control import make_controller
@@ -23,9 +23,6 @@ from pinilc.sim.engines import codegen, select_engine
 from pinilc.sim.engines.pinocchio import Dynamics
 from pinilc.sim.results import Experiment
 from pinilc.sim.trial import Q_LIMIT, V_LIMIT, TrialSetup
-
-#: one Pinocchio-engine trial at a time per process (its callback is process-global)
-_PINOCCHIO_LOCK = threading.Lock()
 
 
 def build_plant(scenario, params: ArmParameters | None = None, screw=None, *,
@@ -80,6 +77,8 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
     progress : callable, optional
         ``progress(iteration, fraction)``, called with 0.0 and 1.0 around each trial.
     """
+    if getattr(scenario, "plant", "builtin") == "mujoco":
+        return _run_on_mujoco(scenario, plant, nominal, controller, progress)
     t0 = time.perf_counter()
     plant = build_plant(scenario) if plant is None else plant
     if nominal is None and scenario.mismatched:
@@ -93,26 +92,54 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
     driver = codegen.load_engine(engine)
     ctrl.begin_experiment(setup.n_steps, scenario.iterations)
     amps = draw_amplitudes(scenario.iterations, scenario.disturbance_amplitude, scenario.seed)
+    callbacks = contextlib.ExitStack()
+    if engine == "pinocchio":
+        cols = getattr(ctrl, "columns", None)
+        needs = setup.settings.needs
+        callbacks.enter_context(Dynamics(plant, nominal, needs, setup.work,
+                                         setup.nominal_arrays, cols))
+        if setup.hold:
+            # the sampled controller's record: the nominal model at its measured state
+            callbacks.enter_context(Dynamics(nominal, nominal, needs, setup.controller_work,
+                                             setup.nominal_arrays, cols))
+    with callbacks:
+        trials, status, message = _run_trials(scenario, setup, ctrl, driver, amps, progress)
+    return Experiment(scenario=scenario, trials=trials, status=status, message=message,
+                      seed=scenario.seed, wall_time=time.perf_counter() - t0, engine=engine)
+
+
+def _run_on_mujoco(scenario, plant, nominal, controller, progress) -> Experiment:
+    """``plant = "mujoco"``: the scenario's controller (:class:`pinilc.sim.runtime.
+    ServoController`, its nominal model only) in an outer loop over MuJoCo's ``mj_step``
+    (:class:`pinilc.sim.mujoco_plant.MujocoPlant`, the scenario's true plant)."""
+    from pinilc.errors import InvalidParameterError
+    from pinilc.sim.loop import run_loop
+    from pinilc.sim.mujoco_plant import MujocoPlant
+    from pinilc.sim.runtime import ServoController
+
+    for name, value in (("plant", plant), ("nominal", nominal), ("controller", controller)):
+        if value is not None:
+            raise InvalidParameterError(name, type(value).__name__, "None with plant = "
+                                        "'mujoco' (the plant and controller come from the "
+                                        "scenario)")
+    ctrl = ServoController.from_scenario(scenario)
+    return run_loop(ctrl, MujocoPlant.from_scenario(scenario), progress=progress)
+
+
+def _run_trials(scenario, setup, ctrl, driver, amps, progress):
     trials = []
     status, message = "ok", ""
-    callback = None
-    if engine == "pinocchio":
-        callback = Dynamics(plant, nominal, setup.settings.needs, setup.work,
-                            setup.nominal_arrays, getattr(ctrl, "columns", None))
     for i in range(1, scenario.iterations + 1):
         ctrl.begin_trial(i)
         if progress is not None:
             progress(i, 0.0)
         dm = float(amps[i - 1])
         rec, theta = setup.new_records()
-        args = (setup.settings.record, setup.law.record, setup.work.record,
-                setup.nominal_arrays.record, ctrl.mem_prev, ctrl.mem, ctrl.state, setup.table,
-                rec, theta, setup.par, setup.npar, dm, setup.records_theta)
-        if callback is None:
-            result = driver.run_trial(*args)
-        else:
-            with _PINOCCHIO_LOCK, callback:
-                result = driver.run_trial(*args)
+        result = driver.run_trial(
+            setup.settings.record, setup.controller_settings.record, setup.law.record,
+            setup.work.record, setup.controller_work.record, setup.nominal_arrays.record,
+            ctrl.mem_prev, ctrl.mem, ctrl.state, setup.table, rec, theta, setup.par,
+            setup.npar, dm, setup.records_theta)
         tr = setup.trial(i, dm, result, rec, theta)
         trials.append(tr)
         if progress is not None:
@@ -122,8 +149,7 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
             break
         ctrl.end_trial()
         servo.end_trial(setup, ctrl)  # the Q-filter (off by default)
-    return Experiment(scenario=scenario, trials=trials, status=status, message=message,
-                      seed=scenario.seed, wall_time=time.perf_counter() - t0, engine=engine)
+    return trials, status, message
 
 
 __all__ = ["Q_LIMIT", "V_LIMIT", "build_plant", "run_experiment"]

@@ -74,139 +74,45 @@ import math
 
 import numpy as np
 
+from pinilc import status
 from pinilc.control import laws
-from pinilc.control.base import LAW_OK, mass_in_command_units
-from pinilc.jit import jit, jit_inline
-from pinilc.records import Record
-from pinilc.sim import servo
-from pinilc.sim.inclusion import (
-    NO_SOLUTION,
-    solve_decoupled,
-    solve_step,
+from pinilc.jit import jit_inline
+from pinilc.sim.implicit import (
+    clip,
+    explicit_step,
+    free_acceleration,
+    gain,
+    lam,
+    sign_of,
+    solve_directional,
 )
-from pinilc.sim.inclusion import SINGULAR as SOLVER_SINGULAR
+from pinilc.sim.work import (
+    OUT_FAIL,
+    OUT_FORCE,
+    OUT_GAMMA,
+    OUT_K_CTRL,
+    OUT_LAM,
+    OUT_Q_BAD,
+    OUT_V_BAD,
+    Record,
+    make_settings,
+    make_work,
+    record_columns,
+    settings_dtype,
+    work_dtype,
+)
 
 #: the schemes and sign laws (scenario keys ``scheme`` and ``sign``)
 SCHEMES = ("implicit", "explicit")
 SIGNS = ("exact", "tanh")
 
-#: status codes of a step
-OK = 0
-LEFT_BOUNDS = 1      # |q_j| >= q_limit or |q'_j| >= v_limit or non-finite
-LAW_FAILED = 2       # the law refused (the adaptive law's theta_5 < 0)
-NO_PATTERN = 3       # no sign pattern solves the implicit step
-NEWTON_FAILED = 4    # Newton's method did not converge (tanh layer)
-SINGULAR = 5         # a zero determinant (Python would divide by zero)
-
-#: slots of the work record's ``out`` array
-OUT_FORCE, OUT_LAM, OUT_FAIL, OUT_Q_BAD, OUT_V_BAD, OUT_K_CTRL, OUT_GAMMA = range(7)
-
-
-def settings_dtype(n: int) -> np.dtype:
-    """The step's settings of one trial, as a NumPy record (numba reads its fields by name;
-    a record carries no reference counts, so the hot loop touches no counter)."""
-    return np.dtype([
-        ("n", "i8"),             # joints
-        ("n_steps", "i8"),       # steps of a trial
-        ("stride", "i8"),        # store every stride-th step
-        ("h", "f8"),             # integration step [s]
-        ("implicit", "?"),       # scheme
-        ("use_tanh", "?"),       # sign law
-        ("eps", "f8"),           # boundary layer of tanh
-        ("switching", "?"),      # the law has sign terms
-        ("symmetric", "?"),      # the law's K is symmetric
-        ("transmission", "?"),   # the screw-driven joint has a screw (Lambda by direction)
-        ("tj", "i8"),            # the screw-driven joint (0-based), -1 for none
-        ("scale", "f8"),         # y_tj = scale * x_tj (plant)
-        ("nscale", "f8"),        # the same for the controller's nominal model
-        ("lam_up", "f8"), ("lam_down", "f8"),    # Lambda_u, Lambda_d
-        ("gain_up", "f8"), ("gain_down", "f8"),  # F / (u + d) = 1 / (r Lambda) (1: no screw)
-        ("rotor", "f8"),         # J_y [command units s^2 / coordinate unit]
-        ("limits", "f8", (n,)),  # torque limits, 0 = none
-        ("limited", "?"),        # any limit set
-        ("hold", "i8"),          # samples of the zero-order hold (0: continuous control)
-        ("q_limit", "f8"), ("v_limit", "f8"),    # divergence bounds
-        ("sign_tol", "f8"), ("tanh_tol", "f8"), ("tanh_iter", "i8"),  # solver settings
-        ("needs", "i8"),         # the law's nominal-model needs (pinilc.control.base.NEED_*)
-    ] + servo.settings_fields_dtype(n))
-
-
-def work_dtype(n: int) -> np.dtype:
-    """The arrays one trial works in, as one NumPy record of fixed-size fields."""
-    m2 = max(1, n - 1)
-    vec = [(name, "f8", (n,)) for name in (
-        "q", "v", "qx", "vx", "qxn", "vxn", "vdxn", "adxn",   # state; nut coordinates
-        "e", "ed", "bx", "tau0", "s", "u", "w", "sigma", "w_prev", "beta", "bvec", "taux",
-        "r", "a", "vnew", "qnew", "u_hold", "w_hold", "sig_hold", "fail_beta", "fail_s",
-        "ws_rhs", "ws_sol", "dec_rhs", "dec_sol", "ts_F", "ts_sg", "ts_dsig", "ts_dw",
-        "ts_wtry", "ts_Ftry", "ts_sgtry")]
-    mat = [(name, "f8", (n, n)) for name in ("Mx", "K", "My", "A", "fail_A", "ws_sub",
-                                              "dec_sub", "ts_J")]
-    red = [(name, "f8", (m2,)) for name in ("beta2", "s2", "w2", "sig2", "w02")]
-    ints = [(name, "i8", (n,)) for name in ("pattern", "pattern2", "ws_idx", "dec_idx",
-                                             "ts_pat")]
-    return np.dtype(vec + mat + red + ints + [
-        ("d", "f8", (3 * n,)), ("dn", "f8", (3 * n,)),  # desired (q, q', q'') now and next
-        ("A2", "f8", (m2, m2)),                        # the reduced (stuck) system
-        ("flags", "i8", (2,)),                         # flags[0]: a sign pattern is held
-        ("metrics", "f8", (4, n)),                     # max|e|, max|e'|, sum e^2, sum e'^2
-        ("out", "f8", (7,)),                           # see OUT_*
-        ("fail_n", "i8"),                              # size of a NO_PATTERN system
-        ("ws_work", "f8", (n, n + 1)), ("dec_work", "f8", (n, n + 1)),
-        ("ls", "f8", (64 + 4 * n * n + 32 * n,)),      # the law's scratch
-    ] + servo.work_fields_dtype(n))
-
-
-def make_work(n: int) -> Record:
-    """The work record of an n-joint plant (see :func:`work_dtype`)."""
-    return Record(work_dtype(n))
-
-
-def make_settings(**values) -> Record:
-    """The settings record (see :func:`settings_dtype`); every field must be given."""
-    dt = settings_dtype(int(values["n"]))
-    missing = set(dt.names) - set(values)
-    if missing:
-        raise TypeError(f"make_settings: missing {sorted(missing)}")
-    return Record(dt, **values)
-
-
-# --------------------------------------------------------------------------- small pieces
-@jit
-def _sign(x):
-    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
-
-
-@jit
-def _sign_of(S, x):
-    """The sign law: 0 without switching terms, tanh(x / eps) or sgn(x)."""
-    if not S.switching:
-        return 0.0
-    return math.tanh(x / S.eps) if S.use_tanh else _sign(x)
-
-
-@jit
-def _gain(S, up):
-    return S.gain_up if up else S.gain_down
-
-
-@jit
-def _lam(S, up):
-    return S.lam_up if up else S.lam_down
-
-
-@jit
-def _clip(S, u):
-    """Clip u to the torque limits in place; True if anything changed."""
-    changed = False
-    for j in range(S.n):
-        lim = S.limits[j]
-        if lim > 0.0:
-            x = max(-lim, min(lim, u[j]))
-            if x != u[j]:
-                changed = True
-            u[j] = x
-    return changed
+#: the step's status codes (the one namespace, :mod:`pinilc.status`)
+OK = status.OK
+LEFT_BOUNDS = status.LEFT_BOUNDS
+LAW_FAILED = status.LAW_FAILED
+NO_PATTERN = status.NO_PATTERN
+NEWTON_FAILED = status.NEWTON_FAILED
+SINGULAR = status.SINGULAR
 
 
 @jit_inline
@@ -228,6 +134,15 @@ def begin(S, W, table, k):
             m[1, j] = abs(ed)
         m[2, j] += e * e
         m[3, j] += ed * ed
+    nut_coordinates(S, W)
+    return table[k, 3 * n]
+
+
+@jit_inline
+def nut_coordinates(S, W):
+    """W.qx, W.vx (the plant's) and W.qxn, W.vxn, W.vdxn, W.adxn (the nominal model's) in nut
+    coordinates from W.q, W.v, W.d: the dynamics are evaluated there."""
+    n = S.n
     for j in range(n):
         if j == S.tj:
             W.qx[j] = W.q[j] / S.scale
@@ -243,310 +158,95 @@ def begin(S, W, table, k):
             W.vxn[j] = W.v[j]
             W.vdxn[j] = W.d[n + j]
             W.adxn[j] = W.d[2 * n + j]
-    return table[k, 3 * n]
 
 
 @jit_inline
-def _free_acceleration(S, W, dist, gain, cmd):
-    """W.a = M^-1 (tau - bias) in nut coordinates (x'', not yet scaled to y'') for the command
-    ``cmd`` (plus the disturbance on every joint; through the screw with ``gain``)."""
-    n = S.n
-    for j in range(n):
-        if j == S.tj:
-            W.taux[j] = gain * (cmd[j] + dist)
-        else:
-            W.taux[j] = cmd[j] + dist
-        W.r[j] = W.taux[j] - W.bx[j]
-    if S.rotor > 0.0 and S.tj >= 0:
-        # the rotor's inertia seen at the nut: J_y scale gain (M_y = M_x / (gain scale))
-        for i in range(n):
-            for j in range(n):
-                W.My[i, j] = W.Mx[i, j]
-        W.My[S.tj, S.tj] = W.Mx[S.tj, S.tj] + S.rotor * S.scale * gain
-        ok = solve_decoupled(W.My, W.r, n, W.a, W.dec_idx, W.dec_sub, W.dec_rhs, W.dec_sol,
-                             W.dec_work)
-    else:
-        ok = solve_decoupled(W.Mx, W.r, n, W.a, W.dec_idx, W.dec_sub, W.dec_rhs, W.dec_sol,
-                             W.dec_work)
-    return ok
+def _implicit(S, W, dist, up, gamma):
+    """The continuous-time implicit step with the plant's model: returns (status, stuck,
+    gain, lam)."""
+    code, stuck, is_up = solve_directional(S, W, up, gamma, W.Mx, W.bx, S.scale, W.v, S.h,
+                                           W.tau0, dist)
+    return code, stuck, gain(S, is_up), lam(S, is_up)
 
 
 @jit_inline
-def _mass_in_coordinate(S, W, gain):
-    """W.My = M in the coordinate's command units, plus the rotor's J_y on the screw joint."""
-    mass_in_command_units(W.Mx, S.n, S.tj, gain, S.scale, W.My)
-    if S.tj >= 0:
-        W.My[S.tj, S.tj] = W.My[S.tj, S.tj] + S.rotor
+def advance(S, P, W, k, dist, mem_prev, mem, state, nom):
+    """Continuous control (the law at every step): law, solve, commit and the new velocities
+    of step k; W.u, W.w, W.sigma, W.vnew, W.out[force, lam, k_ctrl] written. Returns a
+    status. The implicit scheme (the default) solves the law's inclusion with the step; the
+    explicit one evaluates the law at the measured state."""
+    if S.implicit:
+        return _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom)
+    return _advance_explicit(S, P, W, k, dist, mem_prev, mem, state, nom)
 
 
 @jit_inline
-def _drop_joint(src, n, tj, dst):
-    """dst = src without row and column tj (n x n -> (n - 1) x (n - 1))."""
-    ia = 0
-    for i in range(n):
-        if i == tj:
-            continue
-        ib = 0
-        for j in range(n):
-            if j == tj:
-                continue
-            dst[ia, ib] = src[i, j]
-            ib += 1
-        ia += 1
-
-
-@jit_inline
-def _explicit_step(S, W, dist, up, cmd):
-    """W.vnew after one step under the constant command ``cmd`` (Lambda over the step, or the
-    nut sticks). Returns (force, lam)."""
-    n = S.n
-    h = S.h
-    for attempt in range(2):
-        if attempt == 1 and not S.transmission:
-            break
-        is_up = up if attempt == 0 else not up
-        gain = _gain(S, is_up)
-        _free_acceleration(S, W, dist, gain, cmd)
-        if S.tj >= 0:
-            W.a[S.tj] = S.scale * W.a[S.tj]
-        for j in range(n):
-            W.vnew[j] = W.v[j] + h * W.a[j]
-        if S.tj < 0 or not S.transmission or (W.vnew[S.tj] >= 0.0) == is_up:
-            force = 0.0
-            if S.tj >= 0:
-                force = gain * (cmd[S.tj] + dist - S.rotor * W.a[S.tj])
-            return force, _lam(S, is_up)
-    # the nut sticks (self-locking band)
-    return _stick(S, W, dist, cmd), _lam(S, up)
-
-
-@jit_inline
-def _stick(S, W, dist, cmd):
-    """The nut holds for the step: v_tj = 0, the other joints under the locked dynamics.
-    W.vnew written; returns the nut force that holds it."""
-    n = S.n
-    h = S.h
-    tj = S.tj
-    a_tj = (0.0 - W.vx[tj]) / h
-    m = 0
-    for j in range(n):
-        if j != tj:
-            W.w02[m] = cmd[j] + dist - W.bx[j] - W.Mx[j, tj] * a_tj
-            m += 1
-    sub, rhs, sol = W.dec_sub, W.dec_rhs, W.dec_sol
-    _drop_joint(W.Mx, n, tj, W.A2)
-    solve_decoupled(W.A2, W.w02, n - 1, W.w2, W.ws_idx, sub, rhs, sol, W.dec_work)
-    ia = 0
-    for j in range(n):
-        if j == tj:
-            W.vnew[j] = 0.0
-        else:
-            W.vnew[j] = W.v[j] + h * W.w2[ia]
-            ia += 1
-    force = W.Mx[tj, tj] * (0.0 - W.vx[tj]) / h
-    for j in range(n):
-        if j != tj:
-            force += W.Mx[tj, j] * (W.vnew[j] - W.v[j]) / h
-    return force + W.bx[tj]
-
-
-@jit_inline
-def _store_failure(W, A, beta, s, gamma, n):
-    W.fail_n = n
-    for i in range(n):
-        for j in range(n):
-            W.fail_A[i, j] = A[i, j]
-        W.fail_beta[i] = beta[i]
-        W.fail_s[i] = s[i]
-    W.out[OUT_GAMMA] = gamma
-
-
-@jit
-def _failure_code(S, code):
-    if code == SOLVER_SINGULAR:
-        return SINGULAR
-    return NEWTON_FAILED if (S.switching and S.use_tanh) else NO_PATTERN
-
-
-@jit_inline
-def _implicit(S, P, W, k, dist, up, lam_c, gamma, mem_prev, mem, state, nom):
-    """The implicit step: returns (status, stuck, gain, lam)."""
-    n = S.n
-    h = S.h
-    tj = S.tj
-    has = W.flags[0] != 0
-    gain = _gain(S, up)
-    lam = lam_c
-    for attempt in range(2):
-        if attempt == 1 and not S.transmission:
-            break
-        is_up = up if attempt == 0 else not up
-        gain = _gain(S, is_up)
-        lam = _lam(S, is_up)
-        if not _free_acceleration(S, W, dist, gain, W.tau0):
-            return SINGULAR, False, gain, lam
-        if tj >= 0:
-            W.a[tj] = S.scale * W.a[tj]
-        _mass_in_coordinate(S, W, gain)
-        for i in range(n):
-            W.bvec[i] = W.dn[n + i] - W.v[i] - h * W.a[i]
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                W.A[i, j] = W.My[i, j] / h + W.K[i, j]
-                acc += W.My[i, j] * W.bvec[j]
-            W.beta[i] = acc / h
-        if S.switching and not S.use_tanh and not S.symmetric:
-            return NO_PATTERN, False, gain, lam
-        code = solve_step(S, W, n, W.A, W.beta, W.s, gamma, W.w, W.sigma, W.w_prev, W.pattern2,
-                      W.pattern, has)
-        if code != 1:
-            if code == NO_SOLUTION and not S.use_tanh:
-                _store_failure(W, W.A, W.beta, W.s, gamma, n)
-            return _failure_code(S, code), False, gain, lam
-        if S.switching and not S.use_tanh:
-            for j in range(n):
-                W.pattern[j] = W.pattern2[j]
-            W.flags[0] = 1
-            has = True
-        if tj < 0 or not S.transmission or ((W.dn[n + tj] - W.w[tj]) >= 0.0) == is_up:
-            return OK, False, gain, lam
-    # the nut sticks for this step: v_tj,k+1 = 0, the other joints solved alone (the last
-    # attempt's system without row and column tj; the lift's coupling enters through K)
-    w1 = W.dn[n + tj]
-    _drop_joint(W.A, n, tj, W.A2)
-    m = 0
-    for i in range(n):
-        if i == tj:
-            continue
-        W.beta2[m] = W.beta[i] - W.A[i, tj] * w1
-        W.s2[m] = W.s[i] + gamma * abs(w1)
-        W.w02[m] = W.w_prev[i]
-        W.pattern2[m] = W.pattern[i]
-        m += 1
-    code = solve_step(S, W, n - 1, W.A2, W.beta2, W.s2, gamma, W.w2, W.sig2, W.w02,
-                  W.pattern2, W.pattern2, W.flags[0] != 0)
-    if code != 1:
-        if code == NO_SOLUTION and not S.use_tanh:
-            _store_failure(W, W.A2, W.beta2, W.s2, gamma, n - 1)
-        return _failure_code(S, code), True, gain, lam
-    m = 0
-    for j in range(n):
-        if j == tj:
-            W.w[j] = w1
-            W.sigma[j] = _sign_of(S, w1)
-        else:
-            W.w[j] = W.w2[m]
-            W.sigma[j] = W.sig2[m]
-            m += 1
-    if S.switching and not S.use_tanh:
-        # the pattern of the full system: sgn(w1), then the reduced one's
-        m = 0
-        for j in range(n):
-            if j == tj:
-                W.pattern[j] = 1 if w1 > 0 else (-1 if w1 < 0 else 0)
-            else:
-                W.pattern[j] = W.pattern2[m]
-                m += 1
-        W.flags[0] = 1
-    return OK, True, _gain(S, up), lam_c
-
-
-@jit_inline
-def advance(S, P, W, k, dist, mem_prev, mem, state, nom, table):
-    """Law, solve, commit and the new velocities of step k: W.u, W.w, W.sigma, W.vnew,
-    W.out[force, lam, k_ctrl] written. Returns a status. (``table``: the desired motion, for
-    the servo laws' look-ahead.)"""
+def _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom):
     n = S.n
     h = S.h
     tj = S.tj
     up = W.v[tj] >= 0.0 if tj >= 0 else True
-    lam_c = _lam(S, up)
-    if S.hold > 0:
-        if k % S.hold == 0 and S.servo:
-            # the servo laws (implicit, delay, quantisation): pinilc.sim.servo
-            code, value = servo.sample(S, P, W, k, table, mem_prev, mem, state, nom)
-            if code != servo.SAMPLE_OK:
-                if code == servo.SAMPLE_LAW_FAILED:
-                    W.out[OUT_FAIL] = value
-                    return LAW_FAILED
-                if code == NO_SOLUTION and not S.use_tanh:
-                    _store_failure(W, W.A, W.beta, W.s, 0.0, n)
-                if code == -1:
-                    W.fail_n = 0
-                    return NO_PATTERN
-                return _failure_code(S, code)
-            W.out[OUT_K_CTRL] = k
-        elif k % S.hold == 0:
-            gamma, code, value = laws.law(P, k, W, up, lam_c, mem_prev, mem, state, nom)
-            if code != LAW_OK:
-                W.out[OUT_FAIL] = value
-                return LAW_FAILED
-            for j in range(n):
-                W.sigma[j] = _sign_of(S, W.ed[j])
-                W.w[j] = W.ed[j]
-            laws.commit(P, k, W, gamma, up, lam_c, mem_prev, mem, state, nom)
-            _clip(S, W.u)
-            for j in range(n):
-                W.u_hold[j] = W.u[j]
-                W.w_hold[j] = W.w[j]
-                W.sig_hold[j] = W.sigma[j]
-            W.out[OUT_K_CTRL] = k
-        for j in range(n):
-            W.u[j] = W.u_hold[j]
-            W.w[j] = W.w_hold[j]
-            W.sigma[j] = W.sig_hold[j]
-        force, lam = _explicit_step(S, W, dist, up, W.u)
-        W.out[OUT_FORCE] = force
-        W.out[OUT_LAM] = lam
-        return OK
+    lam_c = lam(S, up)
     W.out[OUT_K_CTRL] = k
     gamma, code, value = laws.law(P, k, W, up, lam_c, mem_prev, mem, state, nom)
-    if code != LAW_OK:
+    if code != OK:
         W.out[OUT_FAIL] = value
-        return LAW_FAILED
-    if S.implicit:
-        status, stuck, gain, lam = _implicit(S, P, W, k, dist, up, lam_c, gamma, mem_prev, mem,
-                                             state, nom)
-        if status != OK:
-            return status
+        return code
+    code, stuck, g, lam_s = _implicit(S, W, dist, up, gamma)
+    if code != OK:
+        return code
+    laws.commit(P, k, W, gamma, up, lam_c, mem_prev, mem, state, nom)
+    for j in range(n):
+        W.vnew[j] = W.dn[n + j] - W.w[j]
+    if stuck:
+        W.vnew[tj] = 0.0
+        force = W.Mx[tj, tj] * (0.0 - W.vx[tj]) / h + W.bx[tj]
+    elif tj >= 0:
+        if S.rotor > 0.0:
+            force = g * (W.u[tj] + dist - S.rotor * (W.vnew[tj] - W.v[tj]) / h)
+        else:
+            force = g * (W.u[tj] + dist)
+    else:
+        force = 0.0
+    if S.limited and clip(S, W.u):
+        # saturated: the clipped command as an explicit constant for the step, and the
+        # memory updated with the error the step really ends with (the command that
+        # commit computes then is not applied: the clipped one is put back)
+        code, force, lam_s = explicit_step(S, W, W.Mx, W.bx, S.scale, W.v, h, dist, up, W.u)
+        if code != OK:
+            return code
+        for j in range(n):
+            W.w[j] = W.dn[n + j] - W.vnew[j]
+            W.sigma[j] = sign_of(S, W.w[j])
+            W.r[j] = W.u[j]
         laws.commit(P, k, W, gamma, up, lam_c, mem_prev, mem, state, nom)
         for j in range(n):
-            W.vnew[j] = W.dn[n + j] - W.w[j]
-        if stuck:
-            W.vnew[tj] = 0.0
-            force = W.Mx[tj, tj] * (0.0 - W.vx[tj]) / h + W.bx[tj]
-        elif tj >= 0:
-            if S.rotor > 0.0:
-                force = gain * (W.u[tj] + dist - S.rotor * (W.vnew[tj] - W.v[tj]) / h)
-            else:
-                force = gain * (W.u[tj] + dist)
-        else:
-            force = 0.0
-        if S.limited and _clip(S, W.u):
-            # saturated: the clipped command as an explicit constant for the step, and the
-            # memory updated with the error the step really ends with (the command that
-            # commit computes then is not applied: the clipped one is put back)
-            force, lam = _explicit_step(S, W, dist, up, W.u)
-            for j in range(n):
-                W.w[j] = W.dn[n + j] - W.vnew[j]
-                W.sigma[j] = _sign_of(S, W.w[j])
-                W.r[j] = W.u[j]
-            laws.commit(P, k, W, gamma, up, lam_c, mem_prev, mem, state, nom)
-            for j in range(n):
-                W.u[j] = W.r[j]
-            W.flags[0] = 0
-        W.out[OUT_FORCE] = force
-        W.out[OUT_LAM] = lam
-        return OK
-    # explicit scheme: the law at the measured state
+            W.u[j] = W.r[j]
+        W.flags[0] = 0
+    W.out[OUT_FORCE] = force
+    W.out[OUT_LAM] = lam_s
+    return OK
+
+
+@jit_inline
+def _advance_explicit(S, P, W, k, dist, mem_prev, mem, state, nom):
+    n = S.n
+    h = S.h
+    tj = S.tj
+    up = W.v[tj] >= 0.0 if tj >= 0 else True
+    lam_c = lam(S, up)
+    W.out[OUT_K_CTRL] = k
+    gamma, code, value = laws.law(P, k, W, up, lam_c, mem_prev, mem, state, nom)
+    if code != OK:
+        W.out[OUT_FAIL] = value
+        return code
     for j in range(n):
         W.w[j] = W.ed[j]
-        W.sigma[j] = _sign_of(S, W.ed[j])
+        W.sigma[j] = sign_of(S, W.ed[j])
     laws.commit(P, k, W, gamma, up, lam_c, mem_prev, mem, state, nom)
-    _clip(S, W.u)
-    gain = _gain(S, up)
-    if not _free_acceleration(S, W, dist, gain, W.u):
+    clip(S, W.u)
+    g = gain(S, up)
+    if not free_acceleration(S, W, W.Mx, W.bx, S.scale, g, W.u, dist):
         return SINGULAR
     for j in range(n):
         if j == tj and S.rotor > 0.0:
@@ -558,12 +258,54 @@ def advance(S, P, W, k, dist, mem_prev, mem, state, nom, table):
             W.vnew[j] = W.v[j] + h * W.a[j]
     force = 0.0
     if tj >= 0:
-        force = gain * (W.u[tj] + dist)
+        force = g * (W.u[tj] + dist)
         if S.rotor > 0.0:
-            force = gain * (W.u[tj] + dist - S.rotor * W.a[tj])
+            force = g * (W.u[tj] + dist - S.rotor * W.a[tj])
     W.out[OUT_FORCE] = force
     W.out[OUT_LAM] = lam_c
     return OK
+
+
+@jit_inline
+def take_hold(S, W, X, k):
+    """Sampled control: the controller's command of the sample at step k (its record X's
+    u_hold, w_hold, sig_hold) becomes the plant's held command."""
+    for j in range(S.n):
+        W.u_hold[j] = X.u_hold[j]
+        W.w_hold[j] = X.w_hold[j]
+        W.sig_hold[j] = X.sig_hold[j]
+    W.out[OUT_K_CTRL] = k
+
+
+@jit_inline
+def sample_failed(W, X):
+    """A sample that failed: what the message needs (the law's number, the unsolved system)
+    from the controller's record X into the plant's W."""
+    W.out[OUT_FAIL] = X.out[OUT_FAIL]
+    W.out[OUT_GAMMA] = X.out[OUT_GAMMA]
+    W.fail_n = X.fail_n
+    for i in range(X.fail_beta.shape[0]):
+        W.fail_beta[i] = X.fail_beta[i]
+        W.fail_s[i] = X.fail_s[i]
+        for j in range(X.fail_beta.shape[0]):
+            W.fail_A[i, j] = X.fail_A[i, j]
+
+
+@jit_inline
+def held(S, W, dist):
+    """Sampled control: the plant's step under the held command (an explicit constant for the
+    step; Lambda by the direction over the step, or the nut sticks). Returns a status."""
+    n = S.n
+    tj = S.tj
+    up = W.v[tj] >= 0.0 if tj >= 0 else True
+    for j in range(n):
+        W.u[j] = W.u_hold[j]
+        W.w[j] = W.w_hold[j]
+        W.sigma[j] = W.sig_hold[j]
+    code, force, lam_s = explicit_step(S, W, W.Mx, W.bx, S.scale, W.v, S.h, dist, up, W.u)
+    W.out[OUT_FORCE] = force
+    W.out[OUT_LAM] = lam_s
+    return code
 
 
 @jit_inline
@@ -654,12 +396,7 @@ def finish(S, W, status, k_done):
         W.metrics[3, j] = math.sqrt(W.metrics[3, j] / n_metric)
 
 
-#: columns of the record array: t, then q, v, qd, vd, e, e', u, w, sigma (n each), then the
-#: motor torque, the nut force and Lambda
-def record_columns(n: int) -> int:
-    return 1 + 9 * n + 3
-
-
 __all__ = ["LAW_FAILED", "LEFT_BOUNDS", "NEWTON_FAILED", "NO_PATTERN", "OK", "SCHEMES", "SIGNS",
-           "SINGULAR", "Record", "advance", "begin", "finish", "make_settings", "make_work",
-           "record", "record_columns", "settings_dtype", "start", "update", "work_dtype"]
+           "SINGULAR", "Record", "advance", "begin", "finish", "held", "make_settings",
+           "make_work", "record", "record_columns", "settings_dtype", "start", "take_hold",
+           "sample_failed", "update", "work_dtype"]

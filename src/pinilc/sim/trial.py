@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from pinilc import status
 from pinilc.control import laws
 from pinilc.control.base import NEED_PSI, NEED_REGRESSOR, nominal_dtype
 from pinilc.records import Record
-from pinilc.sim import servo, step
+from pinilc.sim import servo, step, work
 from pinilc.sim.inclusion import SIGN_TOL, TANH_MAX_ITER, TANH_TOL
 from pinilc.sim.results import Trial
 from pinilc.sim.trajectory import trajectory_of
@@ -41,6 +42,34 @@ def steps_of(scenario) -> tuple[int, int]:
     return n_steps, stride
 
 
+def settings_for(scenario, model, nominal, ctrl, n_steps: int, stride: int):
+    """The settings record (:func:`pinilc.sim.work.settings_dtype`) of a trial whose screw,
+    Lambdas, coordinate scale and rotor are ``model``'s (the plant for the step, the nominal
+    model for the sampled controller) and whose controller believes in ``nominal``."""
+    n = model.n
+    h = float(scenario.dt)
+    tr = model.transmission
+    lam_up, lam_down = model.lambda_up, model.lambda_down
+    r = model.radius
+    rotor = float(scenario.rotor_inertia)
+    j_y = rotor / (model.screw.radius * model.screw.tan_lead * model.scale) if tr else 0.0
+    limits = np.array(scenario.per_joint("torque_limit", n), dtype=float)
+    rate = scenario.control_rate
+    hold = max(1, int(round(1.0 / (rate * h)))) if rate is not None else 0
+    return work.make_settings(
+        n=n, n_steps=n_steps, stride=stride, h=h,
+        implicit=scenario.scheme == "implicit", use_tanh=scenario.sign == "tanh",
+        eps=float(scenario.sign_epsilon), switching=bool(ctrl.switching),
+        symmetric=bool(ctrl.symmetric_gain), transmission=bool(tr), tj=model.tj,
+        scale=float(model.scale), nscale=float(nominal.scale), lam_up=float(lam_up),
+        lam_down=float(lam_down), gain_up=1.0 / (r * lam_up) if tr else 1.0,
+        gain_down=1.0 / (r * lam_down) if tr else 1.0, rotor=float(j_y), limits=limits,
+        limited=bool(np.any(limits > 0.0)), hold=hold, q_limit=Q_LIMIT, v_limit=V_LIMIT,
+        sign_tol=SIGN_TOL, tanh_tol=TANH_TOL, tanh_iter=TANH_MAX_ITER,
+        needs=int(ctrl.needs) | servo.needs(scenario),
+        **servo.settings_fields(scenario, model, h, n))
+
+
 class TrialSetup:
     """Everything the driver needs for the trials of one experiment.
 
@@ -58,31 +87,21 @@ class TrialSetup:
         self.n_steps, self.stride = steps_of(scenario)
         self.n_out = (self.n_steps + self.stride - 1) // self.stride
         h = float(scenario.dt)
-        tr = plant.transmission
-        lam_up, lam_down = plant.lambda_up, plant.lambda_down
-        r = plant.radius
-        rotor = float(scenario.rotor_inertia)
-        j_y = rotor / (plant.screw.radius * plant.screw.tan_lead * plant.scale) if tr else 0.0
-        limits = np.array(scenario.per_joint("torque_limit", n), dtype=float)
         rate = scenario.control_rate
-        hold = max(1, int(round(1.0 / (rate * h)))) if rate is not None else 0
-        self.settings = step.make_settings(
-            n=n, n_steps=self.n_steps, stride=self.stride, h=h,
-            implicit=scenario.scheme == "implicit", use_tanh=scenario.sign == "tanh",
-            eps=float(scenario.sign_epsilon), switching=bool(ctrl.switching),
-            symmetric=bool(ctrl.symmetric_gain), transmission=bool(tr), tj=plant.tj,
-            scale=float(plant.scale), nscale=float(nominal.scale), lam_up=float(lam_up),
-            lam_down=float(lam_down), gain_up=1.0 / (r * lam_up) if tr else 1.0,
-            gain_down=1.0 / (r * lam_down) if tr else 1.0, rotor=float(j_y), limits=limits,
-            limited=bool(np.any(limits > 0.0)), hold=hold, q_limit=Q_LIMIT, v_limit=V_LIMIT,
-            sign_tol=SIGN_TOL, tanh_tol=TANH_TOL, tanh_iter=TANH_MAX_ITER,
-            needs=int(ctrl.needs) | servo.needs(scenario),
-            **servo.settings_fields(scenario, plant, h, n))
-        self.q_pole = servo.q_pole(float(scenario.q_filter_cutoff), max(1, hold) * h)
+        self.hold = max(1, int(round(1.0 / (rate * h)))) if rate is not None else 0
+        #: the plant's step settings (its screw's Lambdas)
+        self.settings = settings_for(scenario, plant, nominal, ctrl, self.n_steps, self.stride)
+        #: the sampled controller's settings: everything from the nominal model (the
+        #: controller sees only what it believes, never the plant's Lambdas)
+        self.controller_settings = settings_for(scenario, nominal, nominal, ctrl, self.n_steps,
+                                                self.stride)
+        self.q_pole = servo.q_pole(float(scenario.q_filter_cutoff), max(1, self.hold) * h)
         self.law = ctrl.law_params(plant)
-        self.work = step.make_work(n)
+        self.work = work.make_work(n)
+        #: the sampled controller's own record (measured state, its law's numbers, its queue)
+        self.controller_work = work.make_work(n)
         n_par = ctrl.n_params if ctrl.needs & (NEED_REGRESSOR | NEED_PSI) else 1
-        self.nominal_arrays = step.Record(nominal_dtype(n, n_par))
+        self.nominal_arrays = Record(nominal_dtype(n, n_par))
         traj = trajectory_of(scenario, nominal) if trajectory is None else trajectory
         self.trajectory = traj
         self.table = traj.table(self.n_steps, h)
@@ -95,7 +114,7 @@ class TrialSetup:
 
     def new_records(self):
         """(rec, theta) arrays of one trial."""
-        rec = np.empty((self.n_out, step.record_columns(self.n)))
+        rec = np.empty((self.n_out, work.record_columns(self.n)))
         theta = np.empty((self.n_out if self.records_theta else 1, self.theta_width))
         return rec, theta
 
@@ -123,39 +142,47 @@ class TrialSetup:
 
     def message(self, code, iteration, k_fail, bad) -> str:
         """What stopped a trial, in words ("" for a trial that ran to its end)."""
-        if code == step.OK:
-            return ""
-        W = self.work
         h = self.settings.h
         t = k_fail * h
-        where = f"iteration {iteration}, t = {t:.6g} s: "
-        if code == step.LEFT_BOUNDS:
-            q, v = float(W.out[step.OUT_Q_BAD]), float(W.out[step.OUT_V_BAD])
-            return (f"iteration {iteration}, t = {t + h:.6g} s: joint {bad + 1} left the "
-                    f"bounds |q| < {Q_LIMIT:g}, |q'| < {V_LIMIT:g} (q = {q:.3g}, "
-                    f"q' = {v:.3g})")
-        if code == step.LAW_FAILED:
-            s = float(W.out[step.OUT_FAIL])
-            return where + f"theta_5 = {s} < 0: the switching gain must be >= 0"
-        if code == step.NO_PATTERN:
-            m = int(W.fail_n)
-            if m == 0:
-                exc = "the sign inclusion needs a symmetric gain"
-            else:
-                A = [[float(W.fail_A[a, b]) for b in range(m)] for a in range(m)]
-                beta = [float(W.fail_beta[a]) for a in range(m)]
-                s = [float(W.fail_s[a]) for a in range(m)]
-                gamma = float(W.out[step.OUT_GAMMA])
-                exc = ("no sign pattern satisfies the implicit step's inclusion "
-                       f"(A={A}, beta={beta}, s={s}, gamma={gamma})")
-        elif code == step.NEWTON_FAILED:
-            exc = (f"Newton's method did not converge in {TANH_MAX_ITER} iterations "
-                   f"(boundary layer eps={self.settings.eps})")
-        else:
-            exc = "float division by zero"
-        return where + f"implicit step failed: {exc}"
+        return status_message(code, self.work, float(self.settings.eps),
+                              f"iteration {iteration}, t = {t:.6g} s: ",
+                              f"iteration {iteration}, t = {t + h:.6g} s: ", bad)
 
 
+def status_message(code, W, eps, where="", where_next="", bad=-1) -> str:
+    """The one message of each status of :mod:`pinilc.status` ("" for OK), with the numbers
+    the work record ``W`` holds for it; ``where`` / ``where_next`` prefix it with the time of
+    the step (of the step after, for a state that left the bounds)."""
+    if code == status.OK:
+        return ""
+    if code == status.LEFT_BOUNDS:
+        q, v = float(W.out[work.OUT_Q_BAD]), float(W.out[work.OUT_V_BAD])
+        return (where_next + f"joint {bad + 1} left the bounds |q| < {Q_LIMIT:g}, "
+                f"|q'| < {V_LIMIT:g} (q = {q:.3g}, q' = {v:.3g})")
+    if code == status.LAW_FAILED:
+        value = float(W.out[work.OUT_FAIL])
+        return where + f"theta_5 = {value} < 0: the switching gain must be >= 0"
+    if code == status.UNKNOWN_LAW:
+        value = int(W.out[work.OUT_FAIL])
+        return where + (f"the law record's kind {value} names no registered law (the "
+                        f"registry: {', '.join(laws.LAWS)})")
+    if code == status.NEEDS_SYMMETRIC_GAIN:
+        return where + ("implicit step failed: the exact sign inclusion needs a symmetric gain "
+                        "K and this law's is not (use sign = 'tanh')")
+    if code == status.NO_PATTERN:
+        m = int(W.fail_n)
+        A = [[float(W.fail_A[a, b]) for b in range(m)] for a in range(m)]
+        beta = [float(W.fail_beta[a]) for a in range(m)]
+        s = [float(W.fail_s[a]) for a in range(m)]
+        gamma = float(W.out[work.OUT_GAMMA])
+        return where + ("implicit step failed: no sign pattern satisfies the implicit step's "
+                        f"inclusion (A={A}, beta={beta}, s={s}, gamma={gamma})")
+    if code == status.NEWTON_FAILED:
+        return where + (f"implicit step failed: Newton's method did not converge in "
+                        f"{TANH_MAX_ITER} iterations (boundary layer eps={eps})")
+    if code == status.SINGULAR:
+        return where + "implicit step failed: float division by zero (a singular matrix)"
+    return where + f"unknown status code {code}"
 
 
 def evaluate_law(ctrl, plant, k, q, v, e, ed, qd, vd, ad, nominal=None) -> dict:
@@ -170,7 +197,7 @@ def evaluate_law(ctrl, plant, k, q, v, e, ed, qd, vd, ad, nominal=None) -> dict:
     n = ctrl.n
     P = ctrl.law_params(plant)
     nom = Record(nominal_dtype(n, max(1, int(ctrl.n_params))), **(nominal or {}))
-    W = step.make_work(n)
+    W = work.make_work(n)
     W.e[:], W.ed[:], W.q[:], W.v[:] = e, ed, q, v
     W.d[:n], W.d[n:2 * n], W.d[2 * n:3 * n] = qd, vd, ad
     up = float(v[plant.tj]) >= 0.0 if plant.tj >= 0 else True
@@ -181,4 +208,5 @@ def evaluate_law(ctrl, plant, k, q, v, e, ed, qd, vd, ad, nominal=None) -> dict:
                 value=value, scratch=W.ls.copy())
 
 
-__all__ = ["Q_LIMIT", "V_LIMIT", "TrialSetup", "evaluate_law", "steps_of"]
+__all__ = ["Q_LIMIT", "V_LIMIT", "TrialSetup", "evaluate_law", "settings_for", "status_message",
+           "steps_of"]

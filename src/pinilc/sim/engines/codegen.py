@@ -53,7 +53,8 @@ PARAMETER_ARGS = ("m1", "m2", "m3", "l1", "l2", "g")
 KERNEL_TEMPLATE = Path(__file__).with_name("kernel.py")
 #: every module whose numba functions the driver compiles (part of the cache key; a test
 #: checks that each module importing ``pinilc.jit`` is listed)
-KERNEL_SOURCES = ("pinilc.jit", "pinilc.sim.inclusion", "pinilc.sim.step",
+KERNEL_SOURCES = ("pinilc.jit", "pinilc.status", "pinilc.sim.work", "pinilc.sim.implicit",
+                  "pinilc.sim.inclusion", "pinilc.sim.step",
                   "pinilc.sim.servo",
                   "pinilc.sim.trajectory", "pinilc.model.paper", "pinilc.control.base",
                   "pinilc.control.laws", "pinilc.control.adaptive_ilc", "pinilc.control.pd",

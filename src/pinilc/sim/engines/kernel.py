@@ -22,7 +22,7 @@ from pinilc.control.base import (  # noqa: F401  (the generated block)
     NEED_REGRESSOR,
 )
 from pinilc.jit import jit  # noqa: F401  (the generated block's decorator)
-from pinilc.sim import step
+from pinilc.sim import servo, step
 
 #: the driver is compiled once per machine and loaded from numba's cache after
 cached = njit(cache=True, nogil=True, error_model="numpy")
@@ -38,9 +38,70 @@ def dynamics(W, nom, par, npar, needs):
 
 
 @cached
-def run_trial(S, P, W, nom, mem_prev, mem, state, table, rec, theta, par, npar, dm,
+def servo_start(S, X):
+    """Reset the sampled controller's record for a trial (:func:`pinilc.sim.servo.start`)."""
+    servo.start(S, X)
+
+
+@cached
+def control_sample(S, P, X, nom, mem_prev, mem, state, table, npar, k, q, v):
+    """The sampled controller at step k (a multiple of ``S.hold``), on its own record ``X``:
+    measure (q, v), the nominal model's terms at the measured state, the law's command into
+    X.u_hold (:mod:`pinilc.sim.servo`). The simulator's sampled regime and the run-time
+    controller (:class:`pinilc.sim.runtime.ServoController`) both call this. Returns a status
+    of :mod:`pinilc.status`."""
+    servo.measure(S, X, k, table, q, v)
+    if S.needs != 0:
+        dynamics(X, nom, npar, npar, S.needs)
+    return servo.sample(S, P, X, k, table, mem_prev, mem, state, nom)
+
+
+@cached
+def plant_start(S, W, table):
+    """Reset the plant's record for a trial (the initial state = the desired state at t = 0)."""
+    step.start(S, W, table)
+
+
+@cached
+def plant_finish(S, W, status, k_done):
+    """The plant's metrics of a finished trial (:func:`pinilc.sim.step.finish`)."""
+    step.finish(S, W, status, k_done)
+
+
+@cached
+def plant_advance(S, W, nom, table, par, k0, steps, dm, rec, theta, mem, k_out, records_theta):
+    """``steps`` steps of the plant from step ``k0`` under the held command W.u_hold (sampled
+    control), the samples stored every ``S.stride``-th step from row ``k_out``.
+
+    Returns
+    -------
+    (status, k_done, k_out, joint)
+        The status, the steps done (from k0), the rows stored so far and the joint that left
+        the bounds (-1).
+    """
+    bad = -1
+    for i in range(steps):
+        k = k0 + i
+        sin_t = step.begin(S, W, table, k)
+        dynamics(W, nom, par, par, 0)
+        code = step.held(S, W, dm * sin_t)
+        if code != step.OK:
+            return code, i, k_out, bad
+        if k % S.stride == 0:
+            step.record(S, W, rec, theta, mem, k_out, k * S.h, records_theta)
+            k_out += 1
+        code, bad = step.update(S, W)
+        if code != step.OK:
+            return code, i + 1, k_out, bad
+    return step.OK, steps, k_out, bad
+
+
+@cached
+def run_trial(S, Sc, P, W, X, nom, mem_prev, mem, state, table, rec, theta, par, npar, dm,
               records_theta):
-    """One trial of ``S.n_steps`` steps (see :mod:`pinilc.sim.step`).
+    """One trial of ``S.n_steps`` steps (see :mod:`pinilc.sim.step`): continuous control, or
+    with ``S.hold`` > 0 the sampled controller (settings ``Sc``, record ``X``) every hold
+    steps and the plant under its held command in between.
 
     Returns
     -------
@@ -54,11 +115,31 @@ def run_trial(S, P, W, nom, mem_prev, mem, state, table, rec, theta, par, npar, 
     k_out = 0
     k_fail = -1
     bad = -1
+    if S.hold > 0:
+        servo.start(Sc, X)
+        for k in range(0, S.n_steps, S.hold):
+            status = control_sample(Sc, P, X, nom, mem_prev, mem, state, table, npar, k, W.q,
+                                    W.v)
+            if status != step.OK:
+                step.sample_failed(W, X)
+                k_fail = k
+                break
+            step.take_hold(S, W, X, k)
+            steps = min(S.hold, S.n_steps - k)
+            status, done, k_out, bad = plant_advance(S, W, nom, table, par, k, steps, dm, rec,
+                                                     theta, mem, k_out, records_theta)
+            k_done = k + done
+            if status != step.OK:
+                # the held step failed at k_done, or the update after step k_done - 1
+                k_fail = k_done - 1 if bad >= 0 else k_done
+                break
+        step.finish(S, W, status, k_done)
+        return status, k_done, k_out, k_fail, bad
     countdown = 1
     for k in range(S.n_steps):
         sin_t = step.begin(S, W, table, k)
         dynamics(W, nom, par, npar, S.needs)
-        status = step.advance(S, P, W, k, dm * sin_t, mem_prev, mem, state, nom, table)
+        status = step.advance(S, P, W, k, dm * sin_t, mem_prev, mem, state, nom)
         if status != step.OK:
             k_fail = k
             break

@@ -15,6 +15,7 @@ to it through the engines' agreement).
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -27,8 +28,10 @@ from pinilc.control.base import NEED_BIAS, NEED_CORIOLIS_VD, NEED_MASS, NEED_PSI
 warnings.filterwarnings("ignore", message=".*Code running in object mode won't allow parallel",
                         category=NumbaWarning)
 
-#: the callback of the trial running in this thread's process (set by :class:`Dynamics`)
-CURRENT = [None]
+#: the callbacks of the records being run, by id (a work record's ``cb`` field names its own:
+#: trials in threads run side by side, each finding its callback through its record)
+CALLBACKS: dict[int, object] = {}
+_IDS = itertools.count(1)
 
 #: the engine's dynamics block (see pinilc.sim.engines.codegen)
 DYNAMICS_BLOCK = '''import pinilc.sim.engines.pinocchio as _pinocchio_callback
@@ -36,9 +39,11 @@ DYNAMICS_BLOCK = '''import pinilc.sim.engines.pinocchio as _pinocchio_callback
 
 @jit
 def dynamics(W, nom, par, npar, needs):
-    """M(q) and the bias from Pinocchio (one call back into Python per step)."""
+    """M(q) and the bias from Pinocchio (one call back into Python per step, to the callback
+    the record's ``cb`` names)."""
+    cb = W.cb
     with objmode():
-        _pinocchio_callback.call(needs)
+        _pinocchio_callback.call(cb, needs)
     n = W.q.shape[0]
     for i in range(n):
         for j in range(i + 1, n):
@@ -48,14 +53,18 @@ def dynamics(W, nom, par, npar, needs):
 ENGINE = "pinocchio"'''
 
 
-def call(needs) -> None:
-    """Run the current trial's callback (from the compiled loop)."""
-    CURRENT[0]()
+def call(cb, needs) -> None:
+    """Run the callback ``cb`` (from the compiled loop) for the nominal-model terms ``needs``."""
+    CALLBACKS[cb](needs)
 
 
 class Dynamics:
-    """The callback of one experiment: the plant's and the nominal model's Pinocchio calls on
-    the driver's work arrays ``W`` and nominal arrays ``nom``."""
+    """The callback of one work record: the plant's and the nominal model's Pinocchio calls on
+    the record's arrays ``W`` and the nominal arrays ``nom``. As a context manager it is
+    registered under a fresh id, written into ``W.cb``, and removed on exit.
+
+    The sampled controller's record gets one of its own, with the nominal model for both
+    models (its "plant" terms are then unused)."""
 
     def __init__(self, plant, nominal, needs: int, W, nom, columns=None):
         model, data = plant.model, plant.model.createData()
@@ -83,8 +92,10 @@ class Dynamics:
             if friction:
                 bx[:] += coulomb * np.sign(vx) + viscous * vx
 
-        def with_nominal():
+        def with_nominal(needs):
             plant_only()
+            if needs == 0:
+                return
             x = qn if nconf is None else nconf(qn)
             if needs & NEED_MASS:
                 M = crba(nmodel, ndata, x)
@@ -108,14 +119,19 @@ class Dynamics:
                 np.add(ya, reg(nmodel, ndata, x, zero, zero), out=ya)
                 np.take(ya, cols, axis=1, out=nY)
 
-        self.callback = with_nominal if needs else plant_only
+        self.callback = with_nominal
+        self.work = W
+        self.id = 0
 
     def __enter__(self):
-        CURRENT[0] = self.callback
+        self.id = next(_IDS)
+        CALLBACKS[self.id] = self.callback
+        self.work.buffer["cb"][0] = self.id
         return self
 
     def __exit__(self, *exc):
-        CURRENT[0] = None
+        CALLBACKS.pop(self.id, None)
+        self.work.buffer["cb"][0] = 0
         return False
 
 
@@ -127,4 +143,4 @@ def _configuration_map(robot):
     return robot.configuration
 
 
-__all__ = ["CURRENT", "DYNAMICS_BLOCK", "Dynamics", "call"]
+__all__ = ["CALLBACKS", "DYNAMICS_BLOCK", "Dynamics", "call"]

@@ -1,0 +1,402 @@
+"""pinilc.ServoController: the learning controller in a loop pinilc does not own (issue 18).
+
+The outer Python loop over ``ctrl.step`` on pinilc's own plant must reproduce
+``run_experiment`` bit for bit; units, timing, faults, abandoned trials and the learned-state
+file are checked against what the module docstring promises.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pinilc.errors import InvalidParameterError, ResultFormatError
+from pinilc.model.robots import available_robots
+from pinilc.sim.loop import BuiltinPlant, run_loop
+from pinilc.sim.runtime import ControllerFault, ServoController, TrialStateError
+from pinilc.sim.scenario import Scenario
+from pinilc.sim.simulate import run_experiment
+
+FIELDS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "edot_law", "sigma", "motor_torque",
+          "nut_force", "lam", "theta", "max_abs_e", "max_abs_edot", "rms_e", "rms_edot")
+
+SHORT = dict(duration=0.3, dt=5e-5, iterations=3, control_rate=2000.0)
+
+CASES = {
+    "zoh_screw_angle": dict(SHORT),
+    "implicit_screw_angle": dict(SHORT, servo_law="implicit"),
+    "implicit_nut_delay_observer": dict(SHORT, servo_law="implicit", coordinate="nut_position",
+                                        control_delay=2, disturbance_observer=0.3,
+                                        observer_order=1),
+    "implicit_direct_encoder": dict(SHORT, servo_law="implicit", coordinate="direct",
+                                    encoder_counts=4096),
+    "zoh_pd_plus_pinocchio": dict(SHORT, controller="pd_plus", engine="pinocchio"),
+    "implicit_regressor_ilc": dict(SHORT, servo_law="implicit", controller="regressor_ilc"),
+    "implicit_limits_qfilter": dict(SHORT, servo_law="implicit", torque_limit=[0.05, 2.0, 2.0],
+                                    q_filter_cutoff=50.0),
+}
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
+
+
+def _assert_identical(ex_loop, ex_sim):
+    assert ex_loop.status == ex_sim.status, (ex_loop.message, ex_sim.message)
+    assert len(ex_loop.trials) == len(ex_sim.trials)
+    for ta, tb in zip(ex_loop.trials, ex_sim.trials):
+        for f in FIELDS:
+            assert _same(getattr(ta, f), getattr(tb, f)), f"iteration {ta.iteration}: {f}"
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_outer_loop_over_step_is_bit_identical_to_run_experiment(name):
+    sc = Scenario.paper().replace(**CASES[name])
+    ex_sim = run_experiment(sc)
+    ctrl = ServoController.from_scenario(sc)
+    ex_loop = run_loop(ctrl, BuiltinPlant.from_scenario(sc))
+    _assert_identical(ex_loop, ex_sim)
+    assert ctrl.iteration == sum(tr.ok for tr in ex_sim.trials)
+    # the learning itself: the controller's committed memory is what the simulator learnt in
+    # the trials that ran to their end (a diverged trial commits nothing)
+    n_ok = ctrl.iteration
+    if ctrl.law.memory_width and n_ok:
+        sim_ctrl = ServoController.from_scenario(sc).law
+        run_experiment(sc.replace(iterations=n_ok), controller=sim_ctrl)
+        np.testing.assert_array_equal(ctrl.committed()[0], sim_ctrl.mem)
+    elif ctrl.law.memory_width:
+        assert not np.any(ctrl.committed()[0])
+
+
+@pytest.mark.skipif(available_robots().get("ur5") is None, reason="example-robot-data missing")
+def test_outer_loop_is_bit_identical_on_a_robot():
+    sc = Scenario.paper().replace(robot="ur5", duration=0.2, dt=1e-4, iterations=2,
+                                  control_rate=1000.0, servo_law="implicit")
+    ex_sim = run_experiment(sc)
+    ex_loop = run_loop(ServoController.from_scenario(sc), BuiltinPlant.from_scenario(sc))
+    _assert_identical(ex_loop, ex_sim)
+
+
+@pytest.mark.parametrize("coordinate,unit", [("screw_angle", "N m"), ("nut_position", "N m"),
+                                             ("direct", "N")])
+def test_command_is_in_the_coordinates_units(coordinate, unit):
+    """PD+ at zero error commands M q''_d + C q'_d + G: the nominal plant's inverse dynamics
+    in the coordinate, whose joint-1 command is the motor torque (or the nut force in
+    direct)."""
+    sc = Scenario.paper().replace(controller="pd_plus", coordinate=coordinate, **SHORT)
+    ctrl = ServoController.from_scenario(sc)
+    assert ctrl.units["cmd"][0] == unit and ctrl.units["cmd"][1] == "N m"
+    ctrl.start_trial()
+    t = 0.1
+    q, v, a = ctrl.desired(t)
+    u = ctrl.step(t, q, v)
+    plant = ctrl.nominal
+    lam = plant.lam(float(v[0]))
+    expect = plant.inverse_dynamics(q, v, a, lam=lam)
+    np.testing.assert_allclose(u, expect, rtol=1e-9, atol=1e-12)
+    # the screw's motor torque is the nut force times r Lambda (eq. (3)), not the force
+    if coordinate != "direct":
+        force = plant.arm.inverse_dynamics(*plant.to_nut(q, v), a_nut(plant, a))[0]
+        assert u[0] == pytest.approx(force * plant.radius * lam, rel=1e-9)
+
+
+def a_nut(plant, a):
+    x = np.array(a, dtype=float)
+    x[plant.tj] /= plant.scale
+    return x
+
+
+def test_timing_rules():
+    sc = Scenario.paper().replace(**SHORT)
+    ctrl = ServoController.from_scenario(sc)
+    with pytest.raises(TrialStateError):
+        ctrl.step(0.0, *ctrl.desired(0.0)[:2])
+    ctrl.start_trial()
+    T = ctrl.period
+    q, v, _ = ctrl.desired(0.0)
+    u0 = ctrl.step(0.0, q, v)
+    # repeated: the same command, nothing learned
+    mem = ctrl.law.mem.copy()
+    np.testing.assert_array_equal(ctrl.step(0.2 * T, q + 1e-3, v), u0)
+    np.testing.assert_array_equal(ctrl.law.mem, mem)
+    # jitter within half a period maps to the nearest sample
+    ctrl.step(1.4 * T, *ctrl.desired(T)[:2])
+    # late: samples 2..4 are skipped, their rows keep the previous memory
+    ctrl.step(5 * T, *ctrl.desired(5 * T)[:2])
+    # backwards / out of order
+    with pytest.raises(ControllerFault) as e:
+        ctrl.step(3 * T, *ctrl.desired(3 * T)[:2])
+    assert e.value.kind == "time"
+    with pytest.raises(ControllerFault) as e:
+        ctrl.step(float("nan"), q, v)
+    assert e.value.kind == "time"
+    with pytest.raises(ControllerFault) as e:
+        ctrl.step(ctrl.duration + T, q, v)
+    assert e.value.kind == "ended"
+    report = ctrl.end_trial()
+    assert report.repeated == 1
+    assert report.missed == ctrl.samples - 3  # 2..4, then everything after sample 5
+    assert report.samples == 3
+    assert [k for k, _ in report.faults] == ["time", "time", "ended"]
+    with pytest.raises(TrialStateError):
+        ctrl.end_trial()
+
+
+def test_skipped_samples_keep_the_previous_trials_memory():
+    sc = Scenario.paper().replace(**SHORT)
+    ctrl = ServoController.from_scenario(sc)
+    run_loop(ctrl, BuiltinPlant.from_scenario(sc), iterations=1)
+    before = ctrl.committed()[0]
+    ctrl.start_trial()
+    T = ctrl.period
+    ctrl.step(0.0, *ctrl.desired(0.0)[:2])
+    ctrl.step(10 * T, *ctrl.desired(10 * T)[:2])
+    ctrl.end_trial()
+    after = ctrl.committed()[0]
+    rows = np.arange(1, 10) * ctrl.hold
+    np.testing.assert_array_equal(after[rows], before[rows])
+    assert not np.array_equal(after[10 * ctrl.hold], before[10 * ctrl.hold])
+
+
+@pytest.mark.parametrize("policy", ["raise", "hold"])
+def test_bad_measurements_never_give_a_bad_command(policy):
+    sc = Scenario.paper().replace(torque_limit=[0.02, 0.0, 0.0], **SHORT)
+    ctrl = ServoController.from_scenario(sc, on_fault=policy)
+    ctrl.start_trial()
+    q, v, _ = ctrl.desired(0.0)
+    u = ctrl.step(0.0, q, v)
+    far = q.copy()
+    far[1] = ctrl.upper[1] + 1.0
+    bad = {"finite": (np.array([np.nan, 0.0, 0.0]), v), "shape": (q[:2], v),
+           "limits": (far, v)}
+    for kind, (qb, vb) in bad.items():
+        if policy == "raise":
+            with pytest.raises(ControllerFault) as e:
+                ctrl.step(ctrl.period, qb, vb)
+            assert e.value.kind == kind
+        else:
+            s = ctrl.step(ctrl.period, qb, vb)
+            assert np.all(np.isfinite(s))
+            assert np.all(np.abs(s) <= ctrl.safe_limit)
+            np.testing.assert_array_equal(s, np.clip(u, -ctrl.safe_limit, ctrl.safe_limit))
+    assert ctrl.safe_limit[0] == 0.02  # the scenario's torque limit where it is set
+    assert np.isfinite(ctrl.safe_limit).all()  # else the URDF's effort limits
+    with pytest.raises(InvalidParameterError):
+        ServoController.from_scenario(sc, on_fault="ignore")
+
+
+def test_an_abandoned_trial_commits_nothing():
+    sc = Scenario.paper().replace(**SHORT)
+    a = ServoController.from_scenario(sc)
+    b = ServoController.from_scenario(sc)
+    pa, pb = BuiltinPlant.from_scenario(sc), BuiltinPlant.from_scenario(sc)
+    run_loop(a, pa, iterations=1)
+    run_loop(b, pb, iterations=1)
+    # b starts trial 2, learns half of it, and abandons it
+    b.start_trial()
+    for j in range(b.samples // 2):
+        t = j * b.period
+        b.step(t, *b.desired(t)[:2])
+    b.abort_trial()
+    assert b.iteration == 1
+    np.testing.assert_array_equal(b.committed()[0], a.committed()[0])
+    ex_a = run_loop(a, pa, iterations=1)
+    ex_b = run_loop(b, pb, iterations=1)
+    _assert_identical(ex_a, ex_b)
+
+
+def test_save_load_resumes_and_refuses_other_controllers(tmp_path):
+    sc = Scenario.paper().replace(**SHORT)
+    a = ServoController.from_scenario(sc)
+    plant = BuiltinPlant.from_scenario(sc)
+    run_loop(a, plant, iterations=2)
+    path = a.save(tmp_path / "learned.npz")
+    b = ServoController.load(path, sc)
+    assert b.iteration == 2
+    np.testing.assert_array_equal(b.committed()[0], a.committed()[0])
+    _assert_identical(run_loop(a, plant, iterations=1),
+                      run_loop(b, BuiltinPlant.from_scenario(sc), iterations=1))
+    # without a scenario: the file's own
+    assert ServoController.load(path).scenario.to_toml() == a.scenario.to_toml()
+    for change, word in ((dict(control_rate=1000.0), "control_rate"),
+                         (dict(coordinate="direct"), "coordinate"),
+                         (dict(controller="arimoto_ilc"), "law"),
+                         (dict(m2=7.0), "urdf_sha256"),
+                         (dict(duration=0.4), "trajectory")):
+        with pytest.raises(InvalidParameterError, match=word):
+            ServoController.load(path, sc.replace(**change))
+    # damaged files
+    data = path.read_bytes()
+    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+    (tmp_path / "junk.npz").write_bytes(b"not a state file")
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    for name in ("cut.npz", "junk.npz", "other.npz", "missing.npz"):
+        with pytest.raises(ResultFormatError):
+            ServoController.load(tmp_path / name)
+
+
+def test_save_during_a_trial_writes_the_last_committed_state(tmp_path):
+    sc = Scenario.paper().replace(**SHORT)
+    a = ServoController.from_scenario(sc)
+    run_loop(a, BuiltinPlant.from_scenario(sc), iterations=1)
+    committed = a.committed()[0]
+    a.start_trial()
+    for j in range(5):
+        a.step(j * a.period, *a.desired(j * a.period)[:2])
+    a.save(tmp_path / "s.npz")
+    b = ServoController.load(tmp_path / "s.npz", sc)
+    assert b.iteration == 1
+    np.testing.assert_array_equal(b.committed()[0], committed)
+
+
+_CHILD = r'''
+import sys, time
+from pathlib import Path
+from pinilc.sim.loop import BuiltinPlant
+from pinilc.sim.runtime import ServoController
+from pinilc.sim.scenario import Scenario
+
+path = Path(sys.argv[1])
+sc = Scenario.paper().replace(duration=0.3, dt=5e-5, iterations=3, control_rate=2000.0,
+                              disturbance_amplitude=0.0)
+ctrl = ServoController.load(path, sc) if path.exists() else ServoController.from_scenario(sc)
+plant = BuiltinPlant.from_scenario(sc)
+while True:
+    q0, v0, _ = ctrl.desired(0.0)
+    plant.reset(q0, v0)
+    ctrl.start_trial()
+    print("started", ctrl.iteration + 1, flush=True)
+    for j in range(ctrl.samples):
+        t = j * ctrl.period
+        u = ctrl.step(t, plant.q, plant.v)
+        plant.advance(u, ctrl.hold)
+        if ctrl.iteration >= 2 and j == ctrl.samples // 2:
+            print("halfway", flush=True)
+            time.sleep(60)          # killed here, in the middle of trial 3
+    ctrl.end_trial()
+    ctrl.save(path)
+'''
+
+
+def test_a_killed_process_resumes_from_its_last_committed_trial(tmp_path):
+    """A real SIGKILL in the middle of trial 3: the state file holds trials 1-2, exactly as a
+    process that was never killed learnt them, and nothing of trial 3."""
+    import signal
+    import subprocess
+    import sys
+
+    path = tmp_path / "learned.npz"
+    child = subprocess.Popen([sys.executable, "-c", _CHILD, str(path)], stdout=subprocess.PIPE,
+                             text=True)
+    try:
+        for line in child.stdout:
+            if line.strip() == "halfway":
+                break
+        else:  # pragma: no cover - the child died early
+            raise AssertionError(f"child ended with {child.wait()}")
+        child.send_signal(signal.SIGKILL)
+        assert child.wait(timeout=30) == -signal.SIGKILL
+    finally:
+        if child.poll() is None:
+            child.kill()
+    sc = Scenario.paper().replace(duration=0.3, dt=5e-5, iterations=3, control_rate=2000.0,
+                              disturbance_amplitude=0.0)
+    resumed = ServoController.load(path, sc)
+    assert resumed.iteration == 2
+    ref = ServoController.from_scenario(sc)
+    plant = BuiltinPlant.from_scenario(sc)
+    run_loop(ref, plant, iterations=2)
+    np.testing.assert_array_equal(resumed.committed()[0], ref.committed()[0])
+    np.testing.assert_array_equal(resumed.committed()[1], ref.committed()[1])
+    # and it goes on exactly as the process that was never killed
+    _assert_identical(run_loop(resumed, BuiltinPlant.from_scenario(sc), iterations=1),
+                      run_loop(ref, plant, iterations=1))
+
+
+def _logged_trial(ctrl, plant):
+    """Run one trial of ``ctrl`` on ``plant`` and return its log (what a real loop records)."""
+    from pinilc.sim.log_learning import TrialLog
+
+    q0, v0, _ = ctrl.desired(0.0)
+    plant.reset(q0, v0)
+    ctrl.start_trial()
+    t, q, qd, u = [], [], [], []
+    for j in range(ctrl.samples):
+        tj = j * ctrl.period
+        qj, vj = plant.q, plant.v
+        uj = ctrl.step(tj, qj, vj)
+        plant.advance(uj, ctrl.hold)
+        t.append(tj)
+        q.append(qj)
+        qd.append(vj)
+        u.append(uj)
+    ctrl.end_trial()
+    return TrialLog(t=np.array(t), q=np.array(q), qdot=np.array(qd), u=np.array(u),
+                    units={k: list(v) for k, v in ctrl.units.items()})
+
+
+@pytest.mark.parametrize("fmt", ["csv", "npz"])
+def test_learning_from_a_log_equals_the_simulators_next_memory(tmp_path, fmt):
+    """Trial 2 run on the built-in plant, logged, and learnt from the log by a controller
+    that only had trial 1: the same memory as the controller that ran trial 2 itself, and
+    the same through the command line."""
+    from pinilc import cli
+    from pinilc.sim.log_learning import learn_from_log, read_log
+
+    sc = Scenario.paper().replace(duration=0.3, dt=5e-5, control_rate=2000.0,
+                                  disturbance_amplitude=0.0, servo_law="implicit")
+    ran = ServoController.from_scenario(sc)
+    plant = BuiltinPlant.from_scenario(sc)
+    _logged_trial(ran, plant)
+    ran.save(tmp_path / "after1.npz")
+    log = _logged_trial(ran, plant)
+    path = tmp_path / f"trial2.{fmt}"
+    if fmt == "csv":
+        log.write_csv(path)
+    else:
+        np.savez(path, t=log.t, q=log.q, qdot=log.qdot, u=log.u)
+    other = ServoController.load(tmp_path / "after1.npz", sc)
+    res = learn_from_log(other, read_log(path))
+    assert other.iteration == 2
+    np.testing.assert_array_equal(other.committed()[0], ran.committed()[0])
+    np.testing.assert_array_equal(res["max_command_difference"], np.zeros(3))
+    # the command line: state in, state and table out
+    code = cli.main(["learn", str(path), "--state", str(tmp_path / "after1.npz"),
+                     "--out", str(tmp_path / "after2.npz"), "--table",
+                     str(tmp_path / "next.csv")])
+    assert code == 0
+    again = ServoController.load(tmp_path / "after2.npz", sc)
+    np.testing.assert_array_equal(again.committed()[0], ran.committed()[0])
+    table = np.loadtxt(tmp_path / "next.csv", delimiter=",", skiprows=1)
+    assert table.shape == (ran.samples, 1 + ran.committed()[0].shape[1])
+
+
+def test_a_log_that_does_not_match_is_refused(tmp_path):
+    from pinilc.sim.log_learning import TrialLog, learn_from_log
+
+    sc = Scenario.paper().replace(**SHORT)
+    ctrl = ServoController.from_scenario(sc)
+    n, T = 3, ctrl.period
+    t = np.arange(10) * T
+    q = np.tile(ctrl.desired(0.0)[0], (10, 1))
+    good = dict(t=t, q=q, qdot=np.zeros((10, n)), u=np.zeros((10, n)))
+    bad = {
+        "joints": dict(good, q=q[:, :2], qdot=np.zeros((10, 2)), u=np.zeros((10, 2))),
+        "grid": dict(good, t=t + 0.3 * T),
+        "order": dict(good, t=t[::-1]),
+        "units": dict(good, units={"pos": ["m", "rad", "rad"]}),
+        "length": dict(good, t=np.arange(10) * T + ctrl.duration),
+    }
+    for name, kw in bad.items():
+        with pytest.raises(InvalidParameterError):
+            learn_from_log(ctrl, TrialLog(**kw))
+        assert ctrl.iteration == 0, name
+    csv = tmp_path / "bad.csv"
+    csv.write_text("t,q1,q2,q3,qdot1,qdot2,qdot3,x1,x2,x3\n0,0,0,0,0,0,0,0,0,0\n")
+    from pinilc.sim.log_learning import read_log
+
+    with pytest.raises(ResultFormatError, match="x1"):
+        read_log(csv)
