@@ -25,6 +25,7 @@ from pinilc.control import make_controller
 from pinilc.sim import work
 from pinilc.sim.disturbance import draw_amplitudes
 from pinilc.sim.engines import codegen, select_engine
+from pinilc.sim.plants import build_plant
 from pinilc.sim.results import Experiment, Trial
 from pinilc.sim.runtime import ControllerFault
 from pinilc.sim.trial import TrialSetup
@@ -35,8 +36,6 @@ class BuiltinPlant:
     Python under a held command: ``reset``, then ``advance(u, steps)`` per control period."""
 
     def __init__(self, scenario):
-        from pinilc.sim.simulate import build_plant
-
         if scenario.control_rate is None:
             scenario = scenario.replace(control_rate=1.0 / scenario.dt)
         self.scenario = scenario

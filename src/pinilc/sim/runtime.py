@@ -81,6 +81,7 @@ from pinilc.errors import InvalidParameterError, PinilcError, ResultFormatError
 from pinilc.files import atomic_open
 from pinilc.sim import servo
 from pinilc.sim.engines import codegen, select_engine
+from pinilc.sim.plants import build_plant
 from pinilc.sim.trial import TrialSetup, status_message
 
 #: the state file's format name and schema version
@@ -144,8 +145,6 @@ class ServoController:
 
     def __init__(self, scenario, *, on_fault: str = "raise"):
         from pinilc.model.plant import coordinate_units
-        from pinilc.sim.simulate import build_plant
-
         if on_fault not in FAULT_POLICIES:
             raise InvalidParameterError("on_fault", on_fault, "one of 'raise', 'hold'")
         if scenario.control_rate is None:

@@ -14,47 +14,14 @@ import contextlib
 import time
 
 from pinilc.control import make_controller
-from pinilc.model.arm import Arm
-from pinilc.model.parameters import ArmParameters
 from pinilc.model.plant import Plant
 from pinilc.sim import servo
 from pinilc.sim.disturbance import draw_amplitudes
 from pinilc.sim.engines import codegen, select_engine
 from pinilc.sim.engines.pinocchio import Dynamics
+from pinilc.sim.plants import build_plant
 from pinilc.sim.results import Experiment
 from pinilc.sim.trial import Q_LIMIT, V_LIMIT, TrialSetup
-
-
-def build_plant(scenario, params: ArmParameters | None = None, screw=None, *,
-                nominal: bool = False) -> Plant:
-    """The plant of a scenario (its robot, screw, coordinate, Lambdas, convention and gears).
-
-    With the model-mismatch keys (``plant_mass_scale``, ``plant_length_scale``,
-    ``plant_friction_scale``, all 1 by default) the simulated plant is perturbed;
-    ``nominal=True`` builds the unperturbed model the controller believes in. The paper's arm
-    is built from the [arm] keys (or ``params``); another robot from its URDF
-    (``robot``), its body masses and inertias scaled by ``plant_mass_scale``.
-    """
-    mismatched = scenario.mismatched and not nominal
-    if scenario.paper_robot:
-        if params is None:
-            params = scenario.plant_arm_parameters() if mismatched else scenario.arm_parameters()
-        arm = Arm.from_parameters(params)
-    else:
-        arm = scenario.load_robot()
-        if mismatched:
-            arm = arm.with_inertia_scale(scenario.per_joint("plant_mass_scale", arm.n))
-    tj = scenario.screw_index
-    if tj >= 0 and screw is None:
-        screw = scenario.plant_screw() if mismatched else scenario.screw()
-    if tj < 0:
-        screw = None
-    lam = None
-    if scenario.lambda_up is not None or scenario.lambda_down is not None:
-        lam = scenario.lambdas()
-    return Plant(arm, screw, scenario.coordinate, lambdas=lam,
-                 convention=scenario.lambda_convention, screw_joint=max(tj, 0),
-                 gears=scenario.gears())
 
 
 def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | None = None,
