@@ -52,6 +52,23 @@ class ScenarioError(InvalidParameterError):
     """A scenario file or override has an unknown key, a wrong type or a bad value."""
 
 
+class SimulationError(PinilcError, RuntimeError):
+    """A simulation cannot go on: the plant's state or accelerations left the finite numbers.
+
+    Attributes
+    ----------
+    source : str
+        The simulator.
+    problem : str
+        What happened, and when.
+    """
+
+    def __init__(self, source: str, problem: str):
+        self.source = source
+        self.problem = problem
+        super().__init__(f"{source}: {problem}")
+
+
 class ResultFormatError(PinilcError, ValueError):
     """A file or directory is not a pinilc result, or is incomplete or damaged."""
 

@@ -1,0 +1,554 @@
+"""A scenario's true plant simulated by MuJoCo: an independent plant for run-time controllers.
+
+:class:`MujocoPlant` holds a MuJoCo model of the scenario's plant and advances it under a held
+command, in the scenario's joint coordinates and command units (those of
+:class:`pinilc.model.plant.Plant`): ``reset(q, v, d_m)``, then ``advance(u, steps)`` once per
+control period, reading ``t``, ``q``, ``v`` (and ``nut_force``, ``lam``) in between. It owns
+its ``MjModel`` and ``MjData``: two plants run side by side.
+
+The model
+---------
+The robot's URDF text (the paper's arm: :func:`pinilc.model.urdf.generate_urdf` of the plant's
+masses and lengths; another robot: its file) is loaded by MuJoCo's own URDF importer after
+:func:`mujoco_urdf` has removed every ``<visual>`` and ``<collision>`` (no mesh is read, no
+contact can occur; contacts are also disabled) and turned each locked joint into a fixed one at
+its reference value (the value ``pinocchio.buildReducedModel`` used: ``Robot.locked``, e.g. the
+Panda's fingers). MuJoCo's importer maps ``<limit lower upper>`` to a joint range with
+``limited`` set, enforced as a soft constraint, and ``<dynamics damping friction>`` to
+``dof_damping`` and ``dof_frictionloss`` (the Panda's URDF has damping 0.003 on its arm joints).
+pinilc's plant enforces neither (Pinocchio's ABA ignores them), so here the limits are disabled
+(``mjDSBL_LIMIT``) and the URDF's damping and friction are replaced by the gears' only:
+``gear_rotor_inertia`` N^2 J_m as ``dof_armature``, ``gear_coulomb`` as ``dof_frictionloss``
+(a true stick at q' = 0, where pinilc's explicit Fc sgn(q') is 0), ``gear_viscous`` as
+``dof_damping``. Gravity is (0, 0, -g). ``plant_mass_scale`` multiplies the mass and the inertia
+of every MuJoCo body moved by joint j (the bodies fused into joint j's Pinocchio body) by the
+j-th scale, which is :meth:`pinilc.model.robot.Robot.with_inertia_scale` (centres of mass
+kept); the paper's arm takes the scaled masses and lengths into its URDF instead, as
+:func:`pinilc.sim.simulate.build_plant` does. The integrator is MuJoCo's (``implicitfast`` by
+default; without damping and actuators it is the semi-implicit Euler step of
+:mod:`pinilc.sim.step`), the timestep the scenario's ``dt`` unless given.
+
+The screw
+---------
+On the screw joint tj (a MuJoCo slide joint, x the nut travel) the coordinate is y = scale x
+and a command T (motor torque) gives the nut force of eq. (3), F = T / (r Lambda), with
+Lambda = Lambda_u while the nut moves up and Lambda_d while it moves down. Writing 1 /
+Lambda_u = a - b and 1 / Lambda_d = a + b,
+
+    F = a T / r - (b T / r) sgn(x').
+
+For b T >= 0 (T >= 0 under the paper's positive Lambda_d) the second term is a Coulomb friction
+of magnitude c = b T / r on the slide: it is MuJoCo's ``dof_frictionloss`` (set before every
+mj_step, since T includes the disturbance d_m sin(t)), and the applied force a T / r is
+``qfrc_applied``. MuJoCo's constraint solver then decides stick or slip: the nut holds where
+|a T / r - load| <= b T / r, i.e. M g r Lambda_d <= T <= M g r Lambda_u for a nut carrying the
+weight M g alone, the model's self-locking band. The friction constraint is made nearly hard:
+impedance d = :data:`FRICTION_IMPEDANCE` and time constant 2 h / d (MuJoCo's reference
+acceleration -v / h), which alone lets a held nut creep at about (1 - d) / d * h * c / M
+(2e-8 m/s for the paper's arm at the top of the band, h = 50 us); MuJoCo's noslip solver
+(:data:`NOSLIP_ITERATIONS`) then removes the creep (tested: the nut moves less than 1e-12 m in
+0.2 s inside the band). For b T < 0 the term aids the motion (not a friction): the
+force is applied explicitly with the Lambda of the nut's direction over the step (that of the
+current velocity, x' = 0 counting as up; the step is redone with the other Lambda when the
+new velocity has the other sign, as :mod:`pinilc.sim.step` does). In ``direct`` the command is
+the nut force itself. The rotor inertia (``rotor_inertia``) would make the friction depend on
+the acceleration (F = (T - J phi'') / (r Lambda)), which ``dof_frictionloss`` cannot hold: it
+is refused.
+
+What is independent of pinilc's own plant
+-----------------------------------------
+Independent: the rigid-body dynamics (MuJoCo's URDF parser, its composite-rigid-body mass
+matrix and recursive Newton-Euler bias, not Pinocchio's or the SymPy model), the joint order
+(MuJoCo's, mapped to pinilc's by joint name), the integrator, and the decision between stick
+and slip of the nut and of the gears (MuJoCo's constraint solver, not the step's two attempts).
+Shared with pinilc: the URDF text and the locked joints' reference values, which bodies a mass
+scale applies to, the Lambdas (eq. (4) in :mod:`pinilc.model.transmission`, or the scenario's
+overrides), the screw law F = T / (r Lambda) itself (eq. (3)), the coordinate's scale, and the
+disturbance d_m sin(t) on every joint's command (eq. (6)), all taken from the scenario's
+:func:`~pinilc.sim.simulate.build_plant`.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from pinilc.errors import (
+    InvalidParameterError,
+    ModelError,
+    OptionalDependencyError,
+    SimulationError,
+)
+from pinilc.validation import as_vector, check_choice, check_positive, check_real
+
+#: MuJoCo's integrators (the ``integrator`` argument, scenario key ``mujoco_integrator``)
+INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
+#: the default integrator
+DEFAULT_INTEGRATOR = "implicitfast"
+#: impedance d of the friction-loss constraints (MuJoCo's largest is 0.9999): the constraint
+#: force is regularised by (1 - d) / d times the joint's inverse inertia
+FRICTION_IMPEDANCE = 0.9999
+#: iterations and tolerance of MuJoCo's noslip solver (projected Gauss-Seidel on the friction
+#: rows), which removes the creep of a held (stuck) joint: one friction row (the screw) converges
+#: at once, several coupled ones (gears) to about 1e-10 of their velocity in 50 sweeps
+NOSLIP_ITERATIONS = 50
+NOSLIP_TOLERANCE = 1e-12
+#: a nut slower than this [m/s] before a step in which it sticks counts as at rest (its
+#: reported Lambda is then Lambda_u, as for x' = 0 in pinilc.sim.step)
+REST_SPEED = 1e-9
+#: child elements a fixed joint does not take
+_MOVING_JOINT_TAGS = ("axis", "limit", "dynamics", "mimic", "calibration", "safety_controller")
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError as e:
+        raise OptionalDependencyError("mujoco", "mujoco", "The MuJoCo plant") from e
+    return mujoco
+
+
+def _floats(text, default, what, source):
+    if text is None:
+        return np.array(default, dtype=float)
+    try:
+        out = np.array([float(x) for x in text.split()], dtype=float)
+    except ValueError as e:
+        raise ModelError(source, f"{what} {text!r} is not three numbers") from e
+    if out.shape != (3,):
+        raise ModelError(source, f"{what} {text!r} is not three numbers")
+    return out
+
+
+def mujoco_urdf(xml: str, locked=None, *, source: str = "URDF") -> str:
+    """URDF text for MuJoCo's importer: no geometry, the locked joints fixed.
+
+    Parameters
+    ----------
+    xml : str
+        The robot's URDF text.
+    locked : mapping, optional
+        ``{joint name: value}`` [rad or m] of joints to fix at that value (a revolute or
+        continuous joint's origin turned about its axis, a prismatic one's moved along it).
+    source : str
+        Name of the robot in messages.
+
+    Returns
+    -------
+    str
+        The URDF without ``<visual>`` and ``<collision>`` elements.
+
+    Raises
+    ------
+    ModelError
+        If the text is not XML or a locked joint is missing or not movable.
+    """
+    import pinocchio as pin
+
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError as e:
+        raise ModelError(source, f"is not well-formed XML: {e}") from e
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for element in link.findall(tag):
+                link.remove(element)
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    for name, value in (locked or {}).items():
+        joint = joints.get(name)
+        kind = None if joint is None else joint.get("type")
+        if kind not in ("revolute", "continuous", "prismatic"):
+            raise ModelError(source, f"cannot lock joint {name!r}: not a revolute, continuous or "
+                                     "prismatic joint of the URDF")
+        origin = joint.find("origin")
+        xyz = _floats(None if origin is None else origin.get("xyz"), (0.0, 0.0, 0.0),
+                      f"joint {name!r}'s origin xyz", source)
+        rpy = _floats(None if origin is None else origin.get("rpy"), (0.0, 0.0, 0.0),
+                      f"joint {name!r}'s origin rpy", source)
+        axis_element = joint.find("axis")
+        axis = _floats(None if axis_element is None else axis_element.get("xyz"),
+                       (1.0, 0.0, 0.0), f"joint {name!r}'s axis", source)
+        axis = axis / np.linalg.norm(axis)
+        rot = pin.rpy.rpyToMatrix(*rpy)
+        if kind == "prismatic":
+            xyz = xyz + rot @ axis * float(value)
+        else:
+            rot = rot @ pin.AngleAxis(float(value), axis).matrix()
+            rpy = pin.rpy.matrixToRpy(rot)
+        for tag in _MOVING_JOINT_TAGS:
+            for element in joint.findall(tag):
+                joint.remove(element)
+        if origin is None:
+            origin = ET.SubElement(joint, "origin")
+        origin.set("xyz", " ".join(repr(float(x)) for x in xyz))
+        origin.set("rpy", " ".join(repr(float(x)) for x in rpy))
+        joint.set("type", "fixed")
+    return ET.tostring(root, encoding="unicode")
+
+
+class MujocoPlant:
+    """A plant simulated by MuJoCo, in a pinilc plant's coordinates (see the module docstring).
+
+    Build it with :meth:`from_scenario` (the scenario's true plant) or :meth:`from_plant`.
+
+    Parameters
+    ----------
+    urdf_xml : str
+        The robot's URDF text (geometry is ignored).
+    joint_names : sequence of str
+        The movable joints in pinilc's order (the n coordinates).
+    g : float
+        Gravitational acceleration [m/s^2] along -z.
+    timestep : float
+        MuJoCo's timestep h [s] (one mj_step).
+    integrator : str
+        One of :data:`INTEGRATORS`.
+    locked : mapping, optional
+        ``{joint name: value}`` of joints fixed at a reference value [rad or m].
+    screw_joint : int
+        The joint the screw drives (0-based), -1 for none.
+    transmission : bool
+        The screw joint's command is the motor torque T (``screw_angle``, ``nut_position``);
+        False: the nut force F (``direct``).
+    scale : float
+        y = scale x on the screw joint (1 / (r tan(delta)) in ``screw_angle``, else 1).
+    radius : float
+        Mean thread radius r [m].
+    lambdas : (float, float)
+        (Lambda_u, Lambda_d) of eq. (3) (Lambda_d negative under the ``signed`` convention).
+    gears : mapping, optional
+        ``{joint index: Gear}`` (armature, Coulomb and viscous friction).
+    mass_scale : sequence of float, optional
+        Mass and inertia factor of the bodies each joint moves (``plant_mass_scale``).
+    torque_limit : sequence of float, optional
+        |u_j| <= limit_j on the commands (0 = none), applied before the disturbance.
+
+    Attributes
+    ----------
+    n : int
+        Number of joints (coordinates).
+    timestep : float
+        h [s].
+    model, data : mujoco.MjModel, mujoco.MjData
+        MuJoCo's model and data (this plant's own).
+    """
+
+    def __init__(self, urdf_xml: str, joint_names, *, g: float = 9.81,
+                 timestep: float = 5e-5, integrator: str = DEFAULT_INTEGRATOR, locked=None,
+                 screw_joint: int = -1, transmission: bool = False, scale: float = 1.0,
+                 radius: float = 0.0, lambdas=(1.0, 1.0), gears=None, mass_scale=None,
+                 torque_limit=None):
+        mujoco = _mujoco()
+        ctx = "MujocoPlant"
+        self.timestep = check_positive("timestep", timestep, unit="s", context=ctx)
+        check_choice("integrator", integrator, INTEGRATORS, context=ctx)
+        self.integrator = integrator
+        names = tuple(joint_names)
+        self.n = n = len(names)
+        try:
+            model = mujoco.MjModel.from_xml_string(mujoco_urdf(urdf_xml, locked))
+        except ValueError as e:
+            raise ModelError("URDF", f"MuJoCo cannot load it: {e}") from e
+        jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in names]
+        missing = [name for name, j in zip(names, jids, strict=True) if j < 0]
+        if missing or model.nv != n:
+            found = [model.joint(i).name for i in range(model.njnt)]
+            raise ModelError("URDF", f"MuJoCo's joints {found} are not the plant's {list(names)}")
+        self._qadr = np.array([model.jnt_qposadr[j] for j in jids], dtype=np.int64)
+        self._dadr = np.array([model.jnt_dofadr[j] for j in jids], dtype=np.int64)
+        model.opt.timestep = self.timestep
+        model.opt.integrator = getattr(mujoco.mjtIntegrator, "mjINT_" + integrator.upper())
+        model.opt.gravity[:] = (0.0, 0.0, -float(g))
+        model.opt.disableflags |= (mujoco.mjtDisableBit.mjDSBL_CONTACT
+                                   | mujoco.mjtDisableBit.mjDSBL_LIMIT
+                                   | mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        model.dof_damping[:] = 0.0
+        model.dof_frictionloss[:] = 0.0
+        model.dof_armature[:] = 0.0
+        # nearly hard friction: reference acceleration -v / h, regulariser (1 - d) / d
+        model.dof_solref[:] = (2.0 * self.timestep / FRICTION_IMPEDANCE, 1.0)
+        model.dof_solimp[:] = (FRICTION_IMPEDANCE, FRICTION_IMPEDANCE, 0.001, 0.5, 2.0)
+        model.opt.noslip_iterations = NOSLIP_ITERATIONS
+        model.opt.noslip_tolerance = NOSLIP_TOLERANCE
+        self._dadr = np.array([model.jnt_dofadr[j] for j in jids], dtype=np.int64)
+        for j, gear in dict(gears or {}).items():
+            dof = self._dadr[j]
+            model.dof_armature[dof] = gear.reflected_inertia
+            model.dof_frictionloss[dof] = gear.coulomb
+            model.dof_damping[dof] = gear.viscous
+        if mass_scale is not None:
+            self._scale_bodies(model, as_vector("plant_mass_scale", mass_scale, n))
+        self.limits = (np.zeros(n) if torque_limit is None
+                       else as_vector("torque_limit", torque_limit, n))
+        self._limited = self.limits > 0.0
+        self._any_limit = bool(self._limited.any())
+        self.tj = int(screw_joint)
+        self.transmission = bool(transmission) and self.tj >= 0
+        self.scale = float(scale) if self.tj >= 0 else 1.0
+        self.radius = float(radius)
+        self.lambda_up, self.lambda_down = (float(x) for x in lambdas)
+        # 1 / Lambda_u = a - b, 1 / Lambda_d = a + b
+        self._a = 0.5 * (1.0 / self.lambda_up + 1.0 / self.lambda_down)
+        self._b = 0.5 * (1.0 / self.lambda_down - 1.0 / self.lambda_up)
+        self._tdof = int(self._dadr[self.tj]) if self.tj >= 0 else -1
+        self._identity = bool(np.array_equal(self._dadr, np.arange(n))
+                              and np.array_equal(self._qadr, np.arange(n)))
+        self._bad = np.array([int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS,
+                                      mujoco.mjtWarning.mjWARN_BADQVEL,
+                                      mujoco.mjtWarning.mjWARN_BADQACC)])
+        self._mj = mujoco
+        self.model = model
+        self.data = mujoco.MjData(model)
+        # views into MuJoCo's arrays (an attribute access makes a new view each time)
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
+        self._applied, self._friction = self.data.qfrc_applied, model.dof_frictionloss
+        self.reset(np.zeros(n), np.zeros(n))
+
+    def _scale_bodies(self, model, scale) -> None:
+        """Body masses and inertias times the scale of the joint that moves them (the nearest
+        body with a joint, up the tree)."""
+        joint_of_dof = {int(dof): j for j, dof in enumerate(self._dadr)}
+        for body in range(1, model.nbody):
+            b = body
+            while b > 0 and model.body_dofnum[b] == 0:
+                b = model.body_parentid[b]
+            if b == 0:
+                continue  # fixed to the world: Pinocchio's universe, not scaled
+            s = scale[joint_of_dof[int(model.body_dofadr[b])]]
+            model.body_mass[body] *= s
+            model.body_inertia[body] *= s
+
+    # ---------------------------------------------------------------- constructors
+    @classmethod
+    def from_plant(cls, plant, *, timestep: float, integrator: str = DEFAULT_INTEGRATOR,
+                   mass_scale=None, torque_limit=None) -> MujocoPlant:
+        """The MuJoCo twin of a :class:`pinilc.model.plant.Plant` (its URDF text, locked joints,
+        screw, coordinate, Lambdas and gears); ``mass_scale`` as ``plant_mass_scale``."""
+        arm = plant.arm
+        if not arm.urdf_xml:
+            raise ModelError(arm.name, "has no URDF text for MuJoCo")
+        return cls(arm.urdf_xml, arm.joint_names, g=plant.g, timestep=timestep,
+                   integrator=integrator, locked=arm.locked, screw_joint=plant.tj,
+                   transmission=plant.transmission, scale=plant.scale, radius=plant.radius,
+                   lambdas=(plant.lambda_up, plant.lambda_down), gears=plant.gears,
+                   mass_scale=mass_scale, torque_limit=torque_limit)
+
+    @classmethod
+    def from_scenario(cls, scenario, *, timestep=None, integrator=None) -> MujocoPlant:
+        """The scenario's true plant (under model mismatch the perturbed one) in MuJoCo.
+
+        Parameters
+        ----------
+        scenario : pinilc.sim.scenario.Scenario
+            The experiment; its robot, screw, coordinate, Lambdas, gears, locked joints,
+            ``plant_*_scale`` and ``torque_limit`` define the plant.
+        timestep : float, optional
+            h [s]; default the scenario's ``mujoco_timestep`` if it has one, else ``dt``.
+        integrator : str, optional
+            One of :data:`INTEGRATORS`; default the scenario's ``mujoco_integrator`` if it has
+            one, else ``"implicitfast"``.
+
+        Raises
+        ------
+        InvalidParameterError
+            For ``rotor_inertia`` > 0 (not representable, see the module docstring), a bad
+            timestep or integrator.
+        """
+        from pinilc.sim.simulate import build_plant
+
+        if scenario.rotor_inertia > 0.0:
+            raise InvalidParameterError(
+                "rotor_inertia", scenario.rotor_inertia,
+                "0 for the MuJoCo plant (the screw's friction would depend on the rotor's "
+                "acceleration, which MuJoCo's frictionloss cannot represent)", "MujocoPlant")
+        if timestep is None:
+            timestep = getattr(scenario, "mujoco_timestep", None) or scenario.dt
+        if integrator is None:
+            integrator = getattr(scenario, "mujoco_integrator", None) or DEFAULT_INTEGRATOR
+        plant = build_plant(scenario)
+        mass_scale = None
+        if scenario.mismatched and not scenario.paper_robot:
+            mass_scale = scenario.per_joint("plant_mass_scale", plant.n)
+        return cls.from_plant(plant, timestep=timestep, integrator=integrator,
+                              mass_scale=mass_scale,
+                              torque_limit=scenario.per_joint("torque_limit", plant.n))
+
+    # ---------------------------------------------------------------- state
+    def reset(self, q, v, disturbance: float = 0.0) -> None:
+        """Set the state (q, v) in joint coordinates, t = 0, and the disturbance amplitude d_m
+        [command units] of d(t) = d_m sin(t) on every joint's command (eq. (6))."""
+        q = as_vector("q", q, self.n).copy()  # as_vector may return the caller's array
+        v = as_vector("v", v, self.n).copy()
+        self._dm = check_real("disturbance", disturbance, context="MujocoPlant.reset")
+        mj, d = self._mj, self.data
+        mj.mj_resetData(self.model, d)
+        if self.tj >= 0:
+            q[self.tj] /= self.scale
+            v[self.tj] /= self.scale
+        d.qpos[self._qadr] = q
+        d.qvel[self._dadr] = v
+        d.time = 0.0
+        self._stepped = False
+        self._up = True
+
+    @property
+    def t(self) -> float:
+        """Simulated time since :meth:`reset` [s]."""
+        return float(self.data.time)
+
+    @property
+    def q(self) -> np.ndarray:
+        """Joint coordinates (n,) (the screw joint's y = scale x), a copy."""
+        q = self.data.qpos[self._qadr]
+        if self.tj >= 0:
+            q[self.tj] *= self.scale
+        return q
+
+    @property
+    def v(self) -> np.ndarray:
+        """Joint velocities (n,) in the coordinates, a copy."""
+        v = self.data.qvel[self._dadr]
+        if self.tj >= 0:
+            v[self.tj] *= self.scale
+        return v
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """M(q) (n, n) in nut coordinates (x on the screw joint) and pinilc's joint order, from
+        MuJoCo's ``mj_fullM`` at coordinates ``q`` (the state is left unchanged)."""
+        mj, d = self._mj, self.data
+        q = as_vector("q", q, self.n).copy()
+        if self.tj >= 0:
+            q[self.tj] /= self.scale
+        saved = d.qpos.copy()
+        d.qpos[self._qadr] = q
+        mj.mj_forward(self.model, d)
+        full = np.zeros((self.model.nv, self.model.nv))
+        mj.mj_fullM(self.model, d, full)
+        d.qpos[:] = saved
+        mj.mj_forward(self.model, d)
+        return full[np.ix_(self._dadr, self._dadr)]
+
+    # ---------------------------------------------------------------- stepping
+    def advance(self, u, steps: int) -> None:
+        """Hold the command u (n,) for ``steps`` mj_step calls.
+
+        Parameters
+        ----------
+        u : array_like
+            Commands in the coordinate's units: the motor torque T [N m] on the screw joint
+            (``screw_angle``, ``nut_position``), the nut force [N] in ``direct``, joint torques
+            [N m] (forces [N]) elsewhere; clipped to ``torque_limit``. Each step adds
+            d_m sin(t) to every joint's command.
+        steps : int
+            Number of mj_step calls (>= 1).
+
+        Raises
+        ------
+        ShapeError
+            If ``u`` is not a finite (n,) vector.
+        InvalidParameterError
+            If ``steps`` is not an integer >= 1.
+        SimulationError
+            If MuJoCo finds the state or the accelerations non-finite (or beyond 1e10).
+        """
+        u = np.array(u, dtype=float)  # a copy; validated below only when it looks wrong
+        if u.shape != (self.n,) or not math.isfinite(float(u @ u)):
+            u = as_vector("u", u, self.n)
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise InvalidParameterError("steps", steps, "an integer >= 1", "MujocoPlant.advance")
+        if self._any_limit:
+            lim = self.limits[self._limited]
+            u[self._limited] = np.clip(u[self._limited], -lim, lim)
+        step, m, d = self._mj.mj_step, self.model, self.data
+        applied, qvel, friction = self._applied, self._qvel, self._friction
+        tdof, dadr, identity, dm = self._tdof, self._dadr, self._identity, self._dm
+        a, b, r = self._a, self._b, self.radius
+        up = True
+        for _ in range(int(steps)):
+            dist = dm * math.sin(d.time) if dm != 0.0 else 0.0
+            if identity:
+                np.add(u, dist, out=applied)
+            else:
+                applied[dadr] = u + dist
+            if not self.transmission:
+                step(m, d)
+                continue
+            torque = float(applied[tdof])
+            c = b * torque / r
+            if c >= 0.0:
+                # a Coulomb friction of magnitude c: MuJoCo's frictionloss decides stick/slip
+                friction[tdof] = c
+                applied[tdof] = a * torque / r
+                up = qvel[tdof] > -REST_SPEED
+                step(m, d)
+            else:
+                up = self._aided_step(torque)
+        self._check()
+        self._up = bool(up)
+        self._stepped = True
+
+    def _gain(self, up: bool) -> float:
+        return 1.0 / (self.radius * (self.lambda_up if up else self.lambda_down))
+
+    def _aided_step(self, torque: float) -> bool:
+        """One step with F = T / (r Lambda) applied explicitly, Lambda by the direction over the
+        step (current direction first; the other if the new velocity disagrees). Returns the
+        direction applied (True: up)."""
+        m, d, tdof = self.model, self.data, self._tdof
+        self._friction[tdof] = 0.0
+        up = bool(self._qvel[tdof] >= 0.0)
+        saved = (self._qpos.copy(), self._qvel.copy(), d.qacc_warmstart.copy(), d.time)
+        for is_up in (up, not up):
+            self._applied[tdof] = self._gain(is_up) * torque
+            self._mj.mj_step(m, d)
+            if (self._qvel[tdof] >= 0.0) == is_up:
+                break
+            if is_up == up:  # redo the step with the other Lambda
+                self._qpos[:], self._qvel[:], d.qacc_warmstart[:] = saved[:3]
+                d.time = saved[3]
+        return is_up
+
+    def _check(self) -> None:
+        size = float(self._qpos @ self._qpos + self._qvel @ self._qvel)
+        if not size < 1e20:  # MuJoCo's bound on |qpos|, |qvel| is 1e10
+            d = self.data
+            bad = d.warning.number[self._bad].tolist()
+            raise SimulationError(
+                "MujocoPlant", f"MuJoCo found a bad state or acceleration at t = "
+                f"{d.time:.6g} s (warnings bad qpos, qvel, qacc: {bad}); the plant "
+                "diverged under the commands")
+
+    @property
+    def nut_force(self) -> float:
+        """The force on the nut [N] in the last step: the applied one plus the screw's friction
+        (the holding force while the nut sticks); NaN without a screw joint or before a step."""
+        if self.tj < 0 or not self._stepped:
+            return math.nan
+        d, tdof = self.data, self._tdof
+        return float(d.qfrc_applied[tdof] + d.qfrc_constraint[tdof])
+
+    @property
+    def lam(self) -> float:
+        """Lambda of the last step: Lambda_u while the nut moved up, Lambda_d down; while it
+        sticks, that of its direction before the step (at rest, below :data:`REST_SPEED`,
+        counts as up), as in :mod:`pinilc.sim.step`. NaN in ``direct``, without a screw, or
+        before a step."""
+        if not (self.transmission and self._stepped):
+            return math.nan
+        d, tdof = self.data, self._tdof
+        up = self._up
+        if self._friction[tdof] > 0.0:
+            mj = self._mj
+            rows = np.flatnonzero((d.efc_type == mj.mjtConstraint.mjCNSTR_FRICTION_DOF)
+                                  & (d.efc_id == tdof))
+            sliding = rows.size > 0 and d.efc_state[rows[0]] != (
+                mj.mjtConstraintState.mjCNSTRSTATE_QUADRATIC)
+            if sliding:  # the friction -c sgn(x') tells the direction
+                up = bool(d.qfrc_constraint[tdof] < 0.0)
+        return self.lambda_up if up else self.lambda_down
+
+
+__all__ = ["DEFAULT_INTEGRATOR", "FRICTION_IMPEDANCE", "INTEGRATORS", "NOSLIP_ITERATIONS",
+           "NOSLIP_TOLERANCE", "REST_SPEED", "MujocoPlant", "mujoco_urdf"]
