@@ -166,6 +166,50 @@ def test_self_locking_band_holds_the_nut(coordinate):
         assert mj.lam == lam
 
 
+def test_aided_step_takes_the_lambda_of_the_direction_over_the_step():
+    """T < 0 on a nut creeping up: with Lambda_u the step would end moving down, so the step is
+    redone with Lambda_d (pinilc.sim.step's rule); the accelerations are then Lambda_d's."""
+    _, mj, plant = _plants()
+    q = np.array([0.0, 0.3, -0.4])
+    v = np.array([1e-6 * plant.scale, 0.5, 0.2])
+    u = np.array([-0.1, 0.0, 0.0])
+    mj.reset(q, v)
+    mj.advance(u, 1)
+    assert mj.v[0] < 0.0
+    assert mj.lam == plant.lambda_down
+    assert mj.nut_force == pytest.approx(-0.1 / (plant.radius * plant.lambda_down),
+                                         rel=FORCE_RTOL)
+    ref = plant.forward_dynamics(q, v, u, lam=plant.lambda_down)
+    np.testing.assert_allclose((mj.v - v) / mj.timestep, ref, rtol=0.0,
+                               atol=ACC_RTOL * np.abs(ref).max(), err_msg="redone step")
+
+
+def test_a_nut_at_rest_within_rest_speed_reports_lambda_up():
+    _, mj, plant = _plants()
+    weight = plant.total_mass * plant.g
+    torque = weight * plant.radius * 0.5 * (plant.lambda_up + plant.lambda_down)
+    mj.reset([0.0, 0.0, 0.0], [-1e-11 * plant.scale, 0.0, 0.0])
+    mj.advance([torque, 0.0, 0.0], 1)
+    assert abs(mj.v[0]) < 1e-9
+    assert mj.lam == plant.lambda_up
+
+
+def test_urdf_joint_limits_are_not_enforced():
+    """UR5's elbow (URDF range +-pi) passes pi as in pinilc's plant, which has no limits."""
+    _, mj, plant = _plants(robot="ur5", g=0.0)
+    q0 = np.array([0.0, 0.0, 3.1, 0.0, 0.0, 0.0])
+    v0 = np.array([0.0, 0.0, 5.0, 0.0, 0.0, 0.0])
+    mj.reset(q0, v0)
+    mj.advance(np.zeros(6), 1000)
+    x, xv, h = q0.copy(), v0.copy(), mj.timestep
+    for _ in range(1000):
+        xv = xv + h * pin.aba(plant.model, plant.data, x, xv, np.zeros(6))
+        x = x + h * xv
+    assert mj.q[2] > math.pi
+    np.testing.assert_allclose(mj.q, x, rtol=0.0, atol=FREE_TOL * np.abs(x).max(),
+                               err_msg="past the URDF's limit")
+
+
 def test_disturbance_adds_dm_sin_t_to_every_command():
     """UR5, zero command: the motion is pin.aba under tau = d_m sin(t_k) on every joint."""
     _, mj, plant = _plants(robot="ur5")
@@ -375,7 +419,8 @@ def test_bad_inputs_raise_pinilc_errors():
     assert math.isnan(mj.nut_force) and math.isnan(mj.lam), "nothing applied before a step"
 
 
-def test_divergence_raises_simulation_error():
+def test_divergence_raises_simulation_error(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT here
     mj = MujocoPlant.from_scenario(Scenario(robot="ur5"))
     mj.reset(np.zeros(6), np.zeros(6))
     with pytest.raises(SimulationError, match="diverged"):
