@@ -210,6 +210,41 @@ def test_urdf_joint_limits_are_not_enforced():
                                err_msg="past the URDF's limit")
 
 
+#: the MuJoCo nut against pinilc's rule over a stick-slip motion: the same stick and slip
+#: decisions give the same trajectory up to round-off (measured 1e-12 rad after 0.5 s)
+STICK_SLIP_TOL = 1e-9
+
+
+@pytest.mark.parametrize("coordinate", ["screw_angle", "nut_position"])
+def test_stick_slip_motion_follows_pinilcs_rule(coordinate):
+    """T(t) crossing both edges of the band, a disturbance, the arm moving: MuJoCo's stick and
+    slip against pinilc.sim.step's rule (Lambda of the current direction, else the other, else
+    the nut holds for the step) written here with Plant.forward_dynamics."""
+    _, mj, plant = _plants(coordinate=coordinate)
+    h = mj.timestep
+    q, v, dm = np.array([0.0, 0.2, -0.3]), np.zeros(3), 0.05
+    mj.reset(q, v, dm)
+    held = 0
+    for k in range(round(0.5 / h)):
+        t = k * h
+        u = np.array([0.34 + 0.2 * math.sin(6.0 * math.pi * t), 0.3 * math.cos(5.0 * t), -0.1])
+        up = v[0] >= 0.0
+        for is_up in (up, not up):
+            lam = plant.lambda_up if is_up else plant.lambda_down
+            v_new = v + h * plant.forward_dynamics(q, v, u + dm * math.sin(t), lam=lam)
+            if (v_new[0] >= 0.0) == is_up:
+                break
+        else:
+            held += 1
+            v_new[0] = 0.0  # the lift is decoupled: the other joints as computed
+        v = v_new
+        q = q + h * v
+        mj.advance(u, 1)
+        np.testing.assert_allclose(mj.q, q, rtol=0.0, atol=STICK_SLIP_TOL * plant.scale,
+                                   err_msg=f"stick-slip motion at t = {t}")
+    assert held > 100, f"the motion held the nut for {held} steps only"
+
+
 def test_disturbance_adds_dm_sin_t_to_every_command():
     """UR5, zero command: the motion is pin.aba under tau = d_m sin(t_k) on every joint."""
     _, mj, plant = _plants(robot="ur5")
@@ -437,3 +472,21 @@ def test_two_plants_run_side_by_side():
     b.advance([1.0, 0.1, 0.0], 25)
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.v, b.v)
+
+
+def test_joint_order_is_mapped_by_name():
+    """The plant's joint order, not MuJoCo's: a plant with the UR5's joints reversed is the
+    UR5 with its coordinates and commands reversed."""
+    _, mj, plant = _plants(robot="ur5")
+    names = plant.arm.joint_names
+    rev = MujocoPlant(plant.arm.urdf_xml, names[::-1], timestep=mj.timestep)
+    q, v = _random_state(6, 9)
+    u = np.linspace(-2.0, 3.0, 6)
+    np.testing.assert_allclose(rev.mass_matrix(q[::-1]), mj.mass_matrix(q)[::-1, ::-1],
+                               rtol=0.0, atol=1e-15, err_msg="reversed mass matrix")
+    mj.reset(q, v, disturbance=0.3)
+    rev.reset(q[::-1], v[::-1], disturbance=0.3)
+    mj.advance(u, 200)
+    rev.advance(u[::-1], 200)
+    np.testing.assert_allclose(rev.q, mj.q[::-1], rtol=0.0, atol=1e-12, err_msg="positions")
+    np.testing.assert_allclose(rev.v, mj.v[::-1], rtol=0.0, atol=1e-12, err_msg="velocities")

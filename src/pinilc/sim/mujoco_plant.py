@@ -20,13 +20,18 @@ pinilc's plant enforces neither (Pinocchio's ABA ignores them), so here the limi
 (``mjDSBL_LIMIT``) and the URDF's damping and friction are replaced by the gears' only:
 ``gear_rotor_inertia`` N^2 J_m as ``dof_armature``, ``gear_coulomb`` as ``dof_frictionloss``
 (a true stick at q' = 0, where pinilc's explicit Fc sgn(q') is 0), ``gear_viscous`` as
-``dof_damping``. Gravity is (0, 0, -g). ``plant_mass_scale`` multiplies the mass and the inertia
+``dof_damping`` (integrated implicitly by ``implicitfast``, explicitly by pinilc's step: an
+O(h) difference). Gravity is (0, 0, -g). ``plant_mass_scale`` multiplies the mass and the inertia
 of every MuJoCo body moved by joint j (the bodies fused into joint j's Pinocchio body) by the
 j-th scale, which is :meth:`pinilc.model.robot.Robot.with_inertia_scale` (centres of mass
 kept); the paper's arm takes the scaled masses and lengths into its URDF instead, as
 :func:`pinilc.sim.simulate.build_plant` does. The integrator is MuJoCo's (``implicitfast`` by
 default; without damping and actuators it is the semi-implicit Euler step of
-:mod:`pinilc.sim.step`), the timestep the scenario's ``dt`` unless given.
+:mod:`pinilc.sim.step`: free motion agrees with ``pin.aba`` so integrated to 1e-9, tested), the
+timestep the scenario's ``dt`` unless given. ``torque_limit`` clips the command before the
+disturbance is added, as the step does. MuJoCo's automatic reset on a bad state is off: a
+diverging plant raises :class:`~pinilc.errors.SimulationError` (MuJoCo also writes its
+warning to ``MUJOCO_LOG.TXT`` in the working directory).
 
 The screw
 ---------
@@ -60,7 +65,9 @@ What is independent of pinilc's own plant
 Independent: the rigid-body dynamics (MuJoCo's URDF parser, its composite-rigid-body mass
 matrix and recursive Newton-Euler bias, not Pinocchio's or the SymPy model), the joint order
 (MuJoCo's, mapped to pinilc's by joint name), the integrator, and the decision between stick
-and slip of the nut and of the gears (MuJoCo's constraint solver, not the step's two attempts).
+and slip of the nut and of the gears (MuJoCo's constraint solver, not the step's two attempts;
+for the nut both are the same Coulomb law, and they agree to 1e-9 over a stick-slip motion,
+tested).
 Shared with pinilc: the URDF text and the locked joints' reference values, which bodies a mass
 scale applies to, the Lambdas (eq. (4) in :mod:`pinilc.model.transmission`, or the scenario's
 overrides), the screw law F = T / (r Lambda) itself (eq. (3)), the coordinate's scale, and the
@@ -454,7 +461,7 @@ class MujocoPlant:
             If MuJoCo finds the state or the accelerations non-finite (or beyond 1e10).
         """
         u = np.array(u, dtype=float)  # a copy; validated below only when it looks wrong
-        if u.shape != (self.n,) or not math.isfinite(float(u @ u)):
+        if u.shape != (self.n,) or not math.isfinite(sum(u.tolist())):
             u = as_vector("u", u, self.n)
         if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
             raise InvalidParameterError("steps", steps, "an integer >= 1", "MujocoPlant.advance")
@@ -511,8 +518,8 @@ class MujocoPlant:
         return is_up
 
     def _check(self) -> None:
-        size = float(self._qpos @ self._qpos + self._qvel @ self._qvel)
-        if not size < 1e20:  # MuJoCo's bound on |qpos|, |qvel| is 1e10
+        size = sum(map(abs, self._qpos.tolist())) + sum(map(abs, self._qvel.tolist()))
+        if not size < 1e10:  # MuJoCo's bound on |qpos|, |qvel| (NaN fails the test too)
             d = self.data
             bad = d.warning.number[self._bad].tolist()
             raise SimulationError(
