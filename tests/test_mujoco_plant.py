@@ -490,3 +490,16 @@ def test_joint_order_is_mapped_by_name():
     rev.advance(u[::-1], 200)
     np.testing.assert_allclose(rev.q, mj.q[::-1], rtol=0.0, atol=1e-12, err_msg="positions")
     np.testing.assert_allclose(rev.v, mj.v[::-1], rtol=0.0, atol=1e-12, err_msg="velocities")
+
+
+def test_length_and_friction_mismatch_reach_the_plant():
+    """plant_length_scale (the paper arm's URDF) and plant_friction_scale (the Lambdas)."""
+    _, mj, plant = _plants(plant_length_scale=[1.2, 0.9], plant_friction_scale=1.3)
+    nominal = build_plant(Scenario())
+    assert (mj.lambda_up, mj.lambda_down) == (plant.lambda_up, plant.lambda_down)
+    assert mj.lambda_up > nominal.lambda_up
+    q = np.array([0.1, 0.4, 1.1])
+    m_pin = _pin_mass(plant, q)
+    np.testing.assert_allclose(mj.mass_matrix(q), m_pin, rtol=0.0,
+                               atol=MASS_RTOL * np.abs(m_pin).max(), err_msg="scaled lengths")
+    assert np.abs(m_pin - _pin_mass(nominal, q)).max() > 1e-3
