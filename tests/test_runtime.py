@@ -21,6 +21,9 @@ FIELDS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "edot_law", "sigma", "m
           "nut_force", "lam", "theta", "max_abs_e", "max_abs_edot", "rms_e", "rms_edot")
 
 SHORT = dict(duration=0.3, dt=5e-5, iterations=3, control_rate=2000.0)
+#: a setting whose trials run to their end (the zero-order hold of eq. (7) at 2 kHz diverges in
+#: screw_angle: m11 Kd / T is far beyond the sampled loop's stability bound)
+SAFE = dict(SHORT, servo_law="implicit")
 
 CASES = {
     "zoh_screw_angle": dict(SHORT),
@@ -110,7 +113,7 @@ def a_nut(plant, a):
 
 
 def test_timing_rules():
-    sc = Scenario.paper().replace(**SHORT)
+    sc = Scenario.paper().replace(**SAFE)
     ctrl = ServoController.from_scenario(sc)
     with pytest.raises(TrialStateError):
         ctrl.step(0.0, *ctrl.desired(0.0)[:2])
@@ -146,14 +149,15 @@ def test_timing_rules():
 
 
 def test_skipped_samples_keep_the_previous_trials_memory():
-    sc = Scenario.paper().replace(**SHORT)
+    sc = Scenario.paper().replace(**SAFE)
     ctrl = ServoController.from_scenario(sc)
     run_loop(ctrl, BuiltinPlant.from_scenario(sc), iterations=1)
     before = ctrl.committed()[0]
     ctrl.start_trial()
     T = ctrl.period
     ctrl.step(0.0, *ctrl.desired(0.0)[:2])
-    ctrl.step(10 * T, *ctrl.desired(10 * T)[:2])
+    q, v, _ = ctrl.desired(10 * T)
+    ctrl.step(10 * T, q, v + 0.01)  # a velocity error: eq. (7) learns at this row
     ctrl.end_trial()
     after = ctrl.committed()[0]
     rows = np.arange(1, 10) * ctrl.hold
@@ -163,7 +167,7 @@ def test_skipped_samples_keep_the_previous_trials_memory():
 
 @pytest.mark.parametrize("policy", ["raise", "hold"])
 def test_bad_measurements_never_give_a_bad_command(policy):
-    sc = Scenario.paper().replace(torque_limit=[0.02, 0.0, 0.0], **SHORT)
+    sc = Scenario.paper().replace(torque_limit=[0.02, 0.0, 0.0], **SAFE)
     ctrl = ServoController.from_scenario(sc, on_fault=policy)
     ctrl.start_trial()
     q, v, _ = ctrl.desired(0.0)
@@ -189,7 +193,7 @@ def test_bad_measurements_never_give_a_bad_command(policy):
 
 
 def test_an_abandoned_trial_commits_nothing():
-    sc = Scenario.paper().replace(**SHORT)
+    sc = Scenario.paper().replace(**SAFE)
     a = ServoController.from_scenario(sc)
     b = ServoController.from_scenario(sc)
     pa, pb = BuiltinPlant.from_scenario(sc), BuiltinPlant.from_scenario(sc)
@@ -209,7 +213,7 @@ def test_an_abandoned_trial_commits_nothing():
 
 
 def test_save_load_resumes_and_refuses_other_controllers(tmp_path):
-    sc = Scenario.paper().replace(**SHORT)
+    sc = Scenario.paper().replace(**SAFE)
     a = ServoController.from_scenario(sc)
     plant = BuiltinPlant.from_scenario(sc)
     run_loop(a, plant, iterations=2)
@@ -239,7 +243,7 @@ def test_save_load_resumes_and_refuses_other_controllers(tmp_path):
 
 
 def test_save_during_a_trial_writes_the_last_committed_state(tmp_path):
-    sc = Scenario.paper().replace(**SHORT)
+    sc = Scenario.paper().replace(**SAFE)
     a = ServoController.from_scenario(sc)
     run_loop(a, BuiltinPlant.from_scenario(sc), iterations=1)
     committed = a.committed()[0]
@@ -261,6 +265,7 @@ from pinilc.sim.scenario import Scenario
 
 path = Path(sys.argv[1])
 sc = Scenario.paper().replace(duration=0.3, dt=5e-5, iterations=3, control_rate=2000.0,
+                              servo_law="implicit",
                               disturbance_amplitude=0.0)
 ctrl = ServoController.load(path, sc) if path.exists() else ServoController.from_scenario(sc)
 plant = BuiltinPlant.from_scenario(sc)
@@ -303,6 +308,7 @@ def test_a_killed_process_resumes_from_its_last_committed_trial(tmp_path):
         if child.poll() is None:
             child.kill()
     sc = Scenario.paper().replace(duration=0.3, dt=5e-5, iterations=3, control_rate=2000.0,
+                              servo_law="implicit",
                               disturbance_amplitude=0.0)
     resumed = ServoController.load(path, sc)
     assert resumed.iteration == 2
@@ -377,7 +383,7 @@ def test_learning_from_a_log_equals_the_simulators_next_memory(tmp_path, fmt):
 def test_a_log_that_does_not_match_is_refused(tmp_path):
     from pinilc.sim.log_learning import TrialLog, learn_from_log
 
-    sc = Scenario.paper().replace(**SHORT)
+    sc = Scenario.paper().replace(**SAFE)
     ctrl = ServoController.from_scenario(sc)
     n, T = 3, ctrl.period
     t = np.arange(10) * T
@@ -400,3 +406,30 @@ def test_a_log_that_does_not_match_is_refused(tmp_path):
 
     with pytest.raises(ResultFormatError, match="x1"):
         read_log(csv)
+
+
+def test_pinocchio_trials_run_side_by_side_in_threads():
+    """Each work record names its own Pinocchio callback (no process-global slot, no lock):
+    two experiments in two threads at once give exactly what they give one after the
+    other."""
+    import threading
+
+    scs = [Scenario.paper().replace(engine="pinocchio", duration=0.3, iterations=2),
+           Scenario.paper().replace(engine="pinocchio", duration=0.3, iterations=2,
+                                    coordinate="direct", controller="pd_plus",
+                                    control_rate=2000.0)]
+    serial = [run_experiment(sc) for sc in scs]
+    out = [None, None]
+    started = threading.Barrier(2)
+
+    def work(i):
+        started.wait()
+        out[i] = run_experiment(scs[i])
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for a, b in zip(out, serial):
+        _assert_identical(a, b)

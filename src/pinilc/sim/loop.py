@@ -22,6 +22,7 @@ import numpy as np
 
 from pinilc import status
 from pinilc.control import make_controller
+from pinilc.errors import SimulationError
 from pinilc.sim import work
 from pinilc.sim.disturbance import draw_amplitudes
 from pinilc.sim.engines import codegen, select_engine
@@ -171,9 +172,11 @@ def run_loop(controller, plant, iterations: int | None = None, *, progress=None)
                                      memory=controller.law.mem)
             else:
                 log.add(t, q, v, u, X)
-                plant.advance(u, per)
-                if not (np.all(np.isfinite(plant.q)) and np.all(np.isfinite(plant.v))):
-                    code = status.LEFT_BOUNDS
+                try:
+                    plant.advance(u, per)
+                except SimulationError as e:  # the plant's own simulator gave up
+                    code, fault = status.LEFT_BOUNDS, f"iteration {i}: {e}"
+                    break
             if code != status.OK:
                 break
         if builtin:

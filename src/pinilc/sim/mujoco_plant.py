@@ -25,7 +25,7 @@ O(h) difference). Gravity is (0, 0, -g). ``plant_mass_scale`` multiplies the mas
 of every MuJoCo body moved by joint j (the bodies fused into joint j's Pinocchio body) by the
 j-th scale, which is :meth:`pinilc.model.robot.Robot.with_inertia_scale` (centres of mass
 kept); the paper's arm takes the scaled masses and lengths into its URDF instead, as
-:func:`pinilc.sim.simulate.build_plant` does. The integrator is MuJoCo's (``implicitfast`` by
+:func:`pinilc.sim.plants.build_plant` does. The integrator is MuJoCo's (``implicitfast`` by
 default; without damping and actuators it is the semi-implicit Euler step of
 :mod:`pinilc.sim.step`: free motion agrees with ``pin.aba`` so integrated to 1e-9, tested), the
 timestep the scenario's ``dt`` unless given. ``torque_limit`` clips the command before the
@@ -72,7 +72,7 @@ Shared with pinilc: the URDF text and the locked joints' reference values, which
 scale applies to, the Lambdas (eq. (4) in :mod:`pinilc.model.transmission`, or the scenario's
 overrides), the screw law F = T / (r Lambda) itself (eq. (3)), the coordinate's scale, and the
 disturbance d_m sin(t) on every joint's command (eq. (6)), all taken from the scenario's
-:func:`~pinilc.sim.simulate.build_plant`.
+:func:`~pinilc.sim.plants.build_plant`.
 """
 
 from __future__ import annotations
@@ -242,6 +242,9 @@ class MujocoPlant:
         MuJoCo's model and data (this plant's own).
     """
 
+    #: the name a result records as its engine
+    name = "mujoco"
+
     def __init__(self, urdf_xml: str, joint_names, *, g: float = 9.81,
                  timestep: float = 5e-5, integrator: str = DEFAULT_INTEGRATOR, locked=None,
                  screw_joint: int = -1, transmission: bool = False, scale: float = 1.0,
@@ -363,7 +366,7 @@ class MujocoPlant:
             For ``rotor_inertia`` > 0 (not representable, see the module docstring), a bad
             timestep or integrator.
         """
-        from pinilc.sim.simulate import build_plant
+        from pinilc.sim.plants import build_plant
 
         if scenario.rotor_inertia > 0.0:
             raise InvalidParameterError(
