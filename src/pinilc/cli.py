@@ -433,7 +433,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.set_defaults(func=cmd_sweep)
 
     lr = sub.add_parser("learn", help="commit the learning of a trial logged elsewhere into a "
-                        "learned state (pinilc.ServoController)")
+                        "learned state (pinilc.ServoController)", formatter_class=raw,
+                        epilog=_examples("pinilc learn trial3.csv --state learned.npz "
+                                         "--scenario paper --set control_rate=1000 "
+                                         "--table next.csv"))
     lr.add_argument("log", help="the recorded trial: CSV or NPZ of t, q, qdot, u per sample")
     lr.add_argument("--state", required=True, help="the learned state file (.npz; created "
                     "with --scenario when absent)")

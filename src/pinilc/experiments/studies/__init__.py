@@ -40,6 +40,8 @@ robots         the paper's experiment on the UR5 and the Panda (eq. (7)         
                generalised, regressor ILC, PD+, computed torque, +-20 % masses)
 servo_rate     eq. (7) at 1-10 kHz: zero-order hold against the implicit law        issue 13
                (pinilc.sim.servo), delay 0 and 1, 100 iterations
+mujoco         pinilc.ServoController on MuJoCo against the built-in plant: the     issue 18
+               paper's arm (3 coordinates), the UR5 and the Panda, +-20 % masses
 =============  ===================================================================  ==========
 
 ``quick=True`` shrinks every study (a few iterations of fractions of a second at coarse steps)
@@ -61,6 +63,7 @@ from pinilc.experiments.studies import (
     long_run,
     mismatch,
     monte_carlo,
+    mujoco,
     regressor,
     robots,
     robust,
@@ -75,7 +78,7 @@ from pinilc.output.markdown import machine, table
 #: every study: name -> (module, one-line description)
 STUDIES = {m.__name__.rsplit(".", 1)[1]: (m, m.DESCRIPTION)
            for m in (long_run, robust, regressor, monte_carlo, mismatch, actuator, robots,
-                     servo_rate)}
+                     servo_rate, mujoco)}
 
 
 @dataclass
