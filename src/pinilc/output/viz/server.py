@@ -1,0 +1,196 @@
+"""Meshcat itself, imported lazily (the ``viz`` extra), and its server process on 127.0.0.1.
+
+A :class:`Viewer` without ``zmq_url`` starts a :class:`MeshcatServer`: meshcat's server in a
+subprocess (``python -m pinilc.output.viz``) whose sockets (HTTP and WebSocket on one port, ZMQ
+on another) listen on 127.0.0.1 only, and which exits when the process that started it dies,
+also by SIGKILL (it checks every :data:`WATCHDOG_PERIOD` seconds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import contextlib
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import threading
+import warnings
+
+from pinilc.errors import OptionalDependencyError, PinilcError
+from pinilc.validation import check_positive
+
+__all__ = ["LOOPBACK", "SERVER_START_TIMEOUT", "WATCHDOG_PERIOD", "MeshcatServer"]
+
+#: The address every socket of a :class:`MeshcatServer` listens on.
+LOOPBACK = "127.0.0.1"
+#: How often a :class:`MeshcatServer` checks that the process that started it is alive [s].
+WATCHDOG_PERIOD = 0.2
+#: How long :class:`MeshcatServer` waits for the server to report its addresses [s].
+SERVER_START_TIMEOUT = 60.0
+
+
+def _meshcat():
+    """Import meshcat lazily (the ``viz`` extra)."""
+    try:
+        with warnings.catch_warnings():  # meshcat 0.3.2 imports zmq.eventloop.ioloop
+            warnings.simplefilter("ignore", DeprecationWarning)
+            import meshcat
+            import meshcat.animation
+            import meshcat.geometry
+            import meshcat.path
+            import meshcat.transformations
+    except ImportError as e:
+        raise OptionalDependencyError("meshcat", "viz", "The meshcat viewer") from e
+    return meshcat
+
+
+class MeshcatServer:
+    """Meshcat's server in a subprocess, listening on 127.0.0.1 only, that dies with its parent.
+
+    meshcat 0.3.2's ``ZMQWebSocketBridge`` calls tornado's ``app.listen(port)`` without an
+    address, which binds every interface. This runs ``python -m pinilc.output.viz --parent
+    <pid>``: the same bridge with ``listen(port, address="127.0.0.1")`` and its ZMQ socket on
+    127.0.0.1, plus a watchdog that stops the server once its parent process is gone (checked
+    every :data:`WATCHDOG_PERIOD` seconds; unlike a handler in the parent this also works when
+    the parent is killed by SIGKILL). :meth:`stop` also runs at interpreter exit, so a parent
+    that exits normally leaves no server behind.
+
+    Parameters
+    ----------
+    timeout : float, optional
+        How long to wait for the server to report its addresses [s].
+
+    Attributes
+    ----------
+    process : subprocess.Popen
+    zmq_url : str
+        Where :class:`meshcat.Visualizer` connects, e.g. ``"tcp://127.0.0.1:6000"``.
+    web_url : str
+        The viewer page, e.g. ``"http://127.0.0.1:7000/static/"``.
+
+    Raises
+    ------
+    PinilcError
+        If the server exits or stays silent during ``timeout`` (the message holds its stderr).
+    """
+
+    def __init__(self, timeout: float = SERVER_START_TIMEOUT):
+        timeout = check_positive("timeout", timeout, unit="[s]")
+        env = dict(os.environ)
+        src = str(pathlib.Path(__file__).resolve().parents[3])  # the child imports this pinilc
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (src, env.get("PYTHONPATH")) if p)
+        self._stderr = tempfile.TemporaryFile()
+        self.zmq_url = self.web_url = ""
+        # a session of its own: Ctrl-C in a terminal or notebook reaches the parent only, which
+        # stops the server in close()/atexit; the watchdog covers a parent that cannot
+        self.process = subprocess.Popen(
+            [sys.executable, "-u", "-m", "pinilc.output.viz", "--parent", str(os.getpid())],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._stderr, env=env,
+            start_new_session=True)
+        atexit.register(self.stop)
+        found = self._read_addresses(timeout)
+        if set(found) != {"zmq_url", "web_url"}:
+            self.stop(keep_log=True)
+            self._stderr.seek(0)
+            log = self._stderr.read().decode("utf-8", "replace")[-3000:]
+            self._stderr.close()
+            raise PinilcError(f"the meshcat server (pid {self.process.pid}) did not report its "
+                              f"addresses within {timeout:g} s (exit code "
+                              f"{self.process.returncode}); its stderr:\n{log}")
+        self.zmq_url, self.web_url = found["zmq_url"], found["web_url"]
+
+    def _read_addresses(self, timeout: float) -> dict:
+        found = {}
+
+        def read():
+            for raw in self.process.stdout:
+                key, _, value = raw.decode("utf-8", "replace").strip().partition("=")
+                if key in ("zmq_url", "web_url"):
+                    found[key] = value
+                if len(found) == 2:
+                    return
+
+        reader = threading.Thread(target=read, name="meshcat-server-addresses", daemon=True)
+        reader.start()
+        reader.join(timeout)
+        if reader.is_alive():  # silent server: stop it, which ends the read with EOF
+            self.process.kill()
+            reader.join(10.0)
+        self.process.stdout.close()  # the server writes nothing more to it
+        return dict(found)
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    def running(self) -> bool:
+        return self.process.poll() is None
+
+    def stop(self, keep_log: bool = False) -> None:
+        """Kill the server and wait for it (idempotent)."""
+        atexit.unregister(self.stop)
+        if self.process.poll() is None:
+            self.process.kill()
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.process.wait(timeout=10)
+        if not keep_log:
+            self._stderr.close()
+
+
+def _server_main(argv=None) -> int:
+    """``python -m pinilc.output.viz --parent PID``: the process :class:`MeshcatServer` starts.
+
+    Prints ``zmq_url=...`` and ``web_url=...`` on stdout, then serves until the process
+    ``PID`` is no longer its parent (it died and this process was re-parented).
+    """
+    parser = argparse.ArgumentParser(
+        prog="python -m pinilc.output.viz",
+        description="meshcat server on 127.0.0.1 that exits with its parent process")
+    parser.add_argument("--parent", type=int, required=True,
+                        help="pid of the process that started the server")
+    args = parser.parse_args(argv)
+    if os.getppid() != args.parent:
+        print(f"parent process {args.parent} is already gone", file=sys.stderr)
+        return 3
+    _meshcat()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import tornado.ioloop
+        from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+    class LoopbackBridge(ZMQWebSocketBridge):
+        """meshcat's bridge, its HTTP/WebSocket port bound to 127.0.0.1 only.
+
+        meshcat 0.3.2 calls ``self.app.listen(port)`` without an address, which tornado
+        binds on every interface; this app's ``listen`` adds the address.
+        """
+
+        def make_app(self):
+            app = super().make_app()
+            listen = app.listen
+
+            def listen_on_loopback(port, **kwargs):
+                return listen(port, address=LOOPBACK, **kwargs)
+
+            app.listen = listen_on_loopback
+            return app
+
+    bridge = LoopbackBridge(host=LOOPBACK)  # host: the ZMQ socket and the reported web_url
+
+    def watchdog():
+        if os.getppid() != args.parent:
+            bridge.ioloop.stop()
+
+    tornado.ioloop.PeriodicCallback(watchdog, 1000.0 * WATCHDOG_PERIOD).start()
+    print(f"zmq_url={bridge.zmq_url}")
+    print(f"web_url={bridge.web_url}", flush=True)
+    # nobody reads stdout any more: a full pipe must not block the server
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+    bridge.run()
+    bridge.zmq_socket.close(linger=0)
+    return 0
