@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -37,10 +38,11 @@ def test_paper_equals_shipped_file():
     assert Scenario.paper() == Scenario()
 
 
-def test_scenarios_dir_copy_is_identical_to_package_data():
-    shipped = shipped_scenario_path("paper").read_bytes()
-    assert (REPO / "scenarios" / "paper.toml").read_bytes() == shipped
-    assert Scenario.from_toml(REPO / "scenarios" / "paper.toml") == Scenario.paper()
+def test_paper_toml_ships_once():
+    """The package data is the one paper.toml (scenarios/ holds no copy to drift)."""
+    assert not (REPO / "scenarios" / "paper.toml").exists()
+    with resources.as_file(shipped_scenario_path("paper")) as path:
+        assert Scenario.from_toml(path) == Scenario.paper()
 
 
 def test_paper_file_sets_every_key_in_its_table():
@@ -131,7 +133,7 @@ def test_overrides_are_applied_together():
     ("no equals sign", r"`override` = 'no equals sign'.*key=value"),
     ("name=", r"`name` = ''"),
     ("thread_angle=90", r"`thread_angle` = 90.*\(0, 90\)"),
-    ("seed=-1", r"`seed` = -1.*>= 0"),
+    ("seed=-1", r"`seed` = -1.*0\.\.9223372036854775807"),
     ("iterations=0", r"`iterations` = 0.*1\.\.100000"),
     ("gamma=[1,1,1,1,-1]", r"`gamma`.*each >= 0"),
 ], ids=lambda x: x if len(x) < 20 else None)
@@ -315,3 +317,206 @@ def test_overrides_can_repair_a_file_that_is_invalid_alone(tmp_path):
     broken.write_text("friction = = 1\n", encoding="utf-8")
     with pytest.raises(ScenarioError, match="TOML"):
         load_scenario(broken, ["friction=0.1"])
+
+
+# ----------------------------------------------------------------------------- file paths
+PLANAR_URDF = """<?xml version="1.0"?>
+<robot name="planar2">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.2 0 0"/><mass value="1.3"/>
+    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.03"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.15 0 0"/><mass value="0.7"/>
+    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.5 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
+</robot>
+"""
+
+
+def _qd_csv(path: Path) -> Path:
+    t = np.linspace(0.0, 5.0, 51)
+    np.savetxt(path, np.column_stack([t, 0.1 * np.sin(t), 0.1 * np.cos(t)]), delimiter=",",
+               header="t,j1,j2", comments="")
+    return path
+
+
+@pytest.fixture
+def planar_dir(tmp_path):
+    """A folder holding a 2-joint URDF, a q_d file for it and a scenario naming both relatively;
+    the working directory is another, empty folder."""
+    home = tmp_path / "scenario_home"
+    home.mkdir()
+    (home / "arm.urdf").write_text(PLANAR_URDF, encoding="utf-8")
+    _qd_csv(home / "qd.csv")
+    (home / "s.toml").write_text('[robot]\nrobot = "arm.urdf"\ntrajectory = "qd.csv"\n')
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    return home, elsewhere
+
+
+@pytest.mark.parametrize("how", ["from_toml", "load_scenario"])
+def test_relative_paths_in_a_file_are_taken_from_its_folder(planar_dir, monkeypatch, how):
+    home, elsewhere = planar_dir
+    monkeypatch.chdir(elsewhere)
+    s = (Scenario.from_toml(home / "s.toml") if how == "from_toml"
+         else load_scenario(str(home / "s.toml")))
+    assert s.robot == str((home / "arm.urdf").resolve()), "URDF not taken from the file's folder"
+    assert s.trajectory == str((home / "qd.csv").resolve()), "q_d not from the file's folder"
+    assert s.n_joints == 2
+
+
+def test_relative_path_in_a_file_ignores_the_working_directory(tmp_path, monkeypatch):
+    """A q_d file next to the working directory, not next to the scenario, is not found."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "s.toml").write_text('[robot]\ntrajectory = "qd.csv"\n')
+    _qd_csv(tmp_path / "qd.csv")
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ScenarioError, match=r"s\.toml: `trajectory` = '.*a[/\\]qd\.csv'"):
+        Scenario.from_toml(tmp_path / "a" / "s.toml")
+
+
+def test_override_paths_are_taken_from_the_working_directory(planar_dir, monkeypatch):
+    home, elsewhere = planar_dir
+    (home / "plain.toml").write_text('[experiment]\nname = "x"\n')
+    _qd_csv(elsewhere / "mine.csv")
+    (elsewhere / "arm2.urdf").write_text(PLANAR_URDF, encoding="utf-8")
+    monkeypatch.chdir(elsewhere)
+    s = load_scenario(str(home / "plain.toml"), ["robot=arm2.urdf", "trajectory=mine.csv"])
+    assert s.trajectory == str((elsewhere / "mine.csv").resolve())
+    assert s.robot == str((elsewhere / "arm2.urdf").resolve())
+    # the file's own relative paths still come from its folder when overrides are given
+    s2 = load_scenario(str(home / "s.toml"), ["trajectory=mine.csv"])
+    assert s2.robot == str((home / "arm.urdf").resolve())
+    assert s2.trajectory == str((elsewhere / "mine.csv").resolve())
+
+
+def test_stored_paths_are_absolute_so_a_saved_scenario_reloads_anywhere(planar_dir, tmp_path,
+                                                                        monkeypatch):
+    home, _ = planar_dir
+    monkeypatch.chdir(home)
+    s = Scenario.paper().replace(robot="arm.urdf", trajectory="qd.csv")
+    assert Path(s.robot).is_absolute() and Path(s.trajectory).is_absolute()
+    saved = tmp_path / "result"
+    saved.mkdir()
+    (saved / "scenario.toml").write_text(s.to_toml())
+    monkeypatch.chdir(tmp_path)
+    assert Scenario.from_toml(saved / "scenario.toml") == s
+
+
+# ------------------------------------------------------------------- keys that do not apply
+@pytest.mark.parametrize("changes, match", [
+    ({"coordinate": "direct"}, r"`coordinate` = 'direct'.*'screw_angle' \(the default\).*no "
+                               r"screw joint"),
+    ({"coordinate": "nut_position"}, r"`coordinate` = 'nut_position'.*no screw joint"),
+    ({"lambda_up": 0.3}, r"`lambda_up` = 0\.3.*none: Lambda is the screw-nut's"),
+    ({"lambda_down": 0.1}, r"`lambda_down` = 0\.1.*none"),
+    ({"lambda_convention": "signed"}, r"`lambda_convention` = 'signed'.*'paper' \(the default\)"),
+    ({"plant_friction_scale": 1.2}, r"`plant_friction_scale` = 1\.2.*1\.0 \(the default\)"),
+    ({"friction": 0.19}, r"`friction` = 0\.19.*screw-nut of screw_joint"),
+    ({"pitch": 0.01}, r"`pitch` = 0\.01"),
+    ({"lead_angle_mode": "exact"}, r"`lead_angle_mode` = 'exact'"),
+    ({"m1": 3.0}, r"`m1` = 3\.0.*\[arm\] masses and lengths build the paper's arm"),
+    ({"l2": 0.3}, r"`l2` = 0\.3.*\[arm\]"),
+], ids=lambda x: "-".join(map(str, x)) if isinstance(x, dict) else None)
+def test_screw_and_arm_keys_are_refused_on_a_urdf_robot_without_screw(planar_dir, changes,
+                                                                       match):
+    home, _ = planar_dir
+    with pytest.raises(ScenarioError, match=match):
+        Scenario.paper().replace(robot=str(home / "arm.urdf"), **changes)
+    Scenario.paper().replace(**changes)  # the paper's arm has the screw: accepted
+
+
+def test_coordinate_is_refused_on_the_ur5():
+    from pinilc.model.robots import available_robots
+
+    if available_robots().get("ur5") is None:
+        pytest.skip("example-robot-data is not installed")
+    with pytest.raises(ScenarioError, match=r"`coordinate` = 'direct'.*robot 'ur5' has no screw"):
+        Scenario.paper().replace(robot="ur5", coordinate="direct")
+    with pytest.raises(ScenarioError, match=r"`m2` = 1\.0.*robot 'ur5'"):
+        Scenario.paper().replace(robot="ur5", m2=1.0)
+
+
+@pytest.mark.parametrize("changes, match", [
+    ({"lock": ["j1"]}, r"`lock` = \['j1'\].*none on the paper's arm"),
+    ({"trajectory_center": [0.1]}, r"`trajectory_center` = \[0\.1\].*empty unless the "
+                                   r"trajectory is 'sine'"),
+    ({"trajectory_phase": [0.0, 1.0, 2.0]}, r"`trajectory_phase`.*trajectory = 'auto' here"),
+    ({"adaptation": "projection", "controller": "pd"},
+     r"`adaptation` = 'projection'.*'plain' for controller 'pd'"),
+    ({"adaptation": "leakage", "controller": "regressor_ilc"}, r"`adaptation` = 'leakage'"),
+    ({"mujoco_timestep": 1e-4}, r"`mujoco_timestep` = 0\.0001.*none unless plant = 'mujoco'"),
+    ({"mujoco_integrator": "RK4"}, r"`mujoco_integrator` = 'RK4'.*'implicitfast' unless "
+                                   r"plant = 'mujoco'"),
+], ids=lambda x: "-".join(map(str, x)) if isinstance(x, dict) else None)
+def test_keys_that_do_not_apply_are_refused(changes, match):
+    with pytest.raises(ScenarioError, match=match):
+        Scenario.paper().replace(**changes)
+
+
+def test_keys_that_apply_are_accepted(planar_dir):
+    home, _ = planar_dir
+    s = Scenario.paper().replace(robot=str(home / "arm.urdf"), trajectory="sine",
+                                 trajectory_center=[0.1], lock=[])
+    assert s.trajectory_center == (0.1,)
+    assert Scenario.paper().replace(adaptation="leakage", leakage=0.1).adaptation == "leakage"
+    m = Scenario.paper().replace(plant="mujoco", mujoco_timestep=1e-4, mujoco_integrator="RK4")
+    assert (m.plant, m.mujoco_timestep, m.mujoco_integrator) == ("mujoco", 1e-4, "RK4")
+
+
+# ----------------------------------------------------------------------------- integer bounds
+@pytest.mark.parametrize("text, match", [
+    ("encoder_counts=2147483649", r"`encoder_counts` = 2147483649.*0\.\.2147483648"),
+    ("encoder_counts=100000000000000000000", r"`encoder_counts`"),
+    ("seed=9223372036854775808", r"`seed` = 9223372036854775808.*0\.\.9223372036854775807"),
+    ("control_delay=9", r"`control_delay` = 9.*0\.\.8"),
+    ("observer_order=2", r"`observer_order` = 2.*0\.\.1"),
+    ("iterations=100001", r"`iterations` = 100001.*1\.\.100000"),
+])
+def test_integer_keys_are_bounded(text, match):
+    with pytest.raises(ScenarioError, match=match):
+        Scenario.paper().with_overrides(["control_rate=1000", text])
+
+
+def test_largest_encoder_is_accepted():
+    s = Scenario.paper().replace(control_rate=1000.0, encoder_counts=2**31)
+    assert s.encoder_counts == 2**31
+
+
+def test_sweep_grid_values_are_checked_before_any_run(planar_dir):
+    from pinilc.experiments.sweep.plan import parse_grid_arg, plan_sweep
+
+    home, _ = planar_dir
+
+    with pytest.raises(ScenarioError, match=r"grid 'encoder_counts=0,2147483649'.*"
+                                            r"`encoder_counts` = 2147483649.*0\.\.2147483648"):
+        parse_grid_arg("encoder_counts=0,2147483649")
+    base = Scenario.paper().replace(control_rate=1000.0)
+    with pytest.raises(ScenarioError, match=r"`encoder_counts` = 4294967296"):
+        plan_sweep(base, {"encoder_counts": [0, 2**32]}, 1)
+    with pytest.raises(InvalidParameterError, match=r"`seeds`.*9223372036854775807"):
+        plan_sweep(base, {}, [1, 2**63])
+    urdf = Scenario.paper().replace(robot=str(home / "arm.urdf"))
+    with pytest.raises(ScenarioError, match=r"grid point coordinate='direct'.*`coordinate` = "
+                                            r"'direct'.*no screw joint"):
+        plan_sweep(urdf, {"coordinate": ["screw_angle", "direct"]}, 1)
+
+
+# ----------------------------------------------------------------------------- the [plant] keys
+def test_plant_keys_validate():
+    assert (Scenario().plant, Scenario().mujoco_timestep, Scenario().mujoco_integrator) == \
+        ("builtin", None, "implicitfast")
+    with pytest.raises(ScenarioError, match=r"`plant` = 'MuJoCo'.*did you mean 'mujoco'"):
+        Scenario(plant="MuJoCo")
+    with pytest.raises(ScenarioError, match=r"`mujoco_timestep` = 0\.0.*> 0 \[s\].*or none"):
+        Scenario(plant="mujoco", mujoco_timestep=0.0)
+    with pytest.raises(ScenarioError, match=r"`mujoco_integrator` = 'rk4'.*did you mean 'RK4'"):
+        Scenario(plant="mujoco", mujoco_integrator="rk4")
+    s = Scenario.from_toml_string('[plant]\nplant = "mujoco"\nmujoco_timestep = 2e-4\n')
+    assert (s.plant, s.mujoco_timestep) == ("mujoco", 2e-4)
+    assert Scenario.from_toml_string(s.to_toml()) == s
+    with pytest.raises(ScenarioError, match=r"key `plant` and the table \[plant\] share a name"):
+        Scenario.from_toml_string('plant = "mujoco"\n[plant]\ncoordinate = "direct"\n')

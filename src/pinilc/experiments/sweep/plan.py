@@ -19,7 +19,7 @@ import numpy as np
 
 from pinilc.errors import InvalidParameterError, ResourceLimitError, ScenarioError
 from pinilc.sim import budget
-from pinilc.sim.scenario import SCENARIO_KEYS, Scenario, parse_override
+from pinilc.sim.scenario import SCENARIO_KEYS, SEED_MAX, Scenario, parse_override
 
 #: Significant digits kept by the ``start:stop:count`` ranges of :func:`parse_grid_arg`
 #: (so 0.1:0.25:7 gives 0.15, not 0.15000000000000002).
@@ -167,6 +167,9 @@ def _check_seeds(seeds) -> list[int]:
     for s in seeds:
         if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)) or s < 0:
             raise InvalidParameterError("seeds", _short(seeds), f"integers >= 0 ({s!r} is not)")
+        if s > SEED_MAX:
+            raise InvalidParameterError("seeds", _short(seeds), f"integers <= {SEED_MAX} = 2^63 "
+                                        f"- 1, the largest seed ({s!r} is not)")
         if int(s) in seen:
             raise InvalidParameterError("seeds", _short(seeds), f"distinct seeds ({s!r} is "
                                         "listed twice)")

@@ -1,0 +1,130 @@
+"""Rules between scenario keys (beyond each key's own :class:`~pinilc.sim.scenario.keys.KeySpec`).
+
+:func:`check_steps`: ``dt`` divides ``duration``, ``1/output_rate`` is a multiple of ``dt``, at
+least 2 output samples. :func:`check_extensions`: the settings beyond the paper (all off by
+default) are consistent, and a key that does not apply to the chosen controller or plant is
+refused with the reason, never ignored. The robot's rules are in
+:mod:`pinilc.sim.scenario.robot`. Each function takes the scenario and raises
+:class:`~pinilc.errors.ScenarioError` naming the key.
+"""
+
+from __future__ import annotations
+
+from pinilc.errors import InvalidParameterError, ScenarioError
+from pinilc.sim.scenario.tables import SCENARIO_KEYS
+
+#: Relative tolerance of the "integer number of steps" checks (duration/dt, output interval/dt).
+STEP_TOLERANCE = 1e-9
+
+#: The controllers whose theta update the key ``adaptation`` chooses (eq. (7) and its
+#: regressor form).
+ADAPTIVE_CONTROLLERS = ("adaptive_ilc", "adaptive_ilc_regressor")
+
+
+def steps_per_period(s, key: str, rate: float, allowed: str) -> int:
+    """k = 1 / (rate dt) when it is an integer >= 1 (within STEP_TOLERANCE), else a
+    ScenarioError naming ``key`` (``allowed`` is formatted with ``dt`` and ``m``)."""
+    m = 1.0 / (rate * s.dt)
+    k = round(m)
+    if k < 1 or abs(m - k) > STEP_TOLERANCE * k:
+        raise ScenarioError(key, rate, allowed.format(dt=s.dt, m=m))
+    return k
+
+
+def check_steps(s) -> None:
+    """dt divides duration, 1/output_rate is a multiple of dt, >= 2 output samples."""
+    n = s.duration / s.dt
+    n_int = round(n)
+    if n < 10.0 * (1.0 - STEP_TOLERANCE):
+        raise ScenarioError("dt", s.dt, f"a step <= duration/10 = {s.duration / 10!r} s "
+                            f"(duration = {s.duration!r} s)")
+    if abs(n - n_int) > STEP_TOLERANCE * n_int:
+        raise ScenarioError("dt", s.dt,
+                            f"a step dividing duration = {s.duration!r} s into an integer "
+                            f"number of steps (duration/dt = {n!r})")
+    stride = steps_per_period(
+        s, "output_rate", s.output_rate,
+        "a rate [Hz] whose interval 1/output_rate is an integer multiple of dt = {dt!r} s, "
+        "i.e. 1/(dt k) for an integer k >= 1 (here 1/(output_rate dt) = {m!r})")
+    if stride >= n_int:
+        # Output interval shorter than the trial, so that a grid of samples at t = k/rate,
+        # with or without t = duration, holds at least 2 samples.
+        raise ScenarioError("output_rate", s.output_rate,
+                            f"a rate giving at least 2 output samples in duration = "
+                            f"{s.duration!r} s, i.e. > 1/duration = "
+                            f"{1.0 / s.duration!r} Hz")
+
+
+def check_models(s) -> None:
+    """The [arm] and [screw] keys build valid parameters (the screw does not jam)."""
+    for build in (s.arm_parameters, s.screw):
+        try:
+            build()
+        except ScenarioError:
+            raise
+        except InvalidParameterError as e:
+            raise ScenarioError(e.name, e.value, e.allowed) from e
+
+
+def check_extensions(s) -> None:
+    """Cross-key rules of the settings beyond the paper (all off by default)."""
+    if s.control_rate is not None:
+        steps_per_period(
+            s, "control_rate", s.control_rate,
+            "a rate [Hz] whose period 1/control_rate is an integer multiple of dt = {dt!r} s "
+            "(here 1/(control_rate dt) = {m!r}), or none")
+    if s.control_rate is None:
+        for key, off in (("servo_law", "zoh"), ("control_delay", 0),
+                         ("encoder_counts", 0)):
+            if getattr(s, key) != off:
+                raise ScenarioError(key, getattr(s, key),
+                                    f"{off!r} without a control_rate (the setting belongs "
+                                    "to the sampled-data controller; set control_rate)")
+    if s.disturbance_observer > 0.0 and (s.control_rate is None
+                                         or s.servo_law != "implicit"):
+        raise ScenarioError("disturbance_observer", s.disturbance_observer,
+                            "0 unless servo_law = 'implicit' with a control_rate (the "
+                            "estimate is the implicit law's prediction error)")
+    if s.rotor_inertia > 0.0 and s.coordinate == "direct":
+        raise ScenarioError("rotor_inertia", s.rotor_inertia,
+                            "0 in coordinate 'direct' (the nut force is the input there: no "
+                            "motor is modelled); use screw_angle or nut_position")
+    if s.plant_friction_scale != 1.0 and (s.lambda_up is not None
+                                          or s.lambda_down is not None):
+        raise ScenarioError("plant_friction_scale", s.plant_friction_scale,
+                            "1 when lambda_up or lambda_down is set (the overrides fix "
+                            "Lambda, so a friction perturbation would have no effect)")
+
+
+def check_mismatch(s) -> None:
+    """The perturbed plant (plant_mass_scale, plant_friction_scale) is valid."""
+    for key, build in (("plant_mass_scale", s.plant_arm_parameters),
+                       ("plant_friction_scale", s.plant_screw)):
+        if not s.mismatched:
+            break
+        try:
+            build()
+        except InvalidParameterError as e:
+            raise ScenarioError(key, getattr(s, key),
+                                f"a scale giving a valid plant ({e.name}: {e.allowed})") from e
+
+
+def check_applies(s) -> None:
+    """Keys set away from their default where nothing would read them: refused, with why."""
+    if s.adaptation != "plain" and s.controller not in ADAPTIVE_CONTROLLERS:
+        raise ScenarioError("adaptation", s.adaptation,
+                            f"'plain' for controller {s.controller!r} (adaptation chooses the "
+                            "theta update of " + " or ".join(map(repr, ADAPTIVE_CONTROLLERS))
+                            + ", which this controller does not have)")
+    if s.plant != "mujoco":
+        for key in ("mujoco_timestep", "mujoco_integrator"):
+            default = SCENARIO_KEYS[key].default
+            if getattr(s, key) != default:
+                shown = "none" if default is None else repr(default)
+                raise ScenarioError(key, getattr(s, key),
+                                    f"{shown} unless plant = 'mujoco' (a setting of MuJoCo's "
+                                    f"integration; plant = {s.plant!r} steps with dt)")
+
+
+__all__ = ["ADAPTIVE_CONTROLLERS", "STEP_TOLERANCE", "check_applies", "check_extensions",
+           "check_mismatch", "check_models", "check_steps", "steps_per_period"]

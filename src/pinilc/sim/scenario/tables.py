@@ -1,0 +1,302 @@
+"""The scenario's keys, declared once each, in one frozen dataclass per TOML table.
+
+Each field is a key: its annotation, its default and its :class:`~pinilc.sim.scenario.keys.
+KeySpec` (type, allowed values, unit, meaning) in one :func:`~pinilc.sim.scenario.keys.key`
+call. :class:`~pinilc.sim.scenario.model.Scenario` inherits every table, so its fields are these,
+in the order of :data:`TABLE_CLASSES`; the table a key may be grouped in is the class declaring it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pinilc.control import ADAPTATIONS
+from pinilc.control import CONTROLLERS as _CONTROLLER_CLASSES
+from pinilc.model.parameters import PAPER_ARM
+from pinilc.model.plant import COORDINATES, LAMBDA_CONVENTIONS
+from pinilc.model.transmission import LEAD_ANGLE_MODES, PAPER_SCREW
+from pinilc.sim.engines import ENGINES
+from pinilc.sim.scenario.keys import NONNEG, POS, KeySpec, key, specs_of
+from pinilc.sim.servo import MAX_DELAY, SERVO_LAWS
+from pinilc.sim.step import SCHEMES, SIGNS
+
+#: Choices of the string keys: each registry is defined once, where its concept lives.
+CONTROLLERS = tuple(_CONTROLLER_CLASSES)
+#: Which simulator runs the plant (key ``plant``): pinilc's step, or MuJoCo.
+PLANTS = ("builtin", "mujoco")
+#: MuJoCo's integrators (``mjtIntegrator``), key ``mujoco_integrator``.
+MUJOCO_INTEGRATORS = ("Euler", "implicitfast", "implicit", "RK4")
+#: Largest seed: what a TOML integer (64-bit signed) holds.
+SEED_MAX = 2**63 - 1
+#: Largest encoder resolution: the quantised angle round(q / dq) stays far inside an int64 (and
+#: the resolution inside an int32) for any angle the step allows.
+ENCODER_COUNTS_MAX = 2**31
+
+
+@dataclass(frozen=True)
+class ExperimentKeys:
+    """[experiment]: the law, the number and length of the trials, the time step, the engine."""
+
+    name: str = key("paper", "str", "label of the experiment (used in titles and files)")
+    controller: str = key(
+        "adaptive_ilc", "str", "control law: the paper's adaptive ILC (eq. (7)) or a baseline of "
+        "§I", choices=CONTROLLERS)
+    iterations: int = key(5, "int", "number of trials i (§III.B: 5)", low=1, high=100000)
+    duration: float = key(4.0, "float", "length T of one trial (§III.B: 4 s)", unit="s", **POS)
+    dt: float = key(
+        5e-5, "float", "fixed integration step (not given in the paper, which used Simulink)",
+        unit="s", note="at most duration/10, and duration/dt an integer (within 1e-9)", **POS)
+    output_rate: float = key(
+        1000.0, "float", "sampling rate of the stored trajectories (metrics use every step)",
+        unit="Hz", note="1/output_rate a multiple of dt and < duration (>= 2 output samples)",
+        **POS)
+    scheme: str = key(
+        "implicit", "str", "time discretisation of a trial (see pinilc.sim.simulate)",
+        choices=SCHEMES)
+    engine: str = key("auto", "str", "simulation engine", choices=ENGINES)
+
+
+@dataclass(frozen=True)
+class ControllerKeys:
+    """[controller]: the gains of eq. (7) and the baselines, the robust updates, the sampled-data
+    controller (servo rate, delay, encoder, observer)."""
+
+    kp: tuple[float, ...] = key(
+        (10.0, 10.0, 10.0), "joints", "diagonal of K_P, eq. (7) (§III.B: 10, 10, 10)", **NONNEG)
+    kd: tuple[float, ...] = key(
+        (10.0, 10.0, 10.0), "joints", "diagonal of K_D, eq. (7) (§III.B: 10, 10, 10)", **NONNEG)
+    gamma: tuple[float, ...] = key(
+        (15.0, 15.0, 15.0, 15.0, 15.0), "list", "diagonal of Gamma, the learning gain of theta "
+        "in eq. (7) (§III.B: 15 x 5; with psi = 'regressor' one per base parameter plus the sign "
+        "gain last)", **NONNEG)
+    sign: str = key(
+        "exact", "str", "sgn(e') of phi in eq. (7): exact, or the smooth tanh(e'/sign_epsilon)",
+        choices=SIGNS)
+    sign_epsilon: float = key(
+        1e-3, "float", "boundary-layer width of sign = 'tanh'", unit="coordinate units/s", **POS)
+    ilc_learning_gain: tuple[float, ...] = key(
+        (10.0, 10.0, 10.0), "joints", "Arimoto ILC gain L on e' (baseline arimoto_ilc)", **NONNEG)
+    ilc_position_gain: tuple[float, ...] = key(
+        (0.0, 0.0, 0.0), "joints", "Arimoto ILC gain P on e (baseline arimoto_ilc)", **NONNEG)
+    adaptation: str = key(
+        "plain", "str", "update of theta in eq. (7): 'plain' as printed, or a robust variant: "
+        "'projection' onto the box theta_bound, 'leakage' (forgetting factor), 'deadzone' (no "
+        "update while every |e'_j| < deadzone_j); see pinilc.control.robust_adaptive_ilc",
+        choices=ADAPTATIONS)
+    theta_bound: tuple[float, ...] = key(
+        (100.0, 100.0, 100.0, 100.0, 100.0), "list", "box |theta_j| <= theta_bound_j of "
+        "adaptation = 'projection' (units of theta_j)", **POS)
+    leakage: float = key(
+        0.0, "float", "forgetting factor of adaptation = 'leakage': theta_i = (1 - leakage) "
+        "theta_{i-1} + Gamma phi^T e'", low=0.0, high=1.0, high_open=True)
+    deadzone: tuple[float, ...] = key(
+        (0.0, 0.0, 0.0), "joints", "dead-zone widths of adaptation = 'deadzone' on |e'_j| (joint "
+        "1 in the coordinate's units/s, joints 2-3 in rad/s)", unit="coordinate units/s", **NONNEG)
+    regressor_rate: float = key(
+        20.0, "float", "mean decay rate of the base-parameter errors of controller = "
+        "'regressor_ilc' (sets its adaptation gain; see pinilc.control.regressor_ilc)", unit="1/s",
+        **POS)
+    control_rate: float | None = key(
+        None, "optional_float", "sampled-data controller: the law evaluated from the measured e, "
+        "e' at this rate and held (zero-order hold) in between; none = continuous-time law at "
+        "every step", unit="Hz", note="1/(control_rate dt) an integer >= 1",
+        none_means="law at every step", **POS)
+    # servo-rate control (pinilc.sim.servo; issue 13): the sampled controller's law and realism
+    servo_law: str = key(
+        "zoh", "str", "law of the sampled controller (control_rate): 'zoh' = eq. (7) at the "
+        "measured e, e', held; 'implicit' = eq. (7) with the next-sample velocity error "
+        "predicted by the nominal model and the sign term solved exactly (implicit discrete-time "
+        "sliding mode)", choices=SERVO_LAWS, note="'implicit' needs a control_rate")
+    control_delay: int = key(
+        0, "int", "computation delay of the sampled controller: the command computed at t_k is "
+        "applied from t_k + delay / control_rate (the implicit law predicts over it)",
+        unit="samples", low=0, high=MAX_DELAY, note="> 0 needs a control_rate")
+    encoder_counts: int = key(
+        0, "int", "encoder counts per motor revolution of the sampled controller's position "
+        "measurement (joint 1 on the screw's motor shaft, joints 2-3 direct drive); the velocity "
+        "is the backward difference; 0 = ideal measurement", unit="counts/rev", low=0,
+        high=ENCODER_COUNTS_MAX, note="> 0 needs a control_rate")
+    q_filter_cutoff: float = key(
+        0.0, "float", "cutoff of the zero-phase first-order Q-filter applied to the learning "
+        "memory between trials (forward-backward, unit DC gain); 0 = no filter", unit="Hz",
+        **NONNEG)
+    disturbance_observer: float = key(
+        0.0, "float", "gain g of the implicit servo law's disturbance estimate: the last "
+        "sample's prediction error of the nominal model, low-pass filtered d^ <- (1 - g) d^ + g "
+        "estimate, added to the prediction; 0 = none (eq. (7) alone)", low=0.0, high=1.0,
+        note="> 0 needs servo_law = 'implicit'")
+    observer_order: int = key(
+        0, "int", "extrapolation of the disturbance estimate over the samples ahead: 0 = the "
+        "last sample's value held, 1 = plus its filtered slope per sample (only while the screw "
+        "keeps its direction)", low=0, high=1)
+    servo_bandwidth: tuple[float, ...] = key(
+        (0.0, 0.0, 0.0), "joints", "closed-loop bandwidth per joint setting Kp = m_jj (2 pi "
+        "f)^2, Kd = 2 zeta (2 pi f) m_jj with the nominal m_jj at q_d(0) in the coordinate's "
+        "units; 0 = use kp, kd", unit="Hz", **NONNEG)
+    servo_damping: tuple[float, ...] = key(
+        (1.0, 1.0, 1.0), "joints", "damping ratio zeta per joint of servo_bandwidth", **POS)
+
+
+@dataclass(frozen=True)
+class PlantKeys:
+    """[plant]: the joint-1 coordinate, Lambda of eq. (3), actuator limits, model mismatch, and
+    which simulator runs the plant."""
+
+    coordinate: str = key(
+        "screw_angle", "str", "joint-1 coordinate: screw rotation phi with motor torque (eq. (8) "
+        "literally), nut travel with motor torque, or nut travel with the force on the nut (no "
+        "screw)", choices=COORDINATES)
+    lambda_up: float | None = key(
+        None, "optional_float", "Lambda_u of eq. (3) overriding eq. (4) (e.g. the 0.3064 quoted "
+        "in §III.C)", **POS)
+    lambda_down: float | None = key(
+        None, "optional_float", "Lambda_d of eq. (3) overriding eq. (4), given as the positive "
+        "number the paper quotes (e.g. 0.1428 in §III.C); negated when lambda_convention = "
+        "'signed'", **POS)
+    lambda_convention: str = key(
+        "paper", "str", "sign of Lambda_d: 'paper' = positive as quoted (0.1046), 'signed' = eq. "
+        "(4) literally (negative for a self-locking screw)", choices=LAMBDA_CONVENTIONS)
+    rotor_inertia: float = key(
+        0.0, "float", "motor rotor (plus screw) inertia J on joint 1's shaft, not in the paper: "
+        "adds J to m11 in screw_angle and J / (r tan(delta)) in nut_position (unknown to the "
+        "controllers)", unit="kg m^2", note="0 in coordinate 'direct' (no motor modelled)",
+        **NONNEG)
+    torque_limit: tuple[float, ...] = key(
+        (0.0, 0.0, 0.0), "joints", "saturation |u_j| <= limit_j of the applied commands (joint "
+        "1: motor torque T; the nut force [N] in 'direct'); 0 = no limit", unit="N m", **NONNEG)
+    plant_mass_scale: tuple[float, ...] = key(
+        (1.0, 1.0, 1.0), "joints", "model mismatch: the simulated plant's m1, m2, m3 are these "
+        "times the arm's (the controller keeps the nominal values); for another robot the mass "
+        "and inertia of the body each joint moves", **POS)
+    plant_length_scale: tuple[float, ...] = key(
+        (1.0, 1.0), "vector", "model mismatch: the simulated plant's l1, l2 are these times the "
+        "arm's", length=2, broadcast=True, **POS)
+    plant_friction_scale: float = key(
+        1.0, "float", "model mismatch: the simulated screw's friction f is this times the "
+        "scenario's (Lambda of eq. (4) follows; the controller keeps the nominal one)",
+        note="1 when lambda_up or lambda_down is set; the scaled screw must not jam", **NONNEG)
+    plant: str = key(
+        "builtin", "str", "which simulator runs the plant: pinilc's own step, or MuJoCo through "
+        "pinilc.ServoController", choices=PLANTS)
+    mujoco_timestep: float | None = key(
+        None, "optional_float", "MuJoCo's integration step", unit="s",
+        note="needs plant = 'mujoco'", none_means="dt", **POS)
+    mujoco_integrator: str = key(
+        "implicitfast", "str", "MuJoCo's integrator", choices=MUJOCO_INTEGRATORS,
+        note="other than 'implicitfast' needs plant = 'mujoco'")
+
+
+@dataclass(frozen=True)
+class ScrewKeys:
+    """[screw]: the screw-nut transmission of eqs. (3)-(4) (§III.B)."""
+
+    pitch: float = key(
+        PAPER_SCREW["pitch"], "float", "screw pitch p (§III.B: 5 mm)", unit="m", **POS)
+    radius: float = key(
+        PAPER_SCREW["radius"], "float", "mean thread radius r (§III.B: 16 mm; the paper says "
+        "'diameter')", unit="m", **POS)
+    thread_angle: float = key(
+        PAPER_SCREW["thread_angle"], "float", "tooth type (flank) angle psi of eq. (4) (§III.B: "
+        "15 deg)", unit="deg", low=0.0, high=90.0, low_open=True, high_open=True)
+    friction: float = key(
+        PAPER_SCREW["friction"], "float", "sliding friction coefficient f of eq. (4) (§III.B: "
+        "0.15; §III.C: 0.19)", note="below the jamming value cos(alpha_n)/tan(delta) of the screw",
+        **NONNEG)
+    lead_angle_mode: str = key(
+        "paper", "str", "lead angle delta = p/(2 pi r) as printed ('paper') or atan(p/(2 pi r)) "
+        "('exact')", choices=LEAD_ANGLE_MODES)
+
+
+@dataclass(frozen=True)
+class ArmKeys:
+    """[arm]: the masses and lengths of the paper's arm (§III.B), and gravity."""
+
+    m1: float = key(
+        PAPER_ARM["m1"], "float", "mass of the nut and connecting element (§III.B)", unit="kg",
+        **POS)
+    m2: float = key(PAPER_ARM["m2"], "float", "mass of the rear arm (§III.B)", unit="kg", **POS)
+    m3: float = key(PAPER_ARM["m3"], "float", "mass of the forearm (§III.B)", unit="kg", **POS)
+    l1: float = key(
+        PAPER_ARM["l1"], "float", "length of the rear arm (§III.B: 350 mm)", unit="m", **POS)
+    l2: float = key(
+        PAPER_ARM["l2"], "float", "length of the forearm (§III.B: 280 mm)", unit="m", **POS)
+    g: float = key(
+        PAPER_ARM["g"], "float", "gravitational acceleration, along -z (0 allowed)", unit="m/s^2",
+        **NONNEG)
+
+
+@dataclass(frozen=True)
+class DisturbanceKeys:
+    """[disturbance]: the disturbance of eq. (6) and its seed."""
+
+    disturbance_amplitude: float = key(
+        1.0, "float", "a in d_i(t) = d_m sin(t), d_m uniform in [-a, a] per iteration (eq. (6), "
+        "§III.B: a = 1); 0 = no disturbance; units of tau", **NONNEG)
+    seed: int = key(0, "int", "seed of numpy.random.default_rng for the d_m draws", low=0,
+                    high=SEED_MAX)
+
+
+@dataclass(frozen=True)
+class RobotKeys:
+    """[robot]: the arm (the paper's or a URDF), its locked joints, screw joint, gears, psi and
+    the desired motion."""
+
+    robot: str = key(
+        "paper", "str", "the arm: 'paper' (the paper's, built from [arm]), a URDF path, or a "
+        "name of example-robot-data (`pinilc robots` lists them: ur5, panda, ...)")
+    lock: tuple[str, ...] | None = key(
+        None, "names", "joints fixed at their reference configuration "
+        "(pinocchio.buildReducedModel)",
+        none_means="the robot's default: the Panda's fingers, else none")
+    screw_joint: int | None = key(
+        None, "optional_int", "0-based index of the prismatic joint driven through the screw-nut "
+        "of [screw] (eqs. (3)-(4)), in the joint-1 coordinate", low=0,
+        none_means="joint 0 on the paper's arm, no screw on another robot")
+    psi: str = key(
+        "auto", "str", "psi of eq. (7): the paper's hand-derived 3 x 4 form (eq. (2)), or "
+        "'regressor': psi zeta = C(q, q') q'_d + G(q) through Pinocchio's joint-torque regressor "
+        "(base parameters; any robot); 'auto' = paper on the paper's arm, regressor elsewhere",
+        choices=("auto", "paper", "regressor"))
+    gear_ratio: tuple[float, ...] = key(
+        (0.0,), "joints", "gear ratio N per joint (0 = no gear); the command is the motor torque "
+        "referred to the joint, N T", **NONNEG)
+    gear_rotor_inertia: tuple[float, ...] = key(
+        (0.0,), "joints", "motor rotor inertia J_m per geared joint, reflected as N^2 J_m "
+        "(model.armature)", unit="kg m^2", **NONNEG)
+    gear_coulomb: tuple[float, ...] = key(
+        (0.0,), "joints", "Coulomb friction Fc sgn(q') per geared joint (joint side)", unit="N m",
+        **NONNEG)
+    gear_viscous: tuple[float, ...] = key(
+        (0.0,), "joints", "viscous friction b q' per geared joint (joint side)", unit="N m s/rad",
+        **NONNEG)
+    trajectory: str = key(
+        "auto", "str", "q_d(t): 'paper' (§III.B's sinusoids, 3 joints), 'sine' (q_i = c_i + a_i "
+        "sin(2 pi f_i t + phi_i) inside the URDF's limits), a CSV/NPZ file of (t, q_d), or "
+        "'auto' (paper on the paper's arm, sine elsewhere)")
+    trajectory_center: tuple[float, ...] = key(
+        (), "list", "c_i of trajectory = 'sine' (empty: mid-range, or the reference "
+        "configuration)", unit="rad or m")
+    trajectory_amplitude: tuple[float, ...] = key(
+        (), "list", "a_i of trajectory = 'sine' (empty: from the limits)", unit="rad or m",
+        **NONNEG)
+    trajectory_frequency: tuple[float, ...] = key(
+        (), "list", "f_i of trajectory = 'sine' (empty: from the velocity limits)", unit="Hz",
+        **NONNEG)
+    trajectory_phase: tuple[float, ...] = key(
+        (), "list", "phi_i of trajectory = 'sine' (empty: 0, pi/2 alternating, like §III.B's "
+        "sin/cos)", unit="rad")
+
+
+#: The tables, in the order of the keys (and of :meth:`Scenario.to_toml`): ``{table: class}``.
+TABLE_CLASSES = {"experiment": ExperimentKeys, "controller": ControllerKeys, "plant": PlantKeys,
+                 "screw": ScrewKeys, "arm": ArmKeys, "disturbance": DisturbanceKeys,
+                 "robot": RobotKeys}
+
+#: Metadata of every key, in field order: ``{name: KeySpec}`` (name, table and default are the
+#: field's).
+SCENARIO_KEYS: dict[str, KeySpec] = {name: spec for table, cls in TABLE_CLASSES.items()
+                                     for name, spec in specs_of(cls, table).items()}
+
+__all__ = ["CONTROLLERS", "ENCODER_COUNTS_MAX", "MUJOCO_INTEGRATORS", "PLANTS", "SCENARIO_KEYS",
+           "SEED_MAX", "TABLE_CLASSES", "ArmKeys", "ControllerKeys", "DisturbanceKeys",
+           "ExperimentKeys", "PlantKeys", "RobotKeys", "ScrewKeys"]
