@@ -41,27 +41,27 @@ FLOOR_FACTOR = 3.0
 def _paper_base(quick: bool) -> Scenario:
     base = Scenario.paper().replace(iterations=10, control_rate=2000.0, servo_law="implicit",
                                     disturbance_amplitude=0.0)
-    return base.replace(**dict(QUICK, iterations=2, dt=1e-4)) if quick else base
+    return base.replace(**dict(QUICK, iterations=2, dt=1e-4, duration=0.3)) if quick else base
 
 
 def _robot_base(quick: bool) -> Scenario:
     base = Scenario.paper().replace(iterations=10, dt=1e-3, output_rate=200.0,
                                     control_rate=1000.0, servo_law="implicit",
                                     disturbance_amplitude=0.0)
-    return base.replace(iterations=2, duration=1.0) if quick else base
+    return base.replace(iterations=2, duration=0.5) if quick else base
 
 
 def plan(quick: bool = False) -> dict[str, Scenario]:
     """(the paper's arm x coordinates | the robots x masses) x plants."""
     out = {}
     pb = _paper_base(quick)
-    for c in COORDINATES:
+    for c in (("screw_angle", "direct") if quick else COORDINATES):
         for p in PLANTS:
             out[f"paper {c} | nominal | {p}"] = pb.replace(name=f"mujoco-paper-{c}-{p}",
                                                           coordinate=c, plant=p)
     rb = _robot_base(quick)
     masses = {"nominal": {}} if quick else MASSES
-    for r in ROBOTS:
+    for r in (ROBOTS[:1] if quick else ROBOTS):
         for m, ch in masses.items():
             for p in PLANTS:
                 out[f"{r} | {m} | {p}"] = rb.replace(
@@ -73,7 +73,7 @@ def measure(runs: dict, quick: bool = False) -> dict:
     """Per run the first and last iteration's max|e_j|, ratio, floor, verdict; per case the
     MuJoCo / built-in ratio of the last iteration's errors."""
     floors = {"paper": integration_floor(_paper_base(quick)).tolist()}
-    for r in ROBOTS:
+    for r in {k.split(" | ")[0] for k in runs} & set(ROBOTS):
         floors[r] = integration_floor(_robot_base(quick).replace(robot=r)).tolist()
     table_ = {}
     for label, s in runs.items():

@@ -102,6 +102,9 @@ def _run_task(task) -> tuple[str, dict]:
     from pinilc.sim.simulate import build_plant, run_experiment
 
     sc = Scenario.from_dict(scenario_dict)
+    if sc.plant == "mujoco":  # the controller and the plant both come from the scenario
+        exp = run_experiment(sc)
+        return label, summarise(exp, None, keep)
     plant = build_plant(sc)
     nominal = build_plant(sc, nominal=True) if sc.mismatched else plant
     ctrl = make_controller(sc, nominal)
