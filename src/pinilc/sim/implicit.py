@@ -100,6 +100,16 @@ def free_acceleration(S, W, Mx, bx, scale, g, cmd, dist):
 
 
 @jit_inline
+def acceleration(S, W, Mx, bx, scale, g, cmd, dist):
+    """W.a = the free acceleration in the coordinate (:func:`free_acceleration`, the screw
+    joint's scaled to y''); False if M is singular."""
+    ok = free_acceleration(S, W, Mx, bx, scale, g, cmd, dist)
+    if S.tj >= 0:
+        W.a[S.tj] = scale * W.a[S.tj]
+    return ok
+
+
+@jit_inline
 def mass_in_coordinate(S, W, Mx, scale, g):
     """W.My = M in the coordinate's command units, plus the rotor's J_y on the screw joint."""
     mass_in_command_units(Mx, S.n, S.tj, g, scale, W.My)
@@ -164,10 +174,8 @@ def explicit_step(S, W, Mx, bx, scale, v, h, dist, up, cmd):
             break
         is_up = up if attempt == 0 else not up
         g = gain(S, is_up)
-        if not free_acceleration(S, W, Mx, bx, scale, g, cmd, dist):
+        if not acceleration(S, W, Mx, bx, scale, g, cmd, dist):
             return status.SINGULAR, 0.0, lam(S, is_up)
-        if S.tj >= 0:
-            W.a[S.tj] = scale * W.a[S.tj]
         for j in range(n):
             W.vnew[j] = v[j] + h * W.a[j]
         if S.tj < 0 or not S.transmission or (W.vnew[S.tj] >= 0.0) == is_up:
@@ -230,10 +238,8 @@ def solve_directional(S, W, up, gamma, Mx, bx, scale, v, h, cmd, dist):
             break
         is_up = up if attempt == 0 else not up
         g = gain(S, is_up)
-        if not free_acceleration(S, W, Mx, bx, scale, g, cmd, dist):
+        if not acceleration(S, W, Mx, bx, scale, g, cmd, dist):
             return status.SINGULAR, False, is_up
-        if tj >= 0:
-            W.a[tj] = scale * W.a[tj]
         mass_in_coordinate(S, W, Mx, scale, g)
         implicit_system(S, W, v, h)
         if S.switching and not S.use_tanh and not S.symmetric:
@@ -291,6 +297,6 @@ def solve_directional(S, W, up, gamma, Mx, bx, scale, v, h, cmd, dist):
     return status.OK, True, up
 
 
-__all__ = ["clip", "drop_joint", "explicit_step", "failure_code", "free_acceleration", "gain",
-           "implicit_system", "lam", "mass_in_coordinate", "sign", "sign_of",
-           "solve_directional", "stick", "store_failure"]
+__all__ = ["acceleration", "clip", "drop_joint", "explicit_step", "failure_code",
+           "free_acceleration", "gain", "implicit_system", "lam", "mass_in_coordinate", "sign",
+           "sign_of", "solve_directional", "stick", "store_failure"]

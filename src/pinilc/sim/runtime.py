@@ -398,8 +398,8 @@ class ServoController:
         diff = _differences(mine, theirs)
         if diff:
             raise InvalidParameterError(
-                "state file", str(path), "a state made for this controller",
-                "refused: " + "; ".join(diff))
+                "state file", str(path), "a state made for this controller's robot, "
+                "trajectory, control rate and law", "; ".join(diff))
         ctrl.law.mem[:] = mem
         ctrl.law.mem_prev[:] = mem
         ctrl.law.state[:] = state

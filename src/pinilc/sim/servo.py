@@ -89,7 +89,7 @@ from pinilc.sim.implicit import (
     sign_of,
     solve_directional,
 )
-from pinilc.sim.step import OK, nut_coordinates
+from pinilc.sim.step import OK, errors, nut_coordinates
 from pinilc.sim.work import MAX_DELAY, OUT_FAIL, SLOTS
 
 #: the sampled-data laws (scenario key ``servo_law``)
@@ -260,17 +260,7 @@ def measure(S, X, k, table, q, v):
             X.sv_vm[j] = v[j]
         X.q[j] = X.sv_qm[j]
         X.v[j] = X.sv_vm[j]
-        e = X.d[j] - X.q[j]
-        ed = X.d[n + j] - X.v[j]
-        X.e[j] = e
-        X.ed[j] = ed
-        m = X.metrics
-        if abs(e) > m[0, j]:
-            m[0, j] = abs(e)
-        if abs(ed) > m[1, j]:
-            m[1, j] = abs(ed)
-        m[2, j] += e * e
-        m[3, j] += ed * ed
+    errors(S, X)
     nut_coordinates(S, X)
 
 

@@ -122,6 +122,17 @@ def begin(S, W, table, k):
     n = S.n
     for j in range(3 * n):
         W.dn[j] = table[k + 1, j]
+    errors(S, W)
+    nut_coordinates(S, W)
+    return table[k, 3 * n]
+
+
+@jit_inline
+def errors(S, W):
+    """W.e = q_d - q, W.ed = q'_d - q' (from W.d, W.q, W.v), and their metrics W.metrics
+    (max|e|, max|e'|, sums of squares): the plant's at every step, the sampled controller's at
+    its samples."""
+    n = S.n
     for j in range(n):
         e = W.d[j] - W.q[j]
         ed = W.d[n + j] - W.v[j]
@@ -134,8 +145,6 @@ def begin(S, W, table, k):
             m[1, j] = abs(ed)
         m[2, j] += e * e
         m[3, j] += ed * ed
-    nut_coordinates(S, W)
-    return table[k, 3 * n]
 
 
 @jit_inline
@@ -175,15 +184,6 @@ def advance(S, P, W, k, dist, mem_prev, mem, state, nom):
     of step k; W.u, W.w, W.sigma, W.vnew, W.out[force, lam, k_ctrl] written. Returns a
     status. The implicit scheme (the default) solves the law's inclusion with the step; the
     explicit one evaluates the law at the measured state."""
-    if S.implicit:
-        return _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom)
-    return _advance_explicit(S, P, W, k, dist, mem_prev, mem, state, nom)
-
-
-@jit_inline
-def _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom):
-    n = S.n
-    h = S.h
     tj = S.tj
     up = W.v[tj] >= 0.0 if tj >= 0 else True
     lam_c = lam(S, up)
@@ -192,6 +192,16 @@ def _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom):
     if code != OK:
         W.out[OUT_FAIL] = value
         return code
+    if S.implicit:
+        return _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, gamma)
+    return _advance_explicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, gamma)
+
+
+@jit_inline
+def _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, gamma):
+    n = S.n
+    h = S.h
+    tj = S.tj
     code, stuck, g, lam_s = _implicit(S, W, dist, up, gamma)
     if code != OK:
         return code
@@ -229,17 +239,10 @@ def _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom):
 
 
 @jit_inline
-def _advance_explicit(S, P, W, k, dist, mem_prev, mem, state, nom):
+def _advance_explicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, gamma):
     n = S.n
     h = S.h
     tj = S.tj
-    up = W.v[tj] >= 0.0 if tj >= 0 else True
-    lam_c = lam(S, up)
-    W.out[OUT_K_CTRL] = k
-    gamma, code, value = laws.law(P, k, W, up, lam_c, mem_prev, mem, state, nom)
-    if code != OK:
-        W.out[OUT_FAIL] = value
-        return code
     for j in range(n):
         W.w[j] = W.ed[j]
         W.sigma[j] = sign_of(S, W.ed[j])
