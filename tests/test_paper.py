@@ -220,16 +220,22 @@ def test_psi_with_explicit_lambda_and_shape():
                                rtol=1e-15, err_msg="psi rows 2-3")
 
 
-def test_psi_into_and_entries_match_psi():
-    out = np.zeros((3, 4))
+def test_psi_into_writes_only_its_entries_and_psi13_is_g_r_lambda():
+    """psi_into writes the four nonzero entries (the closed form, typed here) and leaves the
+    other eight as they were; psi13 is g r Lambda of the direction of q'1 (to rounding)."""
     for q, v, _ in random_states(20, seed=23):
         p13 = paper.psi13(PARAMS, SCREW, "screw_angle", v1=v[0])
+        lam = SCREW.lambda_up if v[0] >= 0 else SCREW.lambda_down
+        np.testing.assert_allclose(p13, PARAMS.g * SCREW.radius * lam, rtol=1e-15,
+                                   err_msg="psi13 = g r Lambda")
+        out = np.full((3, 4), 7.0)  # a sentinel in the entries psi_into must not touch
         paper.psi_into(out, q[2], v[1], v[2], p13)
-        np.testing.assert_array_equal(out, paper.psi(q, v, PARAMS, SCREW, "screw_angle"),
-                                      err_msg="psi_into vs psi")
-        e = paper.psi_entries(q[2], v[1], v[2])
-        np.testing.assert_array_equal(e, [out[1, 0], out[1, 1], out[2, 0]],
-                                      err_msg="psi_entries vs psi")
+        s3 = math.sin(q[2])
+        expected = np.full((3, 4), 7.0)
+        expected[0, 2] = p13
+        expected[1, 0], expected[1, 1], expected[2, 0] = s3 * v[2], s3 * (v[1] + v[2]), -s3 * v[1]
+        np.testing.assert_allclose(out, expected, rtol=1e-15, atol=0,
+                                   err_msg="psi_into vs the closed form (sentinel 7 kept)")
 
 
 def test_psi_into_compiles_with_numba():

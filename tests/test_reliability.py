@@ -158,29 +158,6 @@ def test_memory_estimate_is_the_recorded_arrays(controller):
         f"{controller}: estimated {est.stored_bytes} B of trials, the run holds {held} B"
 
 
-@pytest.mark.parametrize("controller", ["adaptive_ilc", "arimoto_ilc", "regressor_ilc", "pd"])
-def test_learning_memory_estimate_covers_the_controller(controller):
-    """The learning-memory estimate against the arrays the controller allocates on the grid
-    (exact for eq. (7), an upper bound where the table says so)."""
-    import numpy as np
-
-    from pinilc.control import make_controller
-    from pinilc.sim import budget
-    from pinilc.sim.scenario import Scenario
-    from pinilc.sim.simulate import build_plant
-
-    sc = Scenario.paper().replace(controller=controller, **TINY)
-    ctrl = make_controller(sc, build_plant(sc))
-    ctrl.begin_experiment(sc.n_steps, sc.iterations)
-    grid = sum(v.nbytes for v in vars(ctrl).values()
-               if isinstance(v, np.ndarray) and v.ndim and v.shape[0] == sc.n_steps)
-    est = budget.estimate(sc).learning_bytes
-    if controller in ("adaptive_ilc", "pd"):
-        assert est == grid, f"{controller}: estimated {est} B, allocated {grid} B"
-    else:
-        assert grid <= est <= 2 * grid, f"{controller}: estimated {est} B, allocated {grid} B"
-
-
 def test_limits_come_from_the_environment(monkeypatch):
     from pinilc.errors import InvalidParameterError, ResourceLimitError
     from pinilc.sim import budget

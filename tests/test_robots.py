@@ -10,6 +10,7 @@ import pytest
 
 from pinilc.errors import InvalidParameterError, ModelError, ScenarioError
 from pinilc.model.plant import Plant
+from pinilc.model.regressor import robot_base_parameters
 from pinilc.model.robot import Robot
 from pinilc.model.robots import ROBOTS, available_robots, load_robot
 from pinilc.sim.scenario import Scenario
@@ -280,12 +281,41 @@ def test_ur5_regressor_ilc_learns():
     assert np.all(last < first)
 
 
+def test_generalised_eq7_update_is_gamma_yc_transpose_w_from_pinocchio():
+    """theta_i(t_k) = theta_{i-1}(t_k) + Gamma [Y_cb, sgn]^T w on a short UR5 run, with Y_cb
+    formed here from pin.computeJointTorqueRegressor by polarisation (not the law's, nor
+    pinilc's polarisation): Y_c = [Y(q, v + q'_d, 0) - Y(q, v - q'_d, 0)] / 4 + Y(q, 0, 0)."""
+    s = Scenario.paper().replace(robot="ur5", iterations=2, duration=0.3, dt=1e-3,
+                                 output_rate=1000.0, disturbance_amplitude=0.0)
+    exp = run_experiment(s)
+    assert exp.status == "ok", exp.message
+    robot = load_robot("ur5")
+    model, data = robot.model, robot.model.createData()
+    cols = list(robot_base_parameters(robot, "full").independent)
+    gamma = np.asarray(s.gamma, dtype=float)[0]  # one number: every entry of Gamma
+    zero = np.zeros(model.nv)
+    prev, cur = exp.trials
+    worst = 0.0
+    for k in range(0, len(cur.t), 3):
+        q, v, vd = cur.q[k], cur.v[k], cur.vd[k]
+        reg = [pin.computeJointTorqueRegressor(model, data, q, a, zero).copy()
+               for a in (v + vd, v - vd, zero)]
+        yc = ((reg[0] - reg[1]) / 4.0 + reg[2])[:, cols]
+        w, sigma = cur.edot_law[k], cur.sigma[k]
+        expected = prev.theta[k] + gamma * np.append(yc.T @ w, sigma @ w)
+        np.testing.assert_allclose(cur.theta[k], expected, rtol=1e-9, atol=1e-12,
+                                   err_msg=f"generalised eq. (7) update at sample {k}")
+        worst = max(worst, float(np.max(np.abs(cur.theta[k] - prev.theta[k]))))
+    assert worst > 1e-6, "theta did not move: the check could not fail"
+
+
 def test_generalised_eq7_on_the_paper_arm_and_ur5():
     s = Scenario.paper().replace(robot="ur5", iterations=3, duration=1.0, dt=1e-3,
                                  disturbance_amplitude=0.0)
     exp = run_experiment(s)
     assert exp.status == "ok", exp.message
-    assert exp.trials[0].theta.shape[1] == exp.trials[0].theta.shape[1]
+    rank = robot_base_parameters(load_robot("ur5"), "full").rank
+    assert exp.trials[0].theta.shape[1] == rank + 1, "theta: one per base parameter + the sign"
     assert np.max(exp.trials[-1].max_abs_e) < np.max(exp.trials[0].max_abs_e)
     # on the paper's arm psi = 'regressor' runs on both engines (the compiled one polarises
     # its generated regressor) and they agree

@@ -8,7 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from pinilc.control import RegressorILC, RobustAdaptiveILC, make_controller
+from pinilc.control import (
+    CONTROLLERS,
+    AdaptiveILC,
+    RegressorILC,
+    RobustAdaptiveILC,
+    make_controller,
+)
+from pinilc.control.adaptive_ilc import DEADZONE, LEAKAGE, PLAIN, PSI_PAPER, PSI_REGRESSOR
 from pinilc.errors import InvalidParameterError, ScenarioError
 from pinilc.model.paper import psi_entries
 from pinilc.sim.scenario import Scenario
@@ -52,13 +59,22 @@ def test_neutral_variants_equal_the_paper_law_bit_for_bit(plain, coordinate, cha
     assert_identical(exp, plain[coordinate], f"{changes} vs plain eq. (7)")
 
 
-def test_variants_build_the_robust_controller():
+def test_variants_build_the_one_eq7_controller():
     model = build_plant(Scenario.paper())
-    assert type(make_controller(Scenario.paper(), model)).__name__ == "AdaptiveILC"
+    ctrl = make_controller(Scenario.paper(), model)
+    assert type(ctrl) is AdaptiveILC and ctrl.variant == PLAIN and ctrl.psi == PSI_PAPER
     ctrl = make_controller(Scenario.paper().replace(adaptation="leakage", leakage=0.1), model)
-    assert isinstance(ctrl, RobustAdaptiveILC) and ctrl.leakage == 0.1
+    assert type(ctrl) is AdaptiveILC and ctrl.variant == LEAKAGE and ctrl.leakage == 0.1
+    ctrl = make_controller(Scenario.paper().replace(psi="regressor", adaptation="deadzone"),
+                           model)
+    assert ctrl.psi == PSI_REGRESSOR and ctrl.variant == DEADZONE and ctrl.memory_width == 6
+    assert ctrl.law_params(model).record.kind == CONTROLLERS["adaptive_ilc"].kind
     with pytest.raises(InvalidParameterError, match="adaptation"):
         RobustAdaptiveILC([10] * 3, [10] * 3, [15] * 5, model, "plain")
+    with pytest.raises(InvalidParameterError, match="adaptation"):
+        AdaptiveILC([10] * 3, [10] * 3, [15] * 5, model, "forgetting")
+    with pytest.raises(InvalidParameterError, match="psi"):
+        AdaptiveILC([10] * 3, [10] * 3, [15] * 5, model, psi="closed")
 
 
 @pytest.mark.parametrize("coordinate", ["screw_angle", "direct"])

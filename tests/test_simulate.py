@@ -101,21 +101,31 @@ def test_energy_conserved_without_gravity_torque_friction(coordinate):
     assert 1.7 < ratio < 2.3, f"{coordinate}: drift ratio h/(h/2) = {ratio:.3f} (first order: 2)"
 
 
+def pinocchio_psi(plant, params, q, v, lam):
+    """psi of eq. (2) from Pinocchio, not from the law's closed form: G + C q'_d = psi zeta with
+    zeta = [k q'2d, k q'3d, M, 0], k = -l1 l2 m3 / 2, gives psi = [C[:, 1] / k, C[:, 2] / k,
+    G / M, 0] (C[:, 0] = 0: the lift is decoupled), G in command units (row 1 / (F / u))."""
+    k = -0.5 * params.l1 * params.l2 * params.m3
+    C = plant.coriolis_matrix(q, v)
+    G = plant.gravity(q, lam)
+    return np.column_stack([C[:, 1] / k, C[:, 2] / k, G / params.total_mass, np.zeros(3)])
+
+
 @pytest.mark.parametrize("scheme", ["implicit", "explicit"])
 def test_theta_update_law_at_stored_samples(scheme):
     """theta_i(t) = theta_{i-1}(t) + Gamma phi^T e' (eq. (7)) at every stored sample, with
-    phi = [psi(q, q'), sgn(e')] and psi from pinilc.model.paper (an independent implementation)."""
+    phi = [psi(q, q'), sgn(e')] and psi from Pinocchio's C and G (independent of the law)."""
     coordinate = "direct" if scheme == "explicit" else "screw_angle"
     sc = short(coordinate=coordinate, scheme=scheme, iterations=3, output_rate=2000.0)
     exp = run_experiment(sc)
     assert exp.success, exp.message
     gamma = np.diag(sc.gamma)
-    params, screw = sc.arm_parameters(), sc.screw()
+    params = sc.arm_parameters()
+    plant = build_plant(sc)
     for i in (1, 2):
         prev, cur = exp.trials[i - 1], exp.trials[i]
         for k in range(0, len(cur.t), 7):
-            psi = paper.psi(cur.q[k], cur.v[k], params, screw, coordinate=coordinate,
-                            lam=cur.lam[k] if coordinate != "direct" else None)
+            psi = pinocchio_psi(plant, params, cur.q[k], cur.v[k], cur.lam[k])
             phi = np.column_stack([psi, cur.sigma[k]])
             expected = prev.theta[k] + gamma @ phi.T @ cur.edot_law[k]
             np.testing.assert_allclose(cur.theta[k], expected, rtol=1e-10, atol=1e-12,
@@ -153,8 +163,7 @@ def test_psi_of_controller_matches_paper_identity(coordinate):
         lam = plant.lam(v[0])
         out = evaluate_law(ctrl, plant, 0, q, v, np.zeros(3), np.zeros(3), np.zeros(3), vd,
                           np.zeros(3))
-        p13, p21, p22, p31 = out["scratch"][:4]
-        psi = np.array([[0, 0, p13, 0], [p21, p22, 0, 0], [p31, 0, 0, 0]])
+        psi = out["scratch"][:12].reshape(3, 4)  # the law's psi (row-major), then the zone flag
         lhs = plant.gravity(q, lam) + plant.coriolis_matrix(q, v) @ vd
         np.testing.assert_allclose(lhs, psi @ paper.zeta(params, vd), rtol=1e-12, atol=1e-12,
                                    err_msg=f"G + C q'_d = psi zeta in {coordinate}")

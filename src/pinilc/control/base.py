@@ -41,6 +41,8 @@ The extension contract (one numba function pair per law, one Python class per co
 
 from __future__ import annotations
 
+import abc
+
 import numpy as np
 
 from pinilc.jit import jit, jit_inline
@@ -63,14 +65,15 @@ def law_params_dtype(n: int, p: int = 1) -> np.dtype:
     reads its fields by name, and a record carries no reference counts."""
     return np.dtype([
         ("kind", "i8"),          # index of the law in pinilc.control.laws.LAWS
-        ("variant", "i8"),       # adaptation variant (0 plain, 1 projection, 2 leakage, 3 zone)
+        ("variant", "i8"),       # eq. (7)'s update (index in adaptive_ilc.ADAPTATIONS)
+        ("psi", "i8"),           # eq. (7)'s psi provider (index in adaptive_ilc.PSI_FORMS)
         ("n", "i8"),             # number of joints
         ("tj", "i8"),            # the screw-driven joint (0-based), -1 for none
         ("nscale", "f8"),        # y_tj = nscale * x_tj of the nominal model's coordinate
         ("nradius", "f8"),       # the nominal screw radius r [m] (F = T / (r Lambda)); 0: none
         ("kp", "f8", (n,)), ("kd", "f8", (n,)),  # diagonal PD gains
-        ("gam", "f8", (5,)),     # Gamma diagonal of eq. (7) (regressor ILC: gam[4] = gamma_5)
-        ("gp", "f8", (p + 1,)),  # Gamma diagonal of eq. (7) with psi from the regressor
+        ("gam", "f8", (5,)),     # the regressor ILC's gamma_5 (gam[4])
+        ("gp", "f8", (p + 1,)),  # Gamma diagonal of eq. (7): one per column of psi, sign last
         ("psi13", "f8", (2,)),   # psi13 of eq. (2) for the measured direction up / down
         ("bound", "f8", (max(5, p + 1),)),   # projection box half-widths
         ("leak", "f8"),          # leakage factor
@@ -124,11 +127,43 @@ def diagonal_gain(kd, n, K):
             K[i, j] = kd[i] if i == j else 0.0
 
 
-class Controller:
+def allocated_floats(n_steps: int, width: int, state: int) -> int:
+    """Floats :meth:`Controller.begin_experiment` allocates for a memory ``width`` per step and
+    a ``state`` of that many floats (one float stands in for an empty array)."""
+    rows = n_steps if width else 1
+    return 2 * rows * max(1, width) + max(1, state)
+
+
+def base_parameters_of(model):
+    """The base parameters of the full joint-torque regressor of the nominal ``model``'s robot
+    (:func:`pinilc.model.regressor.arm_base_parameters` on the paper's arm,
+    :func:`~pinilc.model.regressor.robot_base_parameters` otherwise)."""
+    from pinilc.model.regressor import arm_base_parameters, robot_base_parameters
+
+    if hasattr(model.arm, "parameters"):
+        return arm_base_parameters(model.arm)
+    return robot_base_parameters(model.arm, "full")
+
+
+def base_parameter_count(scenario) -> int:
+    """The number of base parameters :func:`base_parameters_of` finds for the scenario's
+    robot, without building its plant."""
+    from pinilc.model.regressor import ARM_BASE_PARAMETER_LEADS, robot_base_parameters
+
+    if scenario.paper_robot:
+        return len(ARM_BASE_PARAMETER_LEADS)
+    return robot_base_parameters(scenario.load_robot(), "full").rank
+
+
+class Controller(abc.ABC):
     """Python side of a law: validated gains, the law's parameter record, the memory arrays.
 
     Subclasses set :attr:`name` (the registry name), :attr:`needs`, :attr:`memory_width`,
-    :attr:`state_size` and override :meth:`_fill` to set their fields of the parameter record.
+    :attr:`state_size`, implement :meth:`from_scenario` (and :meth:`memory_floats` when the
+    memory depends on the robot) and override :meth:`_fill` to set their fields of the
+    parameter record. The numba pair the step calls is ``law`` / ``commit`` of
+    :attr:`law_module` (default: the module that defines the class), found there by
+    :mod:`pinilc.control.laws`.
     """
 
     #: registry name (``controller`` key)
@@ -147,12 +182,33 @@ class Controller:
     records_theta = False
     #: index of the law in the registry (``pinilc.control.CONTROLLERS``, set there)
     kind = -1
+    #: the module holding this controller's numba ``law`` and ``commit`` (None: the class's)
+    law_module = None
+
+    @classmethod
+    @abc.abstractmethod
+    def from_scenario(cls, scenario, model) -> Controller:
+        """The controller with ``scenario``'s gains; ``model`` is the nominal
+        :class:`~pinilc.model.plant.Plant` (for model-based laws)."""
+
+    @classmethod
+    def memory_floats(cls, n_steps: int, scenario) -> int:
+        """Floats of ``mem_prev``, ``mem`` and ``state`` that :meth:`begin_experiment` allocates
+        for an ``n_steps`` trial of ``scenario`` (here: the class's :attr:`memory_width` and
+        :attr:`state_size`; a controller whose memory depends on the robot overrides it)."""
+        return allocated_floats(n_steps, cls.memory_width, cls.state_size)
+
+    @classmethod
+    def failure_text(cls, value: float) -> str:
+        """What a :data:`LAW_FAILED` of this law with ``value`` means, in words."""
+        return f"the law {cls.name!r} refused the step (value {value})"
 
     n = 3
 
     def begin_experiment(self, n_steps: int, iterations: int) -> None:
         """Allocate the memory of a ``n_steps`` trial (theta_0 = 0)."""
         self.n_steps = n_steps
+        # (allocated_floats counts these arrays)
         rows = n_steps if self.memory_width else 1
         width = max(1, self.memory_width)
         self.mem_prev = np.zeros((rows, width))
@@ -165,7 +221,7 @@ class Controller:
         if iteration > 1:
             self.mem_prev, self.mem = self.mem, self.mem_prev
 
-    def end_trial(self) -> None:
+    def end_trial(self) -> None:  # noqa: B027 (a hook: most laws do nothing here)
         """After each trial that ran to its end."""
 
     def memory(self):
@@ -243,3 +299,10 @@ def force_to_command_units(P, lam, fx, n, fy):
     g = command_gain(P, lam)
     for i in range(n):
         fy[i] = fx[i] / g if i == P.tj else fx[i]
+
+
+__all__ = ["LAW_FAILED", "LAW_OK", "NEED_BIAS", "NEED_CORIOLIS_VD", "NEED_MASS", "NEED_PSI",
+           "NEED_REGRESSOR", "Controller", "GainController", "affine_commit",
+           "allocated_floats", "base_parameter_count", "base_parameters_of", "command_gain",
+           "commit_memoryless", "diagonal_gain", "force_to_command_units", "law_params_dtype",
+           "mass_in_command_units", "mass_to_command_units", "nominal_dtype"]

@@ -1,74 +1,80 @@
-"""The numba dispatch over the laws: one ``law`` and one ``commit`` for the step to call.
+"""The numba dispatch over the laws, generated from the registry: one ``law`` and one
+``commit`` for the step to call.
 
 :data:`LAWS` orders the registry names of :data:`pinilc.control.CONTROLLERS`; a law's
-``P.kind`` (a field of its parameter record) is its index here. The step calls :func:`law` /
-:func:`commit`, which branch on the kind to the law module's own functions (numba compiles
-every branch once).
+``P.kind`` (a field of its parameter record) is its index here. :func:`law` / :func:`commit`
+are written from the registry when this module is imported (:func:`dispatch_source`: one
+branch per kind, to the ``law`` / ``commit`` of the class's :attr:`~pinilc.control.base.
+Controller.law_module`) and compiled by numba like hand-written code. A kind outside the
+registry makes :func:`law` return ``(0.0, LAW_FAILED, kind)``, which the step reports
+(:func:`failure_message`); nothing falls through to another law.
 """
 
 from __future__ import annotations
 
-from pinilc.control import (
-    CONTROLLERS,
-    adaptive_ilc,
-    arimoto_ilc,
-    computed_torque,
-    pd,
-    pd_plus,
-    regressor_ilc,
-    regressor_psi_ilc,
-)
+import importlib
+
+from pinilc.control import CONTROLLERS
+from pinilc.control.base import LAW_FAILED
 from pinilc.jit import jit
 
 #: the laws, by ``P.kind``: the registry's order
 LAWS = tuple(CONTROLLERS)
-ADAPTIVE_ILC = LAWS.index("adaptive_ilc")
-PD = LAWS.index("pd")
-PD_PLUS = LAWS.index("pd_plus")
-COMPUTED_TORQUE = LAWS.index("computed_torque")
-ARIMOTO_ILC = LAWS.index("arimoto_ilc")
-REGRESSOR_ILC = LAWS.index("regressor_ilc")
-REGRESSOR_PSI_ILC = LAWS.index("adaptive_ilc_regressor")
+
+_LAW_ARGS = "P, k, W, up, lam, mem_prev, mem, state, nom"
+_COMMIT_ARGS = "P, k, W, gamma, up, lam, mem_prev, mem, state, nom"
 
 
-@jit
-def law(P, k, W, up, lam, mem_prev, mem, state, nom):
-    """The law of ``P.kind`` (see :mod:`pinilc.control.base`)."""
-    kind = P.kind
-    if kind == ADAPTIVE_ILC:
-        return adaptive_ilc.law(P, k, W, up, lam, mem_prev, mem, state, nom)
-    if kind == PD:
-        return pd.law(P, k, W, up, lam, mem_prev, mem, state, nom)
-    if kind == PD_PLUS:
-        return pd_plus.law(P, k, W, up, lam, mem_prev, mem, state, nom)
-    if kind == COMPUTED_TORQUE:
-        return computed_torque.law(P, k, W, up, lam, mem_prev, mem, state, nom)
-    if kind == ARIMOTO_ILC:
-        return arimoto_ilc.law(P, k, W, up, lam, mem_prev, mem, state, nom)
-    if kind == REGRESSOR_PSI_ILC:
-        return regressor_psi_ilc.law(P, k, W, up, lam, mem_prev, mem, state, nom)
-    return regressor_ilc.law(P, k, W, up, lam, mem_prev, mem, state, nom)
+def law_module(cls):
+    """The module holding ``cls``'s numba ``law`` and ``commit``."""
+    return importlib.import_module(cls.law_module or cls.__module__)
 
 
-@jit
-def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
-    """The commit of ``P.kind``: the command into ``u``, the memory row ``k`` updated."""
-    kind = P.kind
-    if kind == ADAPTIVE_ILC:
-        adaptive_ilc.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
-    elif kind == PD:
-        pd.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
-    elif kind == PD_PLUS:
-        pd_plus.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
-    elif kind == COMPUTED_TORQUE:
-        computed_torque.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
-    elif kind == ARIMOTO_ILC:
-        arimoto_ilc.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
-    elif kind == REGRESSOR_PSI_ILC:
-        regressor_psi_ilc.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
-    else:
-        regressor_ilc.commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)
+def dispatch_source(controllers=None) -> tuple[str, dict]:
+    """The source of :func:`law` and :func:`commit` for the registry ``controllers`` (default:
+    :data:`~pinilc.control.CONTROLLERS`) and the globals it names (``law_<kind>``,
+    ``commit_<kind>``)."""
+    controllers = CONTROLLERS if controllers is None else controllers
+    names: dict = {"LAW_FAILED": LAW_FAILED}
+    law_lines = [f"def law({_LAW_ARGS}):",
+                 '    """The law of ``P.kind`` (see :mod:`pinilc.control.base`)."""',
+                 "    kind = P.kind"]
+    commit_lines = [f"def commit({_COMMIT_ARGS}):",
+                    '    """The commit of ``P.kind``: the command into ``u``, the memory row '
+                    '``k`` updated."""',
+                    "    kind = P.kind"]
+    for kind, cls in enumerate(controllers.values()):
+        module = law_module(cls)
+        names[f"law_{kind}"] = module.law
+        names[f"commit_{kind}"] = module.commit
+        law_lines += [f"    if kind == {kind}:  # {cls.name}",
+                      f"        return law_{kind}({_LAW_ARGS})"]
+        commit_lines += [f"    if kind == {kind}:  # {cls.name}",
+                         f"        commit_{kind}({_COMMIT_ARGS})",
+                         "        return"]
+    law_lines.append("    return 0.0, LAW_FAILED, float(kind)  # not a law of the registry")
+    return "\n".join(law_lines + ["", ""] + commit_lines) + "\n", names
 
 
-__all__ = ["ADAPTIVE_ILC", "ARIMOTO_ILC", "COMPUTED_TORQUE", "LAWS", "PD", "PD_PLUS",
-           "REGRESSOR_ILC", "REGRESSOR_PSI_ILC", "commit", "law"]
+def _build():
+    source, names = dispatch_source()
+    scope = dict(names, __name__=__name__)
+    exec(compile(source, "<pinilc.control.laws: generated from CONTROLLERS>", "exec"), scope)
+    return jit(scope["law"]), jit(scope["commit"]), source
+
+
+law, commit, SOURCE = _build()
+
+
+def failure_message(kind: int, value: float) -> str:
+    """What a :data:`~pinilc.control.base.LAW_FAILED` from :func:`law` means: the law's own
+    text (:meth:`~pinilc.control.base.Controller.failure_text`), or the unknown kind."""
+    kind = int(kind)
+    if not 0 <= kind < len(LAWS):
+        return (f"no law has kind {kind} (P.kind; the registry has 0..{len(LAWS) - 1}: "
+                + ", ".join(LAWS) + ")")
+    return CONTROLLERS[LAWS[kind]].failure_text(value)
+
+
+__all__ = ["LAWS", "SOURCE", "commit", "dispatch_source", "failure_message", "law",
+           "law_module"]

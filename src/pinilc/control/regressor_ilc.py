@@ -43,10 +43,18 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from pinilc.control.base import LAW_OK, NEED_REGRESSOR, Controller, command_gain, diagonal_gain
+from pinilc.control.base import (
+    LAW_OK,
+    NEED_REGRESSOR,
+    Controller,
+    allocated_floats,
+    base_parameter_count,
+    base_parameters_of,
+    command_gain,
+    diagonal_gain,
+)
 from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit
-from pinilc.model.regressor import arm_base_parameters, robot_base_parameters
 from pinilc.sim.trajectory import PaperTrajectory
 from pinilc.validation import as_vector, check_positive
 
@@ -168,10 +176,7 @@ class RegressorILC(Controller):
         self.duration = check_positive("duration", duration, context="regressor_ilc")
         self.model = model
         self.trajectory = PaperTrajectory() if trajectory is None else trajectory
-        if base is None:
-            base = (arm_base_parameters(model.arm) if hasattr(model.arm, "parameters")
-                    else robot_base_parameters(model.arm, "full"))
-        self.base = base
+        self.base = base_parameters_of(model) if base is None else base
         self._cols = list(self.base.independent)
         self._pin_model = model.model
         self._pin_data = model.model.createData()
@@ -243,6 +248,12 @@ class RegressorILC(Controller):
         return self.rate * Finv
 
     # ------------------------------------------------------------------ interface
+    @classmethod
+    def memory_floats(cls, n_steps, scenario):
+        """theta_s and p_i(t_k) on the grid (1 + p each), the state p and p_i(t_k)."""
+        p = base_parameter_count(scenario)
+        return allocated_floats(n_steps, 1 + p, 2 * p)
+
     @property
     def memory_width(self):
         return 1 + self.n_params

@@ -42,25 +42,19 @@ trial, and with a disturbance that changes from trial to trial the other compone
     dead zone on |e| (Peterson & Narendra 1982), keeps joints from learning on each other's
     account. delta = 0 is eq. (7) exactly.
 
-Everything else (psi of the joint-1 coordinate, theta_1 = 0, Gamma, the current-iteration
-reading of eq. (7)) is :class:`~pinilc.control.adaptive_ilc.AdaptiveILC`'s. The update itself is
-the one law of :mod:`pinilc.control.adaptive_ilc` (``P.variant``); this module holds the
-settings and their validation.
+The updates are written once, in the one law of :mod:`pinilc.control.adaptive_ilc`
+(``P.variant``, for either psi provider), and validated once there (:class:`AdaptiveILC`); this
+module holds their explanation, the variant names and :class:`RobustAdaptiveILC`, eq. (7) with
+the closed-form psi and a robust update required.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
-from pinilc.control import adaptive_ilc
-from pinilc.control.adaptive_ilc import AdaptiveILC
+from pinilc.control.adaptive_ilc import ADAPTATIONS, AdaptiveILC
 from pinilc.errors import InvalidParameterError
-from pinilc.validation import as_vector
 
-#: the variants this module implements (the scenario's ``adaptation`` minus "plain")
-VARIANTS = ("projection", "leakage", "deadzone")
-_CODES = {"projection": adaptive_ilc.PROJECTION, "leakage": adaptive_ilc.LEAKAGE,
-          "deadzone": adaptive_ilc.DEADZONE}
+#: the variants this module describes (the scenario's ``adaptation`` minus "plain")
+VARIANTS = ADAPTATIONS[1:]
 
 
 class RobustAdaptiveILC(AdaptiveILC):
@@ -68,64 +62,28 @@ class RobustAdaptiveILC(AdaptiveILC):
 
     Parameters
     ----------
-    kp, kd : sequence of 3 floats
-        Kp, Kd diagonals (the paper: 10).
-    gamma : sequence of 5 floats
-        Gamma diagonal (the paper: 15), each >= 0.
-    model : pinilc.model.plant.Plant
-        Nominal model (only psi13 = G1 / M is used).
+    kp, kd, gamma, model
+        As in :class:`~pinilc.control.adaptive_ilc.AdaptiveILC`.
     variant : {"projection", "leakage", "deadzone"}
         The modification (module docstring).
-    theta_bound : float or sequence of 5 floats, optional
-        Box half-widths b_j > 0 of ``projection`` [units of theta_j].
-    leakage : float, optional
-        Forgetting factor gamma_l in [0, 1) of ``leakage`` [-].
-    deadzone : float or sequence of 3 floats, optional
-        Widths delta_j >= 0 of ``deadzone`` [joint-1 coordinate units/s, rad/s, rad/s].
+    theta_bound, leakage, deadzone, psi, base
+        As in :class:`~pinilc.control.adaptive_ilc.AdaptiveILC`.
     """
 
     name = "adaptive_ilc"  # the same controller (and theta) as eq. (7), with another update
 
     def __init__(self, kp, kd, gamma, model, variant: str, theta_bound=100.0,
-                 leakage: float = 0.0, deadzone=0.0):
-        super().__init__(kp, kd, gamma, model)
+                 leakage: float = 0.0, deadzone=0.0, psi: str | None = None, base=None):
         if variant not in VARIANTS:
             raise InvalidParameterError("adaptation", variant, "one of " + ", ".join(VARIANTS),
                                         "RobustAdaptiveILC")
-        self.variant_name = variant
-        self.variant = _CODES[variant]
-        b = np.broadcast_to(np.asarray(theta_bound, dtype=float), (5,)).copy()
-        b = as_vector("theta_bound", b, 5)
-        if np.any(~(b > 0)):
-            raise InvalidParameterError("theta_bound", b.tolist(), "five numbers > 0")
-        self.theta_bound = b
-        lk = float(leakage)
-        if not 0.0 <= lk < 1.0:
-            raise InvalidParameterError("leakage", leakage, "a number in [0, 1)")
-        self.leakage = lk
-        dz = np.broadcast_to(np.asarray(deadzone, dtype=float), (3,)).copy()
-        dz = as_vector("deadzone", dz, 3)
-        if np.any(~(dz >= 0)):
-            raise InvalidParameterError("deadzone", dz.tolist(), "three numbers >= 0")
-        self.deadzone = [float(x) for x in dz]
-
-    @classmethod
-    def from_scenario(cls, scenario, model):
-        """Eq. (7) with the scenario's gains and its ``adaptation`` update."""
-        return cls(scenario.per_joint("kp", 3), scenario.per_joint("kd", 3),
-                   scenario.per_entry("gamma", 5, "the diagonal of Gamma"), model,
-                   scenario.adaptation, theta_bound=scenario.per_entry("theta_bound", 5),
-                   leakage=scenario.leakage, deadzone=scenario.per_joint("deadzone", 3))
+        super().__init__(kp, kd, gamma, model, variant, theta_bound=theta_bound,
+                         leakage=leakage, deadzone=deadzone, psi=psi, base=base)
 
     @property
-    def steps_inside(self) -> int:
-        """Steps of the current (or last) trial spent inside the dead zone."""
-        return int(self.state[0])
+    def variant_name(self) -> str:
+        """The update's name (the scenario's ``adaptation``)."""
+        return self.adaptation
 
-    def begin_trial(self, iteration):
-        super().begin_trial(iteration)
-        self.state[0] = 0.0
 
-    def _fill(self, fields, plant):
-        super()._fill(fields, plant)
-        fields.update(bound=self.theta_bound, leak=self.leakage, dz=self.deadzone)
+__all__ = ["RobustAdaptiveILC", "VARIANTS"]

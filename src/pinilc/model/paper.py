@@ -565,11 +565,18 @@ def zeta(params: ArmParameters, qd_dot) -> np.ndarray:
 def psi13(params: ArmParameters, screw: ScrewNut | None = None,
           coordinate: str = "screw_angle", lam: float | None = None,
           v1: float | None = None) -> float:
-    """The only parameter-dependent entry of psi: g r Lambda, or g in "direct" [m^2/s^2]."""
+    """The only parameter-dependent entry of psi: g r Lambda, or g in "direct" [m^2/s^2].
+
+    The one definition (the adaptive law's psi13 comes from here). It is evaluated as G1 / M,
+    G1 = M g / (F / T) the joint-1 gravity of the nominal model (F / T = 1 / (r Lambda), 1 in
+    "direct"; :meth:`pinilc.model.plant.Plant.joint1_gravity`), the rounding the law has always
+    used: g r Lambda itself can differ from it in the last bit.
+    """
     params = _check_params(params)
     coordinate = _check_coordinate(coordinate)
     _, k_g = _row1_gains(screw, coordinate, lam, v1)
-    return params.g * k_g
+    mass = params.total_mass
+    return mass * params.g / (1.0 / k_g) / mass
 
 
 def psi(q, v, params: ArmParameters, screw: ScrewNut | None = None,

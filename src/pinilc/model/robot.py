@@ -39,6 +39,7 @@ import numpy as np
 import pinocchio as pin
 
 from pinilc.errors import InvalidParameterError, ModelError
+from pinilc.model.polarisation import polarised
 from pinilc.validation import as_vector
 
 #: Pinocchio joint models pinilc accepts, by kind
@@ -467,13 +468,8 @@ def check_link_inertias(robot, *, source: str = "URDF") -> None:
 
 
 def coriolis_regressor(model, data, q, v, w) -> np.ndarray:
-    """Y_c with Y_c pi = C(q, v) w + G(q), by polarisation of Pinocchio's regressor.
-
-    With a = 0, Y(q, v, 0) pi = C(q, v) v + G(q) = Q(v) + G, Q quadratic. The Christoffel
-    C(q, v) w = sum_jk Gamma_ijk v_k w_j with Gamma symmetric in (j, k) is a symmetric bilinear
-    map, so by polarisation C(q, v) w = [Q(v + w) - Q(v - w)] / 4, i.e.
-
-        Y_c(q, v, w) = [Y(q, v + w, 0) - Y(q, v - w, 0)] / 4 + Y(q, 0, 0).
+    """Y_c with Y_c pi = C(q, v) w + G(q), by polarisation of Pinocchio's regressor
+    (:func:`pinilc.model.polarisation.polarised`).
 
     Three regressor evaluations (exact in exact arithmetic; tested against
     ``pin.computeCoriolisMatrix`` to 1e-10).
@@ -482,7 +478,7 @@ def coriolis_regressor(model, data, q, v, w) -> np.ndarray:
     yp = pin.computeJointTorqueRegressor(model, data, q, v + w, z).copy()
     ym = pin.computeJointTorqueRegressor(model, data, q, v - w, z).copy()
     y0 = pin.computeJointTorqueRegressor(model, data, q, z, z)
-    return 0.25 * (yp - ym) + y0
+    return polarised(yp, ym, y0)
 
 
 def build_visual_model(robot):

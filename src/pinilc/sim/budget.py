@@ -8,9 +8,10 @@ Memory of one experiment [B]
       is the sum of :data:`pinilc.sim.results.ARRAY_WIDTHS` over the arrays a trial records
       (theta only for the adaptive ILC), plus the 12 metrics;
     * one trial's record buffer (the engines fill a buffer and copy it into the Trial);
-    * the learning memory on the integration grid: ``n_steps x`` :data:`LEARNING_FLOATS`
-      ``[controller] x 8`` (theta_{i-1}(t) and theta_i(t) of eq. (7), the Arimoto feedforward,
-      the regressor ILC's switching gain and estimates).
+    * the learning memory on the integration grid and the law's state: the controller's
+      ``memory_floats(n_steps, scenario) x 8`` (:meth:`pinilc.control.base.Controller.
+      memory_floats`: theta_{i-1}(t) and theta_i(t) of eq. (7), the Arimoto feedforward, the
+      regressor ILC's switching gain and estimates, for the scenario's robot).
 
 Disk [B]: the stored trials (an upper bound of the compressed ``trials.npz``) plus
 :data:`FILE_OVERHEAD` for the small files.
@@ -52,23 +53,18 @@ MAX_SWEEP_POINTS_ENV = "PINILC_MAX_SWEEP_POINTS"
 #: [s] cost of one integration step (benchmarks/bench_engine.py on this machine class:
 #: Pinocchio engine about 3 us, compiled engine about 0.4 us, paper experiment; rounded up)
 STEP_SECONDS = {"pinocchio": 3.0e-6, "compiled": 0.6e-6}
-#: floats per integration step held by each learning law for a whole experiment (see each
-#: controller's ``begin_experiment``): the previous and the current trial's theta (5 each) of
-#: eq. (7); of the Arimoto feedforward (3 each); of the regressor ILC's switching gain and
-#: base-parameter estimates (1 + the 5 base parameters each; at most: an upper bound)
-LEARNING_FLOATS = {"adaptive_ilc": 10, "arimoto_ilc": 6, "regressor_ilc": None}
 #: [B] the small files of a result (metrics, scenario, summary)
 FILE_OVERHEAD = 1 << 16
 _FLOAT = 8
 _SUFFIX = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
 
 
-def _learning_floats(controller: str) -> int:
-    if controller == "regressor_ilc":
-        from pinilc.model.regressor import ARM_BASE_PARAMETER_LEADS
+def _learning_floats(scenario) -> int:
+    """Floats the scenario's controller allocates for its memory and state (the registry's
+    ``memory_floats``)."""
+    from pinilc.control import CONTROLLERS
 
-        return 2 * (1 + len(ARM_BASE_PARAMETER_LEADS))
-    return LEARNING_FLOATS.get(controller) or 0
+    return int(CONTROLLERS[scenario.controller].memory_floats(scenario.n_steps, scenario))
 
 
 def _machine_memory() -> int | None:
@@ -212,7 +208,7 @@ def estimate(scenario) -> Estimate:
     per_trial = samples * per_sample * _FLOAT + len(METRIC_NAMES) * 3 * _FLOAT
     iterations = scenario.iterations
     stored = iterations * per_trial
-    learning = n_steps * _learning_floats(scenario.controller) * _FLOAT
+    learning = _learning_floats(scenario) * _FLOAT
     engine = select_engine(scenario)
     buffers = per_trial
     cost = STEP_SECONDS.get(engine, max(STEP_SECONDS.values()))
@@ -277,7 +273,7 @@ def check_sweep_size(what: str, points: int) -> None:
                                  "or seeds per run)")
 
 
-__all__ = ["DEFAULT_MAX_SWEEP_POINTS", "DEFAULT_TIME_LIMIT", "Estimate", "LEARNING_FLOATS",
+__all__ = ["DEFAULT_MAX_SWEEP_POINTS", "DEFAULT_TIME_LIMIT", "Estimate",
            "MAX_SWEEP_POINTS_ENV", "MEMORY_FRACTION", "MEMORY_LIMIT_ENV", "STEP_SECONDS",
            "TIME_LIMIT_ENV", "WARN_SECONDS", "check", "check_sweep_size",
            "duration_text", "estimate", "max_sweep_points", "memory_limit", "time_limit"]

@@ -51,15 +51,67 @@ END_MARK = "# <<< dynamics"
 PARAMETER_ARGS = ("m1", "m2", "m3", "l1", "l2", "g")
 #: the driver template (see :mod:`pinilc.sim.engines.kernel`)
 KERNEL_TEMPLATE = Path(__file__).with_name("kernel.py")
-#: every module whose numba functions the driver compiles (part of the cache key; a test
-#: checks that each module importing ``pinilc.jit`` is listed)
-KERNEL_SOURCES = ("pinilc.jit", "pinilc.sim.inclusion", "pinilc.sim.step",
-                  "pinilc.sim.servo",
-                  "pinilc.sim.trajectory", "pinilc.model.paper", "pinilc.control.base",
-                  "pinilc.control.laws", "pinilc.control.adaptive_ilc", "pinilc.control.pd",
-                  "pinilc.control.pd_plus", "pinilc.control.computed_torque",
-                  "pinilc.control.arimoto_ilc", "pinilc.control.regressor_ilc",
-                  "pinilc.control.regressor_psi_ilc", "pinilc.sim.engines.pinocchio")
+#: where the driver's compiled code starts: the template, the Pinocchio block's callback module
+#: and the module the generated block imports
+KERNEL_ROOTS = ("pinilc.sim.engines.kernel", "pinilc.sim.engines.pinocchio",
+                "pinilc.model.polarisation")
+
+
+def kernel_sources(roots=KERNEL_ROOTS) -> tuple[str, ...]:
+    """The pinilc modules in the import closure of ``roots`` (read from their source, nothing
+    imported) that define numba functions (import :mod:`pinilc.jit`), with ``pinilc.jit`` and
+    the roots (the template aside): every source the driver compiles, sorted."""
+    seen: set[str] = set()
+    todo = list(roots)
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        todo.extend(_pinilc_imports(name))
+    keep = {name for name in seen if "pinilc.jit" in _pinilc_imports(name)}
+    keep |= {"pinilc.jit"} | set(roots)
+    keep.discard("pinilc.sim.engines.kernel")  # the template: its text is the module's text
+    return tuple(sorted(keep))
+
+
+def _pinilc_imports(name: str) -> set[str]:
+    """The pinilc modules (and packages) module ``name`` imports anywhere in its source."""
+    import ast
+
+    spec = importlib.util.find_spec(name)
+    if spec is None or spec.origin is None:  # pragma: no cover - a broken installation
+        raise ModelError(name, "its source file is not found (needed for the engine cache key)")
+    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
+    package = name if spec.submodule_search_locations else name.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                parent = ".".join(parts[:len(parts) - node.level + 1])
+                base = f"{parent}.{base}" if base else parent
+            out.add(base)
+            for a in node.names:  # ``from pinilc.control import laws`` names a module
+                sub = f"{base}.{a.name}"
+                if importlib.util.find_spec(base) is not None and _is_module(sub):
+                    out.add(sub)
+    return {m for m in out if m == "pinilc" or m.startswith("pinilc.")}
+
+
+def _is_module(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+#: every module whose numba functions the driver compiles (part of the cache key): derived
+#: from the imports, :func:`kernel_sources`
+KERNEL_SOURCES = kernel_sources()
 
 
 def cache_dir() -> Path:
@@ -119,7 +171,8 @@ def dynamics_source() -> str:
         ("regressor", model.q + model.v + model.a + par, list(Y), (3, 5),
          "The base regressor Y_b(q, q', q'') (pinilc.model.symbolic.derive_base_regressor)."),
     )
-    lines = [f"{BEGIN_MARK} (written by pinilc.sim.engines.codegen from pinilc.model.symbolic)"]
+    lines = [f"{BEGIN_MARK} (written by pinilc.sim.engines.codegen from pinilc.model.symbolic)",
+             "from pinilc.model.polarisation import polarised", "", ""]
     for name, args, entries, shape, doc in specs:
         subexprs, reduced = sp.cse(entries, symbols=sp.numbered_symbols("x"))
         lines += ["@jit", f"def {name}({', '.join(str(a) for a in args)}):", f'    """{doc}"""']
@@ -178,7 +231,7 @@ def dynamics(W, nom, par, npar, needs):
                 nom.Y[i, j] = Yn[i][j]
     if needs & NEED_PSI:
         # C(q, q') q'_d + G on the base parameters, by polarisation of the regressor
-        # (pinilc.model.robot.coriolis_regressor): [Y(v + w, 0) - Y(v - w, 0)] / 4 + Y(0, 0)
+        # (pinilc.model.polarisation.polarised, the one definition)
         w1, w2, w3 = W.vdxn[0], W.vdxn[1], W.vdxn[2]
         Yp = regressor(n1, n2, n3, u1 + w1, u2 + w2, u3 + w3, 0.0, 0.0, 0.0, p1, p2, p3, p4,
                        p5, p6)
@@ -187,7 +240,7 @@ def dynamics(W, nom, par, npar, needs):
         Y0 = regressor(n1, n2, n3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, p1, p2, p3, p4, p5, p6)
         for i in range(3):
             for j in range(5):
-                nom.Y[i, j] = 0.25 * (Yp[i][j] - Ym[i][j]) + Y0[i][j]
+                nom.Y[i, j] = polarised(Yp[i][j], Ym[i][j], Y0[i][j])
 
 
 ENGINE = "compiled"
@@ -302,6 +355,6 @@ def _load_engine(engine: str) -> ModuleType:
     return module
 
 
-__all__ = ["BEGIN_MARK", "CACHE_ENV", "END_MARK", "KERNEL_SOURCES", "cache_dir",
+__all__ = ["BEGIN_MARK", "CACHE_ENV", "END_MARK", "KERNEL_ROOTS", "KERNEL_SOURCES", "cache_dir",
            "cached_dynamics_source", "dynamics_source", "engine_key", "engine_path",
-           "engine_source", "load_engine"]
+           "engine_source", "kernel_sources", "load_engine"]

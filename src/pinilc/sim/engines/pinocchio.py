@@ -8,9 +8,9 @@ of the current trial (:class:`Dynamics`): ``pin.crba`` (upper triangle, mirrored
 nominal model's ``crba`` / ``nonLinearEffects`` / ``computeCoriolisMatrix`` +
 ``computeGeneralizedGravity`` / ``computeJointTorqueRegressor`` as the law needs. The callback
 reads and writes the same NumPy arrays the driver works in, so nothing is passed across the
-boundary. ``NEED_PSI`` (eq. (7) for any robot) is the polarisation of
-:func:`pinilc.model.robot.coriolis_regressor`, written on buffers allocated once (tested equal
-to it through the engines' agreement).
+boundary. ``NEED_PSI`` (eq. (7) for any robot) is Pinocchio's regressor polarised by
+:func:`pinilc.model.polarisation.polarised`, the definition the compiled engine's generated
+block and :func:`pinilc.model.robot.coriolis_regressor` call too.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import pinocchio as pin
 from numba.core.errors import NumbaWarning
 
 from pinilc.control.base import NEED_BIAS, NEED_CORIOLIS_VD, NEED_MASS, NEED_PSI, NEED_REGRESSOR
+from pinilc.model.polarisation import polarised
 
 # the driver is nogil for the compiled engine; the Pinocchio block holds the GIL by design
 warnings.filterwarnings("ignore", message=".*Code running in object mode won't allow parallel",
@@ -98,15 +99,13 @@ class Dynamics:
                 Y = pin.computeJointTorqueRegressor(nmodel, ndata, x, vn, adn)
                 nY[:, :] = Y[:, cols]
             if needs & NEED_PSI:
-                # coriolis_regressor's polarisation, on buffers allocated once
+                # C(q, q') q'_d + G by polarisation (the one definition)
                 np.add(vn, vdn, out=vp)
                 np.subtract(vn, vdn, out=vm)
                 ya[...] = reg(nmodel, ndata, x, vp, zero)
                 yb[...] = reg(nmodel, ndata, x, vm, zero)
-                np.subtract(ya, yb, out=ya)
-                np.multiply(ya, 0.25, out=ya)
-                np.add(ya, reg(nmodel, ndata, x, zero, zero), out=ya)
-                np.take(ya, cols, axis=1, out=nY)
+                yc = polarised(ya, yb, reg(nmodel, ndata, x, zero, zero))
+                np.take(yc, cols, axis=1, out=nY)
 
         self.callback = with_nominal if needs else plant_only
 
