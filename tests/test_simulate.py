@@ -261,14 +261,19 @@ def test_arimoto_learning_reduces_error():
     assert np.all(e[-1, 1:] < e[0, 1:]), f"Arimoto ILC did not reduce joint 2-3 errors: {e}"
 
 
-def test_signed_lambda_convention_runs_or_reports():
-    """Eq. (4)'s literal negative Lambda_d flips the plant gain while the nut moves down; the
-    run either completes or stops with a status — never NaN data."""
-    exp = run_experiment(short(lambda_convention="signed", coordinate="nut_position",
-                               duration=4.0, dt=1e-4, iterations=1, output_rate=100.0))
-    tr = exp.trials[-1]
-    assert exp.status in ("ok", "diverged")
-    assert np.all(np.isfinite(tr.q))
+def test_signed_lambda_convention_applies_the_negative_lambda_down():
+    """Eq. (4)'s literal negative Lambda_d flips the plant gain while the nut moves down: the
+    step applies it (recorded Lambda < 0 there, > 0 under the magnitude convention) and the
+    stored data stay finite whatever the run's status."""
+    kw = dict(coordinate="nut_position", duration=4.0, dt=1e-4, iterations=1,
+              output_rate=100.0)
+    signed = run_experiment(short(lambda_convention="signed", **kw))
+    plain = run_experiment(short(**kw))
+    tr = signed.trials[-1]
+    assert np.all(np.isfinite(tr.q)) and np.all(np.isfinite(tr.tau))
+    assert tr.lam.min() < 0.0 < plain.trials[-1].lam.min(), (
+        f"recorded Lambda: signed {tr.lam.min()}, magnitude {plain.trials[-1].lam.min()}")
+    assert signed.status == "ok" or signed.message, "a stopped run says why"
 
 
 def test_plant_rejects_bad_coordinate():
