@@ -292,7 +292,8 @@ class ServoController:
         Xw = self._X
         if code != status.OK:
             return self._fault("law", status_message(code, Xw, float(self._setup.settings.eps),
-                                                     f"t = {t:.9g} s: "))
+                                                     f"t = {t:.9g} s: ",
+                                                     kind=int(self._setup.law.kind)))
         u = Xw.u_hold.copy()
         if not np.all(np.isfinite(u)):
             return self._fault("law", f"t = {t:.9g} s: the law's command {u} is not finite")

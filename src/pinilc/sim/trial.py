@@ -146,13 +146,15 @@ class TrialSetup:
         t = k_fail * h
         return status_message(code, self.work, float(self.settings.eps),
                               f"iteration {iteration}, t = {t:.6g} s: ",
-                              f"iteration {iteration}, t = {t + h:.6g} s: ", bad)
+                              f"iteration {iteration}, t = {t + h:.6g} s: ", bad,
+                              kind=int(self.law.kind))
 
 
-def status_message(code, W, eps, where="", where_next="", bad=-1) -> str:
+def status_message(code, W, eps, where="", where_next="", bad=-1, kind=None) -> str:
     """The one message of each status of :mod:`pinilc.status` ("" for OK), with the numbers
     the work record ``W`` holds for it; ``where`` / ``where_next`` prefix it with the time of
-    the step (of the step after, for a state that left the bounds)."""
+    the step (of the step after, for a state that left the bounds); ``kind`` is the law's
+    (its own words for a refusal, :func:`pinilc.control.laws.failure_message`)."""
     if code == status.OK:
         return ""
     if code == status.LEFT_BOUNDS:
@@ -161,11 +163,11 @@ def status_message(code, W, eps, where="", where_next="", bad=-1) -> str:
                 f"|q'| < {V_LIMIT:g} (q = {q:.3g}, q' = {v:.3g})")
     if code == status.LAW_FAILED:
         value = float(W.out[work.OUT_FAIL])
-        return where + f"theta_5 = {value} < 0: the switching gain must be >= 0"
+        if kind is None:
+            return where + f"the law refused the step (value {value})"
+        return where + laws.failure_message(kind, value)
     if code == status.UNKNOWN_LAW:
-        value = int(W.out[work.OUT_FAIL])
-        return where + (f"the law record's kind {value} names no registered law (the "
-                        f"registry: {', '.join(laws.LAWS)})")
+        return where + laws.failure_message(int(W.out[work.OUT_FAIL]), 0.0)
     if code == status.NEEDS_SYMMETRIC_GAIN:
         return where + ("implicit step failed: the exact sign inclusion needs a symmetric gain "
                         "K and this law's is not (use sign = 'tanh')")
