@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pinilc.control import CONTROLLERS, laws, make_controller
 from pinilc import status
-from pinilc.control.base import LAW_FAILED, Controller, nominal_dtype
+from pinilc.control import CONTROLLERS, laws, make_controller
+from pinilc.control.base import Controller, nominal_dtype
 from pinilc.model.robots import available_robots
 from pinilc.records import Record
 from pinilc.sim import budget, step

@@ -6,17 +6,16 @@
 are written from the registry when this module is imported (:func:`dispatch_source`: one
 branch per kind, to the ``law`` / ``commit`` of the class's :attr:`~pinilc.control.base.
 Controller.law_module`) and compiled by numba like hand-written code. A kind outside the
-registry makes :func:`law` return ``(0.0, UNKNOWN_LAW, kind)`` (:mod:`pinilc.status`), which the step reports
-(:func:`failure_message`); nothing falls through to another law.
+registry makes :func:`law` return ``(0.0, UNKNOWN_LAW, kind)`` (:mod:`pinilc.status`), which
+the step reports (:func:`failure_message`); nothing falls through to another law.
 """
 
 from __future__ import annotations
 
 import importlib
 
-from pinilc.control import CONTROLLERS
 from pinilc import status
-from pinilc.control.base import LAW_FAILED
+from pinilc.control import CONTROLLERS
 from pinilc.jit import jit
 
 #: the laws, by ``P.kind``: the registry's order
