@@ -22,7 +22,6 @@ Tolerances (measured on this machine for the whole matrix below, 2 x 0.3 s at dt
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import os
 import pkgutil
@@ -188,18 +187,62 @@ def test_generated_dynamics_match_pinocchio(compiled):
                                    err_msg=f"generated Y_b vs Pinocchio's regressor at q={q}")
 
 
-def test_engine_modules_are_keyed_by_their_text_and_every_compiled_source():
-    for engine in ("compiled", "pinocchio"):
-        text = codegen.engine_source(engine)
-        path = codegen.engine_path(engine, text)
-        h = hashlib.sha256(text.encode())
-        for name in codegen.KERNEL_SOURCES:
-            spec = importlib.util.find_spec(name)
-            h.update(hashlib.sha256(Path(spec.origin).read_bytes()).digest())
-        assert path.name == f"pinilc_{engine}_{h.hexdigest()[:16]}.py"
+def test_engine_modules_hold_their_dynamics_block():
     assert codegen.cached_dynamics_source() == codegen.dynamics_source()
     assert "math.cos(q3)" in codegen.engine_source("compiled")
     assert "objmode" in codegen.engine_source("pinocchio")
+    for engine in ("compiled", "pinocchio"):
+        text = codegen.engine_source(engine)
+        assert codegen.engine_path(engine, text).name == \
+            f"pinilc_{engine}_{codegen.engine_key(text)}.py"
+
+
+#: a compiled source, the same with other docstrings / comments / blank lines, and with a
+#: changed constant
+LAW = '''"""A law."""
+
+def gain(x):
+    """Half of x."""
+    return 0.5 * x  # eq. (7)
+'''
+LAW_REDOCUMENTED = '''"""A law, documented at length."""
+
+
+def gain(x):
+    """Half of x [N], see eq. (7)."""
+    # the factor of eq. (7)
+    return 0.5 * x
+'''
+LAW_CHANGED = LAW.replace("0.5 * x", "0.25 * x")
+
+
+def test_cache_key_ignores_docstrings_and_comments_but_not_code():
+    text = codegen.engine_source("pinocchio")
+    key = codegen.engine_key(text, {"pinilc.control.law": LAW})
+    assert codegen.engine_key(text, {"pinilc.control.law": LAW_REDOCUMENTED}) == key, \
+        "a docstring / comment edit of a compiled source changed the key"
+    assert codegen.engine_key(text, {"pinilc.control.law": LAW_CHANGED}) != key, \
+        "a changed constant of a compiled source kept the key"
+    redoc = text.replace('"""One trial of', '"""One documented trial of')
+    assert redoc != text
+    assert codegen.engine_key(redoc + "\n# a comment\n", {"pinilc.control.law": LAW}) == key
+    recoded = text.replace("countdown = 1\n", "countdown = 2\n")
+    assert recoded != text
+    assert codegen.engine_key(recoded, {"pinilc.control.law": LAW}) != key
+
+
+def test_an_engine_module_differing_only_in_docstrings_is_kept(tmp_path, monkeypatch):
+    """Rewriting it would change the file numba stamps its machine code with: a rebuild."""
+    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path))
+    path = codegen.write_engine("pinocchio")
+    assert path.parent == tmp_path
+    kept = path.read_text().replace('"""One trial of', '"""An older docstring: one trial of')
+    path.write_text(kept + "# an older comment\n")
+    assert codegen.write_engine("pinocchio") == path
+    assert path.read_text() == kept + "# an older comment\n", "the module was rewritten"
+    path.write_text(kept.replace("countdown = 1\n", "countdown = 2\n"))
+    codegen.write_engine("pinocchio")
+    assert path.read_text() == codegen.engine_source("pinocchio"), "changed code was kept"
 
 
 def test_every_module_with_numba_functions_is_in_the_cache_key():

@@ -52,7 +52,9 @@ def _on_sigterm(signum, frame):
 
 
 def _progress_enabled(args) -> bool:
-    return not getattr(args, "quiet", False) and sys.stderr.isatty()
+    """Progress bars and build notes: on a terminal (stdout and stderr), unless ``--quiet``."""
+    return (not getattr(args, "quiet", False) and sys.stdout.isatty()
+            and sys.stderr.isatty())
 
 
 def _int_at_least(low: int):
@@ -112,7 +114,7 @@ def cmd_simulate(args) -> int:
                            name="--out")
     _budget_note("simulate", est)
     with ProgressBar(scenario, enabled=_progress_enabled(args)) as bar:
-        exp = run_experiment(scenario, progress=bar.update)
+        exp = run_experiment(scenario, progress=bar.update, on_build=bar.on_build)
     exp.save(out, overwrite=args.overwrite)
     rows = exp.metric_array("max_abs_e")
     print(f"{scenario.name}: {exp.status} {exp.message}".rstrip())

@@ -172,18 +172,22 @@ def _reproduce_into(out, final, all_plans, quick, engine, progress, gallery) -> 
     (out / "figures").mkdir(parents=True, exist_ok=True)
     (out / "tables").mkdir(parents=True, exist_ok=True)
     n_total = sum(len(v) for v in all_plans.values())
-    bar = None
-    if progress:
+    bar = on_build = None
+    if progress:  # the stage (study), experiments done of total, the time left
         from tqdm.auto import tqdm
+
+        from pinilc.sim.engines.build import print_note as on_build
 
         bar = tqdm(total=n_total, desc="reproduce", unit="experiment")
     t0 = time.perf_counter()
     results: dict[str, dict] = {}
     for study, scenarios in all_plans.items():
         results[study] = {}
+        if bar is not None:
+            bar.set_description(f"reproduce: {study}")
         for label, sc in scenarios.items():
             sc = sc.replace(engine=engine)
-            exp = run_experiment(sc)
+            exp = run_experiment(sc, on_build=on_build)
             results[study][label] = exp
             if study in ("main", "lambda", "baselines"):
                 exp.save(out / "experiments" / sc.name)

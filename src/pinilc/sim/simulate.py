@@ -19,7 +19,7 @@ from pinilc.model.parameters import ArmParameters
 from pinilc.model.plant import Plant
 from pinilc.sim import servo
 from pinilc.sim.disturbance import draw_amplitudes
-from pinilc.sim.engines import codegen, select_engine
+from pinilc.sim.engines import build, codegen, select_engine
 from pinilc.sim.engines.pinocchio import Dynamics
 from pinilc.sim.results import Experiment
 from pinilc.sim.trial import Q_LIMIT, V_LIMIT, TrialSetup
@@ -61,7 +61,7 @@ def build_plant(scenario, params: ArmParameters | None = None, screw=None, *,
 
 
 def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | None = None,
-                   controller=None, progress=None) -> Experiment:
+                   controller=None, progress=None, on_build=None) -> Experiment:
     """Run all trials of ``scenario`` and return the :class:`~pinilc.sim.results.Experiment`.
 
     Parameters
@@ -79,6 +79,10 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
         memory (and e.g. the regressor ILC's estimates).
     progress : callable, optional
         ``progress(iteration, fraction)``, called with 0.0 and 1.0 around each trial.
+    on_build : callable, optional
+        ``on_build(engine)``, called before the engine's driver is compiled for this run's
+        records (once per machine: :func:`pinilc.sim.engines.build.ensure_built`), e.g.
+        :func:`~pinilc.sim.engines.build.print_note`.
     """
     t0 = time.perf_counter()
     plant = build_plant(scenario) if plant is None else plant
@@ -108,6 +112,8 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
         args = (setup.settings.record, setup.law.record, setup.work.record,
                 setup.nominal_arrays.record, ctrl.mem_prev, ctrl.mem, ctrl.state, setup.table,
                 rec, theta, setup.par, setup.npar, dm, setup.records_theta)
+        if i == 1:
+            build.ensure_built(driver, args, on_build)
         if callback is None:
             result = driver.run_trial(*args)
         else:

@@ -96,8 +96,9 @@ def summarise(exp, ctrl=None, keep=(1, -1)) -> dict:
 
 
 def _run_task(task) -> tuple[str, dict]:
-    """Worker: run one scenario (a dict) and summarise it."""
-    label, scenario_dict, keep = task
+    """Worker: run one scenario (a dict) and summarise it (announcing an engine build if
+    ``announce``)."""
+    label, scenario_dict, keep, announce = task
     from pinilc.control import make_controller
     from pinilc.sim.simulate import build_plant, run_experiment
 
@@ -105,7 +106,10 @@ def _run_task(task) -> tuple[str, dict]:
     plant = build_plant(sc)
     nominal = build_plant(sc, nominal=True) if sc.mismatched else plant
     ctrl = make_controller(sc, nominal)
-    exp = run_experiment(sc, plant=plant, nominal=nominal, controller=ctrl)
+    on_build = None
+    if announce:
+        from pinilc.sim.engines.build import print_note as on_build
+    exp = run_experiment(sc, plant=plant, nominal=nominal, controller=ctrl, on_build=on_build)
     return label, summarise(exp, ctrl, keep)
 
 
@@ -123,13 +127,14 @@ def run_many(scenarios: dict[str, Scenario], *, keep=(1, -1), workers: int | Non
     workers : int, optional
         Processes (default :func:`default_workers`); 1 runs in this process.
     progress : bool
-        Show a tqdm bar over the experiments.
+        Show a tqdm bar over the experiments, and a note before an engine build
+        (:func:`pinilc.sim.engines.build.print_note`).
     engine : {"auto", "pinocchio", "compiled"}
         "auto" (default) runs each scenario the compiled engine covers on it (see
         :func:`with_engine`), the rest on Pinocchio; "pinocchio" runs everything on Pinocchio.
     """
     workers = default_workers() if workers is None else int(workers)
-    tasks = [(label, with_engine(sc, engine).to_dict(), tuple(keep))
+    tasks = [(label, with_engine(sc, engine).to_dict(), tuple(keep), bool(progress))
              for label, sc in scenarios.items()]
     # the longest first, so that the pool's tail is short
     tasks.sort(key=lambda t: -_cost(t[1]))

@@ -37,6 +37,7 @@ Reliability
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import sys
@@ -110,7 +111,8 @@ def run_sweep(base: Scenario, grid: dict[str, list], seeds: int | list[int], out
         A Dask scheduler address (``"tcp://127.0.0.1:8786"``) or a connected client; None runs
         on the local pool.
     quiet : bool
-        No progress bar (it is also off when stderr is not a terminal).
+        No progress bar and no note of an engine build (both are also off when stderr is not
+        a terminal).
     retries : int
         Extra attempts of a point whose worker process died (>= 0).
     experiment : callable, optional
@@ -183,6 +185,11 @@ def run_sweep(base: Scenario, grid: dict[str, list], seeds: int | list[int], out
     from tqdm import tqdm
 
     show = not quiet and sys.stderr is not None and sys.stderr.isatty()
+    if show and experiment is None:  # the workers announce an engine build on stderr
+        from pinilc.sim.engines.build import print_note
+        from pinilc.sim.simulate import run_experiment
+
+        experiment = functools.partial(run_experiment, on_build=print_note)
     bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="point",
                desc="sweep", disable=not show, file=sys.stderr)
 

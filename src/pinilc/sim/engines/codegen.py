@@ -20,7 +20,11 @@ and imports it; the driver is ``numba.njit(cache=True)``, so numba stores its ma
 ``<cache>/__pycache__`` and a second process loads it instead of compiling. The key is the
 SHA-256 of the module text *and of every source the driver compiles* (:data:`KERNEL_SOURCES`:
 the step, the solvers, the laws): numba's own cache checks only the file of the cached function,
-so without this a change to a law could reuse stale machine code.
+so without this a change to a law could reuse stale machine code. Each text is hashed in its
+:func:`normalised_source` form (the syntax tree without docstrings; comments and layout are not
+in a tree), so an edit of a docstring or a comment keeps the key and the machine code; a module
+already written under a key is kept, not rewritten (numba would see a new file and compile
+again). :mod:`pinilc.sim.engines.build` tells from numba's cache files whether a build is due.
 
 The cache directory is ``$PINILC_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/pinilc/engines``
 (default ``~/.cache/pinilc/engines``). The printed SymPy block is kept there too
@@ -29,6 +33,7 @@ The cache directory is ``$PINILC_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/pini
 
 from __future__ import annotations
 
+import ast
 import functools
 import hashlib
 import importlib
@@ -194,11 +199,40 @@ ENGINE = "compiled"
 '''
 
 
-def _source_bytes(name: str) -> bytes:
+def normalised_source(text: str) -> str:
+    """Python source as its syntax tree without docstrings (what the cache key hashes).
+
+    Comments, blank lines and line breaks are not in the tree; docstrings (the first string
+    statement of a module, class or function) are removed. Any change a compiler sees (a
+    constant, a name, an operator) changes the result.
+
+    Raises
+    ------
+    ModelError
+        If ``text`` is not valid Python.
+    """
+    try:
+        tree = ast.parse(text)
+    except SyntaxError as e:
+        raise ModelError("engine cache key", f"a source is not valid Python ({e})") from e
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if (body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                    and isinstance(body[0].value.value, str)):
+                node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree, include_attributes=False)
+
+
+def _source_text(name: str) -> str:
     spec = importlib.util.find_spec(name)
     if spec is None or spec.origin is None:  # pragma: no cover - a broken installation
         raise ModelError(name, "its source file is not found (needed for the engine cache key)")
-    return Path(spec.origin).read_bytes()
+    return Path(spec.origin).read_text(encoding="utf-8")
+
+
+def _digest(text: str) -> bytes:
+    return hashlib.sha256(normalised_source(text).encode("utf-8")).digest()
 
 
 def _generator_key() -> str:
@@ -206,9 +240,9 @@ def _generator_key() -> str:
     import sympy
 
     h = hashlib.sha256()
-    for part in (_source_bytes("pinilc.model.symbolic"), _source_bytes(__name__),
-                 sympy.__version__.encode()):
-        h.update(hashlib.sha256(part).digest())
+    for name in ("pinilc.model.symbolic", __name__):
+        h.update(_digest(_source_text(name)))
+    h.update(hashlib.sha256(sympy.__version__.encode()).digest())
     return h.hexdigest()[:20]
 
 
@@ -243,11 +277,29 @@ def engine_source(engine: str = "compiled") -> str:
     return header + template[:start] + block + template[stop:]
 
 
-def engine_key(text: str) -> str:
-    """The cache key of an engine module: its text and every source in KERNEL_SOURCES."""
-    h = hashlib.sha256(text.encode("utf-8"))
-    for name in KERNEL_SOURCES:
-        h.update(hashlib.sha256(_source_bytes(name)).digest())
+def engine_key(text: str, sources: dict[str, str] | None = None) -> str:
+    """The cache key of an engine module: its text and every source it compiles.
+
+    Parameters
+    ----------
+    text : str
+        The engine module's text (:func:`engine_source`).
+    sources : dict, optional
+        ``{module name: source text}`` of the compiled sources (default: the installed files
+        of :data:`KERNEL_SOURCES`).
+
+    Returns
+    -------
+    str
+        16 hex digits of the SHA-256 of every :func:`normalised_source` (docstrings, comments
+        and layout do not count).
+    """
+    if sources is None:
+        sources = {name: _source_text(name) for name in KERNEL_SOURCES}
+    h = hashlib.sha256(_digest(text))
+    for name in sorted(sources):
+        h.update(name.encode("utf-8"))
+        h.update(_digest(sources[name]))
     return h.hexdigest()[:16]
 
 
@@ -255,6 +307,39 @@ def engine_path(engine: str = "compiled", text: str | None = None) -> Path:
     """Where the engine module is stored."""
     text = engine_source(engine) if text is None else text
     return cache_dir() / f"pinilc_{engine}_{engine_key(text)}.py"
+
+
+def write_engine(engine: str = "compiled") -> Path:
+    """Write the engine module into the cache directory unless it holds the same code.
+
+    A file under the same key whose text differs only in docstrings, comments or layout is
+    kept as it is: rewriting it would change the file numba stamps its cache with, and numba
+    would compile again.
+
+    Returns
+    -------
+    pathlib.Path
+        The module's path (:func:`engine_path`).
+    """
+    text = engine_source(engine)
+    path = engine_path(engine, text)
+    if not _holds_same_code(path, text):
+        atomic_write(path, text)
+    return path
+
+
+def _holds_same_code(path: Path, text: str) -> bool:
+    """Whether ``path`` exists and holds ``text`` up to docstrings, comments and layout."""
+    try:
+        old = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    if old == text:
+        return True
+    try:
+        return normalised_source(old) == normalised_source(text)
+    except ModelError:  # a truncated or damaged file: write it again
+        return False
 
 
 _LOCK = threading.Lock()
@@ -284,10 +369,7 @@ def _load_engine(engine: str) -> ModuleType:
         import numba  # noqa: F401
     except ImportError as e:  # pragma: no cover - numba is a dependency
         raise OptionalDependencyError("numba", "fast", f"The {engine} engine") from e
-    text = engine_source(engine)
-    path = engine_path(engine, text)
-    if not path.exists() or path.read_text(encoding="utf-8") != text:
-        atomic_write(path, text)
+    path = write_engine(engine)
     name = path.stem
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
@@ -304,4 +386,4 @@ def _load_engine(engine: str) -> ModuleType:
 
 __all__ = ["BEGIN_MARK", "CACHE_ENV", "END_MARK", "KERNEL_SOURCES", "cache_dir",
            "cached_dynamics_source", "dynamics_source", "engine_key", "engine_path",
-           "engine_source", "load_engine"]
+           "engine_source", "load_engine", "normalised_source", "write_engine"]
