@@ -103,7 +103,7 @@ def test_parallel_processes_build_a_signature_once(cache):
     procs = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)]
     outs = [p.communicate(timeout=300) for p in procs]
-    for p, (out, err) in zip(procs, outs):
+    for p, (_, err) in zip(procs, outs):
         assert p.returncode == 0, err
     text = "".join(out for out, _ in outs)
     assert text.count("BUILD compiled") == 1, f"expected one build:\n{text}"

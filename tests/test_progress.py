@@ -1,16 +1,19 @@
 """Progress and the engine-build note: shown on a terminal, silent on a pipe and with --quiet.
 
-The terminal is a pseudo-terminal (``os.openpty``: ``isatty()`` is true on its slave end), the
-other case a pipe; the command line runs in this process with ``sys.stdout`` / ``sys.stderr``
-on one or the other, and a thread drains what arrives.
+The terminal is a pseudo-terminal (``os.openpty``: ``isatty()`` is true on its slave end; given
+a window size, which tqdm reads), the other case a pipe; the command line runs in this process
+with ``sys.stdout`` / ``sys.stderr`` on one or the other, and a thread drains what arrives.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import re
+import struct
 import sys
+import termios
 import threading
 
 import pytest
@@ -32,6 +35,8 @@ def attached(kind: str):
     """``sys.stdout`` and ``sys.stderr`` on a pseudo-terminal or a pipe; yields a list that
     holds, after the block, everything written (as text)."""
     read_fd, write_fd = os.openpty() if kind == "terminal" else os.pipe()
+    if kind == "terminal":  # 24 x 120, as a terminal window has (a new pty is 0 x 0)
+        fcntl.ioctl(write_fd, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))
     chunks: list[bytes] = []
 
     def drain():
