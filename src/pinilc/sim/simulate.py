@@ -17,7 +17,7 @@ from pinilc.control import make_controller
 from pinilc.model.plant import Plant
 from pinilc.sim import servo
 from pinilc.sim.disturbance import draw_amplitudes
-from pinilc.sim.engines import codegen, select_engine
+from pinilc.sim.engines import build, codegen, select_engine
 from pinilc.sim.engines.pinocchio import Dynamics
 from pinilc.sim.plants import build_plant
 from pinilc.sim.results import Experiment
@@ -25,7 +25,7 @@ from pinilc.sim.trial import Q_LIMIT, V_LIMIT, TrialSetup
 
 
 def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | None = None,
-                   controller=None, progress=None) -> Experiment:
+                   controller=None, progress=None, on_build=None) -> Experiment:
     """Run all trials of ``scenario`` and return the :class:`~pinilc.sim.results.Experiment`.
 
     Parameters
@@ -43,6 +43,10 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
         memory (and e.g. the regressor ILC's estimates).
     progress : callable, optional
         ``progress(iteration, fraction)``, called with 0.0 and 1.0 around each trial.
+    on_build : callable, optional
+        ``on_build(engine)``, called before the engine's driver is compiled for this run's
+        records (once per machine: :func:`pinilc.sim.engines.build.ensure_built`), e.g.
+        :func:`~pinilc.sim.engines.build.print_note`.
     """
     if getattr(scenario, "plant", "builtin") == "mujoco":
         return _run_on_mujoco(scenario, plant, nominal, controller, progress)
@@ -70,7 +74,8 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
             callbacks.enter_context(Dynamics(nominal, nominal, needs, setup.controller_work,
                                              setup.nominal_arrays, cols))
     with callbacks:
-        trials, status, message = _run_trials(scenario, setup, ctrl, driver, amps, progress)
+        trials, status, message = _run_trials(scenario, setup, ctrl, driver, amps, progress,
+                                               on_build)
     return Experiment(scenario=scenario, trials=trials, status=status, message=message,
                       seed=scenario.seed, wall_time=time.perf_counter() - t0, engine=engine)
 
@@ -93,7 +98,7 @@ def _run_on_mujoco(scenario, plant, nominal, controller, progress) -> Experiment
     return run_loop(ctrl, MujocoPlant.from_scenario(scenario), progress=progress)
 
 
-def _run_trials(scenario, setup, ctrl, driver, amps, progress):
+def _run_trials(scenario, setup, ctrl, driver, amps, progress, on_build):
     trials = []
     status, message = "ok", ""
     for i in range(1, scenario.iterations + 1):
@@ -102,11 +107,13 @@ def _run_trials(scenario, setup, ctrl, driver, amps, progress):
             progress(i, 0.0)
         dm = float(amps[i - 1])
         rec, theta = setup.new_records()
-        result = driver.run_trial(
-            setup.settings.record, setup.controller_settings.record, setup.law.record,
-            setup.work.record, setup.controller_work.record, setup.nominal_arrays.record,
-            ctrl.mem_prev, ctrl.mem, ctrl.state, setup.table, rec, theta, setup.par,
-            setup.npar, dm, setup.records_theta)
+        args = (setup.settings.record, setup.controller_settings.record, setup.law.record,
+                setup.work.record, setup.controller_work.record, setup.nominal_arrays.record,
+                ctrl.mem_prev, ctrl.mem, ctrl.state, setup.table, rec, theta, setup.par,
+                setup.npar, dm, setup.records_theta)
+        if i == 1:
+            build.ensure_built(driver, args, on_build)
+        result = driver.run_trial(*args)
         tr = setup.trial(i, dm, result, rec, theta)
         trials.append(tr)
         if progress is not None:
