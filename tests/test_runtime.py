@@ -433,3 +433,39 @@ def test_pinocchio_trials_run_side_by_side_in_threads():
         t.join()
     for a, b in zip(out, serial):
         _assert_identical(a, b)
+
+
+def test_every_status_has_one_message():
+    """pinilc.status: each code maps to its own message (status_message), the law's refusal
+    in the law's words, an unknown kind naming the registry."""
+    from pinilc import status
+    from pinilc.control import CONTROLLERS
+    from pinilc.sim import work
+    from pinilc.sim.trial import status_message
+
+    W = work.make_work(3)
+    W.out[work.OUT_Q_BAD], W.out[work.OUT_V_BAD] = 2e4, 1.0
+    W.fail_n = 2
+    W.fail_A[:2, :2] = [[1.0, 0.0], [0.0, 1.0]]
+    expected = {
+        status.OK: "",
+        status.LEFT_BOUNDS: "joint 2 left the bounds",
+        status.NO_PATTERN: "no sign pattern satisfies",
+        status.NEWTON_FAILED: "Newton's method did not converge",
+        status.SINGULAR: "singular matrix",
+        status.NEEDS_SYMMETRIC_GAIN: "needs a symmetric gain",
+    }
+    texts = {}
+    for code, words in expected.items():
+        text = status_message(code, W, 1e-3, bad=1)
+        assert words in text, (status.NAMES[code], text)
+        texts[code] = text
+    W.out[work.OUT_FAIL] = -0.5
+    texts[status.LAW_FAILED] = status_message(status.LAW_FAILED, W, 1e-3,
+                                              kind=CONTROLLERS["adaptive_ilc"].kind)
+    assert "theta_5 = -0.5 < 0" in texts[status.LAW_FAILED]
+    W.out[work.OUT_FAIL] = 99
+    texts[status.UNKNOWN_LAW] = status_message(status.UNKNOWN_LAW, W, 1e-3)
+    assert "no law has kind 99" in texts[status.UNKNOWN_LAW]
+    assert set(texts) == set(status.NAMES)
+    assert len(set(texts.values())) == len(texts)  # one message each, none shared

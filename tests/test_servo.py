@@ -52,6 +52,26 @@ def test_implicit_at_every_step_is_the_continuous_implicit_step():
     assert max_rel_diff(cont, slow) > 1e-4
 
 
+@pytest.mark.parametrize("coordinate", ["screw_angle", "nut_position"])
+def test_the_servo_prediction_through_the_screw_is_the_step(coordinate):
+    """Through the screw (Lambda by the direction over the step, and the nut's stick): at
+    f_c = 1/dt with the nominal model = the plant and no disturbance, the sampled implicit
+    law (the controller's prediction by pinilc.sim.implicit.solve_directional with the nominal
+    matrices) reproduces the continuous implicit step over a trial in which the nut moves up,
+    moves down and sticks at the reversal."""
+    base = Scenario.paper().replace(coordinate=coordinate, disturbance_amplitude=0.0,
+                                    iterations=2, duration=4.0, dt=1e-4, output_rate=10000.0)
+    cont = run_experiment(base)
+    samp = run_experiment(base.replace(control_rate=1.0 / base.dt, servo_law="implicit"))
+    assert cont.status == samp.status == "ok", (cont.message, samp.message)
+    tr = cont.trials[0]
+    plant = build_plant(base)
+    lam = tr.lam[np.isfinite(tr.lam)]
+    assert np.any(lam == plant.lambda_up) and np.any(lam == plant.lambda_down)
+    assert np.any(tr.v[1:, 0] == 0.0), "the nut never stuck"
+    assert max_rel_diff(cont, samp) < 1e-9
+
+
 def test_implicit_law_holds_its_command_between_samples():
     m = 20  # 1 kHz at dt = 5e-5
     exp = run_experiment(short(coordinate="nut_position", control_rate=1000.0,
