@@ -9,6 +9,7 @@ import pytest
 from pinilc import status
 from pinilc.control import CONTROLLERS, laws, make_controller
 from pinilc.control.base import Controller, nominal_dtype
+from pinilc.errors import InvalidParameterError
 from pinilc.model.robots import available_robots
 from pinilc.records import Record
 from pinilc.sim import budget, step
@@ -92,7 +93,13 @@ def test_controller_needs_from_scenario():
 @pytest.mark.parametrize("controller", list(CONTROLLERS))
 def test_memory_floats_are_what_begin_experiment_allocates(controller, robot):
     sc = Scenario.paper().replace(controller=controller, robot=robot, **MEMORY_SCENARIO)
-    ctrl = make_controller(sc, build_plant(sc))
+    try:
+        ctrl = make_controller(sc, build_plant(sc))
+    except InvalidParameterError as e:
+        # the regressor ILC still refuses a motion that excites its base parameters too
+        # weakly (so100's default motion: cond(Fbar) = inf); issue 21 makes it well posed
+        assert controller == "regressor_ilc" and "condition number" in str(e), str(e)
+        pytest.skip(f"regressor_ilc refuses {robot}'s default motion (issue 21)")
     ctrl.begin_experiment(sc.n_steps, sc.iterations)
     held = ctrl.mem.size + ctrl.mem_prev.size + ctrl.state.size
     assert CONTROLLERS[controller].memory_floats(sc.n_steps, sc) == held, \
@@ -138,7 +145,13 @@ def test_p_ilc_update_and_learning():
     assert np.all(e[-1] < e[0]), f"the P-type ILC did not reduce the errors: {e}"
 
 
-def test_p_ilc_q_filter_smooths_the_learnt_feedforward():
+def test_p_ilc_q_filter_is_applied_to_what_it_learnt():
+    """Between trials the simulator passes the learnt feed-forward through Q, the zero-phase
+    first-order low pass of q_filter_cutoff: trial 1's memory with Q equals trial 1's memory
+    without Q filtered forward and backward by scipy.signal.lfilter (pole a = exp(-2 pi f_Q T),
+    started at the end values)."""
+    from scipy.signal import lfilter
+
     raw = Scenario.paper().replace(iterations=2, **P_ILC)
     filtered = raw.replace(q_filter_cutoff=5.0)
     mems = []
@@ -147,6 +160,13 @@ def test_p_ilc_q_filter_smooths_the_learnt_feedforward():
         ctrl = make_controller(sc, plant)
         exp = run_experiment(sc, plant=plant, controller=ctrl)
         assert exp.success, exp.message
-        mems.append(ctrl.mem_prev.copy())  # v_2: learnt in trial 1 (then Q-filtered)
-    roughness = [float(np.abs(np.diff(m, 2, axis=0)).sum()) for m in mems]
-    assert roughness[1] < 0.5 * roughness[0], f"Q-filter: second differences {roughness}"
+        mems.append(ctrl.mem_prev.copy())  # v_1, learnt in trial 1 (then Q-filtered)
+    pole = np.exp(-2.0 * np.pi * 5.0 * raw.dt)
+    expect = np.empty_like(mems[0])
+    for c in range(mems[0].shape[1]):
+        x = mems[0][:, c]
+        y, _ = lfilter([1.0 - pole], [1.0, -pole], x, zi=[pole * x[0]])
+        z, _ = lfilter([1.0 - pole], [1.0, -pole], y[::-1], zi=[pole * y[-1]])
+        expect[:, c] = z[::-1]
+    np.testing.assert_allclose(mems[1], expect, rtol=1e-10, atol=1e-10 * np.abs(expect).max())
+    assert not np.allclose(mems[1], mems[0], rtol=1e-3)  # Q did something

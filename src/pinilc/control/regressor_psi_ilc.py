@@ -27,7 +27,13 @@ class RegressorPsiILC(AdaptiveILC):
     law_module = "pinilc.control.adaptive_ilc"  # the one eq. (7)
 
     def __init__(self, kp, kd, gamma, model, adaptation: str = "plain", theta_bound=100.0,
-                 leakage: float = 0.0, deadzone=0.0, base=None):
+                 leakage: float = 0.0, deadzone=0.0, base=None, psi: str = "regressor"):
+        if psi != "regressor":
+            from pinilc.errors import InvalidParameterError
+
+            raise InvalidParameterError("psi", psi, "'regressor' (controller "
+                                        "'adaptive_ilc_regressor' is eq. (7) with the "
+                                        "regressor psi)")
         super().__init__(kp, kd, gamma, model, adaptation, theta_bound=theta_bound,
                          leakage=leakage, deadzone=deadzone, psi="regressor", base=base)
 
