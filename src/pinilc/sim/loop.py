@@ -26,6 +26,7 @@ from pinilc.errors import SimulationError
 from pinilc.sim import work
 from pinilc.sim.disturbance import draw_amplitudes
 from pinilc.sim.engines import codegen, select_engine
+from pinilc.sim.entries import array_entries
 from pinilc.sim.plants import build_plant
 from pinilc.sim.results import Experiment, Trial
 from pinilc.sim.runtime import ControllerFault
@@ -60,6 +61,7 @@ class BuiltinPlant:
             cb.__enter__()
             self._callback = weakref.finalize(self, cb.__exit__, None, None, None)
         self._W = setup.work
+        self._entries = array_entries(self._module)
         self._mem = np.zeros((1, 1))
         self.reset()
 
@@ -71,7 +73,7 @@ class BuiltinPlant:
         """Start a trial at t = 0 from the desired state q_d(0), q'_d(0) (or the given one),
         with the disturbance amplitude d_m of eq. (6)."""
         s = self._setup
-        self._module.plant_start(s.settings.record, self._W.record, s.table)
+        self._entries["plant_start"](s.settings.buffer, self._W.buffer, s.table)
         if q is not None:
             self._W.q[:] = q
         if v is not None:
@@ -113,8 +115,8 @@ class BuiltinPlant:
         W.out[work.OUT_K_CTRL] = self._k if k_ctrl is None else k_ctrl
         steps = min(int(steps), s.n_steps - self._k)
         mem = self._mem if memory is None else memory
-        code, done, k_out, bad = self._module.plant_advance(
-            s.settings.record, W.record, s.nominal_arrays.record, s.table, s.par, self._k,
+        code, done, k_out, bad = self._entries["plant_advance"](
+            s.settings.buffer, W.buffer, s.nominal_arrays.buffer, s.table, s.par, self._k,
             steps, self._dm, self._rec, self._theta, mem, self._k_out,
             bool(s.records_theta and memory is not None))
         self._k += int(done)
@@ -126,7 +128,8 @@ class BuiltinPlant:
         """The finished trial as the simulator records it (arrays at the output rate, metrics
         over every plant step)."""
         s = self._setup
-        self._module.plant_finish(s.settings.record, self._W.record, self._status, self._k)
+        self._entries["plant_finish"](s.settings.buffer, self._W.buffer, self._status,
+                                      self._k)
         k_fail = -1 if self._status == status.OK else (
             self._k - 1 if self._bad >= 0 else self._k)
         return s.trial(iteration, self._dm, (self._status, self._k, self._k_out, k_fail,

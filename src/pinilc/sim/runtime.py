@@ -81,6 +81,7 @@ from pinilc.errors import InvalidParameterError, PinilcError, ResultFormatError
 from pinilc.files import atomic_open
 from pinilc.sim import servo
 from pinilc.sim.engines import codegen, select_engine
+from pinilc.sim.entries import array_entries, measurement
 from pinilc.sim.plants import build_plant
 from pinilc.sim.trial import TrialSetup, status_message
 
@@ -184,9 +185,12 @@ class ServoController:
             cb.__enter__()
             self._callback = weakref.finalize(self, cb.__exit__, None, None, None)
         S = setup.controller_settings
-        self._args = (S.record, setup.law.record, setup.controller_work.record,
-                      setup.nominal_arrays.record)
+        # the records as one-element arrays to the array entries (pinilc.sim.entries)
+        self._entries = array_entries(self._module)
+        self._args = (S.buffer, setup.law.buffer, setup.controller_work.buffer,
+                      setup.nominal_arrays.buffer)
         self._X = setup.controller_work
+        self._u_hold = setup.controller_work.u_hold  # a view, taken once
         self._in_trial = False
         self._committed = None
         self._last_u = np.zeros(self.n)
@@ -230,7 +234,7 @@ class ServoController:
         ctrl = self.law
         self._committed = (ctrl.mem.copy(), ctrl.state.copy())
         ctrl.begin_trial(self.iteration + 1)
-        self._module.servo_start(self._args[0], self._X.record)
+        self._entries["servo_start"](self._args[0], self._X.buffer)
         self._last_j = -1
         self._missed = 0
         self._repeated = 0
@@ -273,46 +277,50 @@ class ServoController:
         if j >= self.samples:
             return self._fault("ended", f"t = {t:.9g} s is after the trial's end (the last "
                                f"sample is t = {(self.samples - 1) * self.period:.9g} s)")
-        bad = self._check(q, self._q, "q") or self._check(qdot, self._v, "qdot")
+        qa, va = self._array(q, "q"), self._array(qdot, "qdot")
+        if isinstance(qa, tuple) or isinstance(va, tuple):
+            return self._fault(*(qa if isinstance(qa, tuple) else va))
+        bad = measurement(qa, va, self.lower, self.upper, self._q, self._v)
         if bad:
-            return self._fault(*bad)
-        out = (self._q < self.lower) | (self._q > self.upper)
-        if np.any(out):
-            i = int(np.argmax(out))
-            return self._fault("limits", f"joint {i + 1} at q = {self._q[i]:.6g} is outside "
-                               f"its limits [{self.lower[i]:.6g}, {self.upper[i]:.6g}]")
+            return self._fault(*self._measurement_fault(bad, qa, va))
         if j > self._last_j + 1:
             self._skip(self._last_j + 1, j)
         k = j * self.hold
         S, P, X, nom = self._args
         ctrl = self.law
-        code = self._module.control_sample(S, P, X, nom, ctrl.mem_prev, ctrl.mem, ctrl.state,
-                                           self._setup.table, self._setup.npar, k, self._q,
-                                           self._v)
-        Xw = self._X
+        code, finite = self._entries["control_sample"](
+            S, P, X, nom, ctrl.mem_prev, ctrl.mem, ctrl.state, self._setup.table,
+            self._setup.npar, k, self._q, self._v)
         if code != status.OK:
-            return self._fault("law", status_message(code, Xw, float(self._setup.settings.eps),
+            return self._fault("law", status_message(code, self._X, float(self._setup.settings.eps),
                                                      f"t = {t:.9g} s: ",
                                                      kind=int(self._setup.law.kind)))
-        u = Xw.u_hold.copy()
-        if not np.all(np.isfinite(u)):
+        u = self._u_hold.copy()
+        if not finite:
             return self._fault("law", f"t = {t:.9g} s: the law's command {u} is not finite")
         self._last_j = j
         self._computed += 1
         self._last_u[:] = u
         return u
 
-    def _check(self, x, into, name):
+    def _array(self, x, name):
+        """x as a float array of n, or the fault (kind, message)."""
         try:
             a = np.asarray(x, dtype=float)
         except (TypeError, ValueError):
             return "shape", f"{name} = {x!r} is not an array of {self.n} numbers"
         if a.shape != (self.n,):
             return "shape", f"{name} has shape {a.shape}; expected ({self.n},)"
-        if not np.all(np.isfinite(a)):
-            return "finite", f"{name} = {a} is not finite"
-        into[:] = a
-        return None
+        return a
+
+    def _measurement_fault(self, bad, qa, va):
+        if bad == 1:
+            return "finite", f"q = {qa} is not finite"
+        if bad == 2:
+            return "finite", f"qdot = {va} is not finite"
+        i = bad - 3
+        return "limits", (f"joint {i + 1} at q = {qa[i]:.6g} is outside its limits "
+                          f"[{self.lower[i]:.6g}, {self.upper[i]:.6g}]")
 
     def _skip(self, j0: int, j1: int) -> None:
         """Samples j0 .. j1 - 1 were not computed: their rows keep the previous memory."""
