@@ -68,7 +68,7 @@ def test_variants_build_the_one_eq7_controller():
     ctrl = make_controller(Scenario.paper().replace(psi="regressor", adaptation="deadzone"),
                            model)
     assert ctrl.psi == PSI_REGRESSOR and ctrl.variant == DEADZONE and ctrl.memory_width == 6
-    assert ctrl.law_params(model).record.kind == CONTROLLERS["adaptive_ilc"].kind
+    assert ctrl.law_params(model).kind == CONTROLLERS["adaptive_ilc"].kind
     with pytest.raises(InvalidParameterError, match="adaptation"):
         RobustAdaptiveILC([10] * 3, [10] * 3, [15] * 5, model, "plain")
     with pytest.raises(InvalidParameterError, match="adaptation"):
