@@ -47,3 +47,19 @@ def test_the_ur5_learns_on_mujoco_with_heavier_links():
                                   control_rate=1000.0, servo_law="implicit",
                                   disturbance_amplitude=0.0, plant_mass_scale=1.2)
     _learns(sc, list(range(6)), 2.0)
+
+
+def test_plant_mujoco_gives_the_same_result_directory(tmp_path):
+    """`plant = "mujoco"` through run_experiment (what `pinilc simulate --set plant=mujoco`
+    calls): a result that saves, loads back and names MuJoCo as its engine."""
+    from pinilc.sim.results import Experiment
+    from pinilc.sim.simulate import run_experiment
+
+    sc = Scenario.paper().replace(plant="mujoco", duration=0.3, dt=1e-4, iterations=2,
+                                  control_rate=1000.0, servo_law="implicit")
+    ex = run_experiment(sc)
+    assert ex.status == "ok" and ex.engine == "mujoco" and len(ex.trials) == 2
+    ex.save(tmp_path / "run")
+    back = Experiment.load(tmp_path / "run")
+    assert back.engine == "mujoco"
+    np.testing.assert_array_equal(back.trials[-1].q, ex.trials[-1].q)
