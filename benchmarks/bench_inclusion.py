@@ -34,7 +34,7 @@ from pinilc.sim.inclusion import (
     SOLVED,
     active_set_sign_inclusion,
     enumerate_sign_patterns,
-    solver_scratch,
+    system_record,
 )
 
 #: the step size of the synthetic integration [s]
@@ -64,36 +64,46 @@ def sequence(n: int, steps: int, seed: int = 0):
 
 
 @njit(cache=False)
-def _run_enum(As, betas, s, gamma, warm, stride, w, sigma, pattern, hint, ws, W):
+def _load(Y, A, beta, s):
+    n = beta.shape[0]
+    for i in range(n):
+        for j in range(n):
+            Y.A[i, j] = A[i, j]
+        Y.beta[i] = beta[i]
+        Y.s[i] = s[i]
+
+
+@njit(cache=False)
+def _run_enum(As, betas, s, gamma, warm, stride, Y, W):
     n = betas.shape[1]
     has = False
     for k in range(0, As.shape[0], stride):
-        code = enumerate_sign_patterns(As[k], betas[k], s, gamma, n, hint, has, SIGN_TOL, w,
-                                       sigma, pattern, ws)
+        _load(Y, As[k], betas[k], s)
+        code = enumerate_sign_patterns(Y, n, gamma, has, SIGN_TOL)
         if code != SOLVED:
             return -1
         for j in range(n):
-            W[k, j] = w[j]
-            hint[j] = pattern[j]
+            W[k, j] = Y.w[j]
+            Y.hint[j] = Y.pattern[j]
         has = warm
     return 0
 
 
 @njit(cache=False)
-def _run_active(As, betas, s, gamma, warm, stride, w, sigma, pattern, hint, ws, W, P):
+def _run_active(As, betas, s, gamma, warm, stride, Y, W, P):
     n = betas.shape[1]
     has = False
     solves = 0
     for k in range(0, As.shape[0], stride):
-        code, used = active_set_sign_inclusion(As[k], betas[k], s, gamma, n, hint, has,
-                                               SIGN_TOL, w, sigma, pattern, ws)
+        _load(Y, As[k], betas[k], s)
+        code, used = active_set_sign_inclusion(Y, n, gamma, has, SIGN_TOL)
         if code != SOLVED:
             return -1
         solves += used
         for j in range(n):
-            W[k, j] = w[j]
-            P[k, j] = pattern[j]
-            hint[j] = pattern[j]
+            W[k, j] = Y.w[j]
+            P[k, j] = Y.pattern[j]
+            Y.hint[j] = Y.pattern[j]
         has = warm
     return solves
 
@@ -110,9 +120,7 @@ def timed(fn, repeat):
 
 def measure(n, steps, repeat):
     As, betas, s, gamma = sequence(n, steps)
-    w, sigma = np.zeros(n), np.zeros(n)
-    pattern, hint = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    ws = solver_scratch(n)
+    Y = system_record(np.zeros((n, n)))[0]
     W_e, W_a = np.zeros((steps, n)), np.zeros((steps, n))
     P = np.zeros((steps, n), np.int64)
     row = {"n": n}
@@ -121,10 +129,10 @@ def measure(n, steps, repeat):
         stride = cold_stride if not warm else 1
         calls = len(range(0, steps, stride))
         te, code = timed(lambda warm=warm, stride=stride: _run_enum(
-            As, betas, s, gamma, warm, stride, w, sigma, pattern, hint, ws, W_e), repeat)
+            As, betas, s, gamma, warm, stride, Y, W_e), repeat)
         assert code == 0, f"n={n}: the enumeration failed"
         ta, solves = timed(lambda warm=warm: _run_active(
-            As, betas, s, gamma, warm, 1, w, sigma, pattern, hint, ws, W_a, P), repeat)
+            As, betas, s, gamma, warm, 1, Y, W_a, P), repeat)
         assert solves > 0, f"n={n}: the active set failed"
         rows = slice(0, steps, stride)
         diff = np.abs(W_a[rows] - W_e[rows]).max() / max(1.0, np.abs(W_e[rows]).max())

@@ -17,6 +17,7 @@ bit-identical) and exits 1 if any exceeds ``--rtol`` (default 0: bit for bit).
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import sys
 import time
 
@@ -93,7 +94,7 @@ def robot_cases() -> dict[str, dict]:
     return out
 
 
-def run_all(quick: bool = False) -> dict[str, np.ndarray]:
+def run_all(quick: bool = False, only: str | None = None) -> dict[str, np.ndarray]:
     from pinilc.sim.scenario import Scenario
     from pinilc.sim.simulate import run_experiment
 
@@ -111,6 +112,8 @@ def run_all(quick: bool = False) -> dict[str, np.ndarray]:
         print("example-robot-data missing: robot cases skipped", file=sys.stderr)
     if quick:
         jobs = jobs[::7]
+    if only:
+        jobs = [job for job in jobs if fnmatch.fnmatch(job[0], only)]
     t0 = time.perf_counter()
     for key, over in jobs:
         try:
@@ -130,10 +133,11 @@ def run_all(quick: bool = False) -> dict[str, np.ndarray]:
     return arrays
 
 
-def compare(old: dict, new: dict, rtol: float) -> int:
+def compare(old: dict, new: dict, rtol: float, subset: bool = False) -> int:
+    """Print the largest relative difference per case; ``subset``: only the cases run now."""
     cases_seen: dict[str, float] = {}
     bad = 0
-    keys = sorted(set(old) | set(new))
+    keys = sorted(set(new) if subset else set(old) | set(new))
     for key in keys:
         case = key.split("|")[0]
         if key not in old or key not in new:
@@ -174,15 +178,16 @@ def main(argv=None) -> int:
     g.add_argument("--compare", metavar="NPZ")
     ap.add_argument("--rtol", type=float, default=0.0)
     ap.add_argument("--quick", action="store_true", help="every 7th case only")
+    ap.add_argument("--only", metavar="GLOB", help="the cases matching GLOB (e.g. '*/compiled')")
     a = ap.parse_args(argv)
-    arrays = run_all(a.quick)
+    arrays = run_all(a.quick, a.only)
     if a.write:
         np.savez_compressed(a.write, **arrays)
         print(f"wrote {a.write} ({len(arrays)} arrays)")
         return 0
     with np.load(a.compare) as f:
         old = {k: f[k] for k in f.files}
-    return compare(old, arrays, a.rtol)
+    return compare(old, arrays, a.rtol, subset=bool(a.only or a.quick))
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ from pinilc.sim.inclusion import (
     enumerate_sign_patterns,
     sign_inclusion,
     solve_sign_inclusion,
-    solver_scratch,
+    system_record,
 )
 
 RTOL_W = 1e-10
@@ -51,13 +51,13 @@ DIGEST_N_LE_3 = "2e1f64921c187a0a07c84edcd93a219541222841cb4a73daf11bb5df1b55daf
 
 
 def call(solver, A, beta, s, gamma, hint=None):
-    """One numba solver on fresh output arrays: (status, w, sigma, pattern[, face solves])."""
+    """One numba solver on a fresh system record: (status, w, sigma, pattern[, face solves])."""
     n = len(beta)
-    w, sigma, pattern = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
     has = hint is not None
-    h = np.asarray(hint, dtype=np.int64) if has else np.zeros(n, dtype=np.int64)
-    out = solver(A, beta, s, float(gamma), n, h, has, SIGN_TOL, w, sigma, pattern,
-                 solver_scratch(n))
+    buf = system_record(A, beta, s, hint if has else np.zeros(n, dtype=np.int64))
+    out = solver(buf[0], n, float(gamma), has, SIGN_TOL)
+    Y = buf[0]
+    w, sigma, pattern = Y["w"].copy(), Y["sigma"].copy(), Y["pattern"].copy()
     if isinstance(out, tuple):
         return out[0], w, sigma, pattern, out[1]
     return out, w, sigma, pattern
@@ -212,20 +212,21 @@ def test_the_solution_pattern_as_hint_costs_one_face_solve(n):
 
 
 @pytest.mark.parametrize("n", [3, 5, 7])
-def test_the_hint_may_be_the_pattern_array(n):
-    """The step passes one array as hint and pattern when the nut sticks."""
+def test_the_hint_is_left_as_it_was(n):
+    """The solver reads the hint and writes the accepted pattern to a field of its own (the
+    step copies it back as the next hint): the hint field is unchanged, and a second call with
+    the same hint gives the same answer bit for bit."""
     rng = np.random.default_rng(70 + n)
     for k in range(100):
         A, beta, s, gamma = random_problem(rng, n, KINDS[k % len(KINDS)])
         hint = rng.integers(-1, 2, n).astype(np.int64)
+        buf = system_record(A, beta, s, hint)
+        code = solve_sign_inclusion(buf[0], n, float(gamma), True, SIGN_TOL)
+        np.testing.assert_array_equal(buf[0]["hint"], hint, err_msg=f"n={n}, system {k}")
         ref = call(solve_sign_inclusion, A, beta, s, gamma, hint)
-        w, sigma, pattern = np.zeros(n), np.zeros(n), hint.copy()
-        code = solve_sign_inclusion(A, beta, s, gamma, n, pattern, True, SIGN_TOL, w, sigma,
-                                    pattern, solver_scratch(n))
         assert code == ref[0] == SOLVED, f"n={n}, system {k}: status {code}"
-        for a, b, name in zip(ref[1:], (w, sigma, pattern), ("w", "sigma", "pattern"),
-                              strict=True):
-            np.testing.assert_array_equal(b, a, err_msg=f"n={n}, system {k}: {name}")
+        for a, name in zip(ref[1:], ("w", "sigma", "pattern"), strict=True):
+            np.testing.assert_array_equal(buf[0][name], a, err_msg=f"n={n}, system {k}: {name}")
 
 
 # --------------------------------------------------------------------------- n = 6, 7, 9

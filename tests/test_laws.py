@@ -46,7 +46,7 @@ def _law_of_kind(kind: int):
     W = step.make_work(3)
     W.e[:] = [0.1, 0.2, 0.3]
     W.u[:] = 42.0
-    nom = Record(nominal_dtype(3, 1))
+    nom = Record(nominal_dtype(3))
     args = (P.record, 0, W.record, True, plant.lambda_up, ctrl.mem_prev, ctrl.mem, ctrl.state,
             nom.record)
     return laws.law(*args), args, W

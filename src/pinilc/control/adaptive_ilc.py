@@ -136,7 +136,7 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
     row-major), then the dead-zone flag."""
     e, ed, tau0, K, s, ls = W.e, W.ed, W.tau0, W.K, W.s, W.ls
     n = P.n
-    m = P.gp.shape[0] - 1
+    m = P.p
     th = mem_prev[k]
     # theta_{i-1}(t_k) entering the law, modified in place for leakage / projection: the row
     # is read only here in this trial and is overwritten by commit() in the next one
@@ -184,7 +184,7 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
     is the affine-plus-sign form :func:`law` gave the step."""
     e, w, sigma, ls, u = W.e, W.w, W.sigma, W.ls, W.u
     n = P.n
-    m = P.gp.shape[0] - 1
+    m = P.p
     th = mem_prev[k]
     new = mem[k]
     inside = ls[n * m] != 0.0
@@ -371,8 +371,10 @@ class AdaptiveILC(Controller):
         fields.update(gp=self.gamma, variant=self.variant, psi=self.psi, bound=bound,
                       leak=self.leakage, dz=self.deadzone)
         if self.psi == PSI_PAPER:
-            # psi13 for the plant's Lambda of each direction (the law is told the direction)
-            fields.update(psi13=[self.psi13(plant.lambda_up), self.psi13(plant.lambda_down)])
+            # psi13 for the nominal model's Lambda of each direction (the law is told the
+            # direction; it never sees the simulated plant's Lambdas, issue 20)
+            m = self.model
+            fields.update(psi13=[self.psi13(m.lambda_up), self.psi13(m.lambda_down)])
 
 
 __all__ = ["ADAPTATIONS", "AdaptiveILC", "DEADZONE", "LEAKAGE", "PAPER_COLUMNS", "PLAIN",

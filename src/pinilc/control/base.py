@@ -47,7 +47,8 @@ import numpy as np
 
 from pinilc import status
 from pinilc.jit import jit, jit_inline
-from pinilc.records import Record
+from pinilc.errors import ModelError
+from pinilc.records import Fields, Record, width
 from pinilc.validation import as_vector
 
 #: status codes of a law (the one namespace, :mod:`pinilc.status`: the step passes them on)
@@ -61,35 +62,73 @@ NEED_CORIOLIS_VD = 4
 NEED_REGRESSOR = 8
 NEED_PSI = 16
 
-def law_params_dtype(n: int, p: int = 1) -> np.dtype:
+def param_capacity(n: int) -> int:
+    """The widest parameter vector a law record of per-joint width n holds: 10 inertial
+    parameters per link bound every base-parameter set, and eq. (7)'s five. The records'
+    shapes depend on the width only, so every law of every arm up to
+    :data:`pinilc.records.WIDTH` joints runs on one compiled signature (issue 19); the law's
+    own width is the value ``P.p``."""
+    return max(5, 10 * int(n))
+
+
+def law_params_dtype(n: int) -> np.dtype:
     """Every law's settings as one NumPy record (fields a law does not use stay zero); numba
-    reads its fields by name, and a record carries no reference counts."""
-    return np.dtype([
-        ("kind", "i8"),          # index of the law in pinilc.control.laws.LAWS
-        ("variant", "i8"),       # eq. (7)'s update (index in adaptive_ilc.ADAPTATIONS)
-        ("psi", "i8"),           # eq. (7)'s psi provider (index in adaptive_ilc.PSI_FORMS)
-        ("n", "i8"),             # number of joints
-        ("tj", "i8"),            # the screw-driven joint (0-based), -1 for none
-        ("nscale", "f8"),        # y_tj = nscale * x_tj of the nominal model's coordinate
-        ("nradius", "f8"),       # the nominal screw radius r [m] (F = T / (r Lambda)); 0: none
-        ("kp", "f8", (n,)), ("kd", "f8", (n,)),  # diagonal PD gains
-        ("gam", "f8", (5,)),     # the regressor ILC's gamma_5 (gam[4])
-        ("gp", "f8", (p + 1,)),  # Gamma diagonal of eq. (7): one per column of psi, sign last
-        ("psi13", "f8", (2,)),   # psi13 of eq. (2) for the measured direction up / down
-        ("bound", "f8", (max(5, p + 1),)),   # projection box half-widths
-        ("leak", "f8"),          # leakage factor
-        ("dz", "f8", (n,)),      # dead-zone widths
-        ("L", "f8", (n,)), ("Pg", "f8", (n,)),  # Arimoto learning gains (D and P type)
-        ("gmat", "f8", (p, p)),  # the regressor ILC's gain Gamma_p
-        ("hc", "f8"),            # the control period h_c [s] of the regressor ILC's update
-    ])
+    reads its fields by name, and a record carries no reference counts. Per-joint fields are
+    :func:`pinilc.records.width` wide and the parameter fields :func:`param_capacity` of that
+    width, so every law of every arm up to ``WIDTH`` joints shares one layout; ``n`` and ``p``
+    say how many entries a law uses."""
+    w = width(n)
+    c = param_capacity(w)
+    f = Fields()
+    for name in ("kind",         # index of the law in pinilc.control.laws.LAWS
+                 "variant",      # eq. (7)'s update (index in adaptive_ilc.ADAPTATIONS)
+                 "psi",          # eq. (7)'s psi provider (index in adaptive_ilc.PSI_FORMS)
+                 "n",            # number of joints
+                 "p",            # the law's parameters: columns of psi / base parameters
+                 "tj"):          # the screw-driven joint (0-based), -1 for none
+        f.add(name, "i8")
+    f.add("nscale", "f8")        # y_tj = nscale * x_tj of the nominal model's coordinate
+    f.add("nradius", "f8")       # the nominal screw radius r [m] (F = T / (r Lambda)); 0: none
+    f.add("kp", "f8", (n,), (w,)).add("kd", "f8", (n,), (w,))  # diagonal PD gains
+    f.add("gam", "f8", (5,))     # the regressor ILC's gamma_5 (gam[4])
+    f.add("gp", "f8", (c + 1,))  # Gamma diagonal of eq. (7): one per column of psi, sign at p
+    f.add("psi13", "f8", (2,))   # psi13 of eq. (2) for the measured direction up / down
+    f.add("bound", "f8", (c + 1,))   # projection box half-widths
+    f.add("leak", "f8")          # leakage factor
+    f.add("dz", "f8", (n,), (w,))    # dead-zone widths
+    f.add("L", "f8", (n,), (w,)).add("Pg", "f8", (n,), (w,))  # Arimoto gains (D and P type)
+    f.add("gmat", "f8", (c, c))  # the regressor ILC's gain Gamma_p (p x p used)
+    f.add("hc", "f8")            # the control period h_c [s] of the regressor ILC's update
+    return f.dtype()
 
 
-def nominal_dtype(n: int, p: int = 1) -> np.dtype:
+def nominal_dtype(n: int) -> np.dtype:
     """What the nominal model gives the law each step (nut coordinates): M, the bias b,
-    c = C(q, q') q'_d + G, and the base regressor Y (n x p)."""
-    return np.dtype([("M", "f8", (n, n)), ("b", "f8", (n,)), ("c", "f8", (n,)),
-                     ("Y", "f8", (n, p))])
+    c = C(q, q') q'_d + G, and the base regressor Y (n x p used of its
+    :func:`param_capacity` columns)."""
+    w = width(n)
+    c = param_capacity(w)
+    f = Fields()
+    f.add("M", "f8", (n, n), (w, w)).add("b", "f8", (n,), (w,)).add("c", "f8", (n,), (w,))
+    f.add("Y", "f8", (n, c), (w, c))
+    return f.dtype()
+
+
+def fill_record(dtype, fields: dict) -> Record:
+    """A record of ``dtype`` with ``fields`` written; an array shorter than its field's
+    (logical) part fills the leading entries (the rest stays zero)."""
+    rec = Record(dtype)
+    for key, value in fields.items():
+        if not dtype[key].shape:
+            rec.buffer[key][0] = value
+            continue
+        field = getattr(rec, key)
+        value = np.asarray(value, dtype=field.dtype)
+        if value.ndim == 0 or value.shape == field.shape:
+            field[...] = value
+        else:
+            field[tuple(slice(0, k) for k in value.shape)] = value
+    return rec
 
 
 @jit
@@ -244,7 +283,11 @@ class Controller(abc.ABC):
                           nradius=float(model.radius) if model.transmission else 0.0)
         self._fill(fields, plant)
         p = max(1, int(self.n_params))
-        return Record(law_params_dtype(n, p), **fields)
+        if p > param_capacity(width(n)):
+            raise ModelError(type(self).__name__, f"{p} parameters exceed the law record's "
+                             f"{param_capacity(width(n))} for {n} joints")
+        fields["p"] = p
+        return fill_record(law_params_dtype(n), fields)
 
     def _set_pd_gains(self, kp, kd, n: int | None = None) -> None:
         """Kp, Kd diagonals (n numbers each; n = len(kp) unless given), validated; sets
@@ -305,5 +348,6 @@ def force_to_command_units(P, lam, fx, n, fy):
 __all__ = ["LAW_FAILED", "LAW_OK", "NEED_BIAS", "NEED_CORIOLIS_VD", "NEED_MASS", "NEED_PSI",
            "NEED_REGRESSOR", "Controller", "GainController", "affine_commit",
            "allocated_floats", "base_parameter_count", "base_parameters_of", "command_gain",
-           "commit_memoryless", "diagonal_gain", "force_to_command_units", "law_params_dtype",
-           "mass_in_command_units", "mass_to_command_units", "nominal_dtype"]
+           "commit_memoryless", "diagonal_gain", "fill_record", "force_to_command_units",
+           "law_params_dtype", "mass_in_command_units", "mass_to_command_units", "nominal_dtype",
+           "param_capacity"]

@@ -75,7 +75,7 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
     """
     e, tau0, K, s, ls = W.e, W.tau0, W.K, W.s, W.ls
     n = P.n
-    npar = P.gmat.shape[0]
+    npar = P.p
     g = command_gain(P, lam)
     for j in range(npar):
         state[npar + j] = state[j]
@@ -103,7 +103,7 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
     """theta_s update (pointwise), p(t_{k+1}) = p(t_k) + h_c Gamma_p Y_b^T w, the command."""
     e, w, sigma, s, ls, u = W.e, W.w, W.sigma, W.s, W.ls, W.u
     n = P.n
-    npar = P.gmat.shape[0]
+    npar = P.p
     off = n * npar
     acc = 0.0
     for j in range(n):

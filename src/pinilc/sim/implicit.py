@@ -57,7 +57,15 @@ def gain(S, up):
 
 @jit
 def lam(S, up):
+    """The model's Lambda for the direction ``up`` (the plant's in the plant's settings)."""
     return S.lam_up if up else S.lam_down
+
+
+@jit
+def law_lam(S, up):
+    """The Lambda the law is told for the direction ``up``: its nominal model's, never the
+    simulated plant's (equal unless the scenario sets a mismatch)."""
+    return S.nlam_up if up else S.nlam_down
 
 
 @jit
@@ -79,23 +87,30 @@ def free_acceleration(S, W, Mx, bx, scale, g, cmd, dist):
     """W.a = M^-1 (tau - bias) in nut coordinates (x'', not yet scaled to y'') for the command
     ``cmd`` plus the disturbance ``dist`` on every joint (through the screw with gain ``g``)."""
     n = S.n
+    D = W.dec
     for j in range(n):
         if j == S.tj:
             W.taux[j] = g * (cmd[j] + dist)
         else:
             W.taux[j] = cmd[j] + dist
         W.r[j] = W.taux[j] - bx[j]
+        D.beta[j] = W.r[j]
     if S.rotor > 0.0 and S.tj >= 0:
         # the rotor's inertia seen at the nut: J_y scale gain (M_y = M_x / (gain scale))
         for i in range(n):
             for j in range(n):
                 W.My[i, j] = Mx[i, j]
         W.My[S.tj, S.tj] = Mx[S.tj, S.tj] + S.rotor * scale * g
-        ok = solve_decoupled(W.My, W.r, n, W.a, W.dec_idx, W.dec_sub, W.dec_rhs, W.dec_sol,
-                             W.dec_work)
+        for i in range(n):
+            for j in range(n):
+                D.A[i, j] = W.My[i, j]
     else:
-        ok = solve_decoupled(Mx, W.r, n, W.a, W.dec_idx, W.dec_sub, W.dec_rhs, W.dec_sol,
-                             W.dec_work)
+        for i in range(n):
+            for j in range(n):
+                D.A[i, j] = Mx[i, j]
+    ok = solve_decoupled(D, n)
+    for j in range(n):
+        W.a[j] = D.w[j]
     return ok
 
 
@@ -141,20 +156,20 @@ def stick(S, W, Mx, bx, scale, v, h, dist, cmd):
     tj = S.tj
     vx_tj = v[tj] / scale
     a_tj = (0.0 - vx_tj) / h
+    D = W.dec
     m = 0
     for j in range(n):
         if j != tj:
-            W.w02[m] = cmd[j] + dist - bx[j] - Mx[j, tj] * a_tj
+            D.beta[m] = cmd[j] + dist - bx[j] - Mx[j, tj] * a_tj
             m += 1
-    sub, rhs, sol = W.dec_sub, W.dec_rhs, W.dec_sol
-    drop_joint(Mx, n, tj, W.A2)
-    solve_decoupled(W.A2, W.w02, n - 1, W.w2, W.ws_idx, sub, rhs, sol, W.dec_work)
+    drop_joint(Mx, n, tj, D.A)
+    solve_decoupled(D, n - 1)
     ia = 0
     for j in range(n):
         if j == tj:
             W.vnew[j] = 0.0
         else:
-            W.vnew[j] = v[j] + h * W.w2[ia]
+            W.vnew[j] = v[j] + h * D.w[ia]
             ia += 1
     force = Mx[tj, tj] * (0.0 - vx_tj) / h
     for j in range(n):
@@ -189,27 +204,31 @@ def explicit_step(S, W, Mx, bx, scale, v, h, dist, up, cmd):
 
 @jit_inline
 def implicit_system(S, W, v, h):
-    """W.A = M_y / h + K, W.beta = M_y (q'_d(t + h) - v - h a) / h (M_y = W.My, a = W.a,
-    q'_d(t + h) from W.dn)."""
+    """The system record W.sys: A = M_y / h + K, beta = M_y (q'_d(t + h) - v - h a) / h
+    (M_y = W.My, a = W.a, q'_d(t + h) from W.dn), and the law's s, Newton's start w_prev."""
     n = S.n
+    Y = W.sys
     for i in range(n):
         W.bvec[i] = W.dn[n + i] - v[i] - h * W.a[i]
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            W.A[i, j] = W.My[i, j] / h + W.K[i, j]
+            Y.A[i, j] = W.My[i, j] / h + W.K[i, j]
             acc += W.My[i, j] * W.bvec[j]
-        W.beta[i] = acc / h
+        Y.beta[i] = acc / h
+        Y.s[i] = W.s[i]
+        Y.w0[i] = W.w_prev[i]
 
 
-@jit_inline
-def store_failure(W, A, beta, s, gamma, n):
+@jit
+def store_failure(W, Y, gamma, n):
+    """The unsolved system of the record ``Y`` into W.fail_* (the message shows it)."""
     W.fail_n = n
     for i in range(n):
         for j in range(n):
-            W.fail_A[i, j] = A[i, j]
-        W.fail_beta[i] = beta[i]
-        W.fail_s[i] = s[i]
+            W.fail_A[i, j] = Y.A[i, j]
+        W.fail_beta[i] = Y.beta[i]
+        W.fail_s[i] = Y.s[i]
     W.out[OUT_GAMMA] = gamma
 
 
@@ -231,6 +250,7 @@ def solve_directional(S, W, up, gamma, Mx, bx, scale, v, h, cmd, dist):
     through K). Returns (status, stuck, is_up)."""
     n = S.n
     tj = S.tj
+    Y = W.sys
     has = W.flags[0] != 0
     is_up = up
     for attempt in range(2):
@@ -244,36 +264,38 @@ def solve_directional(S, W, up, gamma, Mx, bx, scale, v, h, cmd, dist):
         implicit_system(S, W, v, h)
         if S.switching and not S.use_tanh and not S.symmetric:
             return status.NEEDS_SYMMETRIC_GAIN, False, is_up
-        code = solve_step(S, W, n, W.A, W.beta, W.s, gamma, W.w, W.sigma, W.w_prev, W.pattern2,
-                          W.pattern, has)
+        code = solve_step(S, Y, n, gamma, has)
+        for j in range(n):
+            W.w[j] = Y.w[j]
+            W.sigma[j] = Y.sigma[j]
         if code != 1:
             if code == NO_SOLUTION and not S.use_tanh:
-                store_failure(W, W.A, W.beta, W.s, gamma, n)
+                store_failure(W, Y, gamma, n)
             return failure_code(S, code), False, is_up
         if S.switching and not S.use_tanh:
             for j in range(n):
-                W.pattern[j] = W.pattern2[j]
+                Y.hint[j] = Y.pattern[j]
             W.flags[0] = 1
             has = True
         if tj < 0 or not S.transmission or ((W.dn[n + tj] - W.w[tj]) >= 0.0) == is_up:
             return status.OK, False, is_up
     # the nut sticks for this step
+    R = W.red
     w1 = W.dn[n + tj]
-    drop_joint(W.A, n, tj, W.A2)
+    drop_joint(Y.A, n, tj, R.A)
     m = 0
     for i in range(n):
         if i == tj:
             continue
-        W.beta2[m] = W.beta[i] - W.A[i, tj] * w1
-        W.s2[m] = W.s[i] + gamma * abs(w1)
-        W.w02[m] = W.w_prev[i]
-        W.pattern2[m] = W.pattern[i]
+        R.beta[m] = Y.beta[i] - Y.A[i, tj] * w1
+        R.s[m] = W.s[i] + gamma * abs(w1)
+        R.w0[m] = W.w_prev[i]
+        R.hint[m] = Y.hint[i]
         m += 1
-    code = solve_step(S, W, n - 1, W.A2, W.beta2, W.s2, gamma, W.w2, W.sig2, W.w02,
-                      W.pattern2, W.pattern2, W.flags[0] != 0)
+    code = solve_step(S, R, n - 1, gamma, W.flags[0] != 0)
     if code != 1:
         if code == NO_SOLUTION and not S.use_tanh:
-            store_failure(W, W.A2, W.beta2, W.s2, gamma, n - 1)
+            store_failure(W, R, gamma, n - 1)
         return failure_code(S, code), True, is_up
     m = 0
     for j in range(n):
@@ -281,22 +303,54 @@ def solve_directional(S, W, up, gamma, Mx, bx, scale, v, h, cmd, dist):
             W.w[j] = w1
             W.sigma[j] = sign_of(S, w1)
         else:
-            W.w[j] = W.w2[m]
-            W.sigma[j] = W.sig2[m]
+            W.w[j] = R.w[m]
+            W.sigma[j] = R.sigma[m]
             m += 1
     if S.switching and not S.use_tanh:
         # the pattern of the full system: sgn(w1), then the reduced one's
         m = 0
         for j in range(n):
             if j == tj:
-                W.pattern[j] = 1 if w1 > 0 else (-1 if w1 < 0 else 0)
+                Y.hint[j] = 1 if w1 > 0 else (-1 if w1 < 0 else 0)
             else:
-                W.pattern[j] = W.pattern2[m]
+                Y.hint[j] = R.pattern[m]
                 m += 1
         W.flags[0] = 1
     return status.OK, True, up
 
 
+@jit
+def plant_explicit_step(S, W, dist, up):
+    """:func:`explicit_step` of the plant (W.Mx, W.bx, S.scale, from W.v over S.h under W.u):
+    a compiled function of its own that the step's held and saturated steps share (records
+    and scalars only, so the call costs a few ns and the body is compiled once)."""
+    return explicit_step(S, W, W.Mx, W.bx, S.scale, W.v, S.h, dist, up, W.u)
+
+
+@jit
+def nominal_explicit_step(S, X, nom, T, up):
+    """:func:`explicit_step` of the sampled controller's nominal model (nom.M, nom.b, S.nscale,
+    from the predicted X.sv_vp over the period T under X.cmdx, no disturbance)."""
+    return explicit_step(S, X, nom.M, nom.b, S.nscale, X.sv_vp, T, 0.0, up, X.cmdx)
+
+
+@jit
+def plant_directional(S, W, up, gamma, dist):
+    """:func:`solve_directional` of the plant (W.Mx, W.bx, S.scale, from W.v over S.h, the
+    law's W.tau0): the continuous regime's implicit step, compiled once."""
+    return solve_directional(S, W, up, gamma, W.Mx, W.bx, S.scale, W.v, S.h, W.tau0, dist)
+
+
+@jit
+def nominal_directional(S, X, nom, up, gamma, T):
+    """:func:`solve_directional` of the sampled controller's nominal model (nom.M, nom.b,
+    S.nscale, from X.sv_vp over T, the law's affine part with the disturbance estimate in
+    X.cmdx): the implicit servo law's prediction, compiled once."""
+    return solve_directional(S, X, up, gamma, nom.M, nom.b, S.nscale, X.sv_vp, T, X.cmdx, 0.0)
+
+
 __all__ = ["acceleration", "clip", "drop_joint", "explicit_step", "failure_code",
-           "free_acceleration", "gain", "implicit_system", "lam", "mass_in_coordinate", "sign",
+           "free_acceleration", "gain", "implicit_system", "lam", "law_lam", "mass_in_coordinate",
+           "nominal_directional", "nominal_explicit_step", "plant_directional",
+           "plant_explicit_step", "sign",
            "sign_of", "solve_directional", "stick", "store_failure"]

@@ -61,10 +61,13 @@ systems at n = 5) a face solution can contradict it; the method then reports NO_
 With the boundary layer (Sgn replaced by tanh(w / eps)) the equation is smooth and is solved by
 damped Newton iterations.
 
-The one definition of these solvers: numba functions on small float64 arrays, any n. Both
-engines run them (:mod:`pinilc.sim.step`); from Python they accept NumPy arrays. Systems of
-n <= 3 are solved with the closed-form (Cramer) formulas, larger ones by Gaussian elimination
-with partial pivoting. Nothing here raises: every solver returns a status code
+The one definition of these solvers: numba functions on a *system record* (:func:`system_dtype`:
+the problem A, beta, s, the hint and Newton's start, the solution and the scratch, any n), which
+numba passes by pointer: a call that passed the dozen arrays of a system cost about 100 ns,
+measured (issue 19). Both engines run them (:mod:`pinilc.sim.implicit`); from Python,
+:func:`sign_inclusion`, :func:`tanh_equation`, :func:`linear_solve`, :func:`decoupled_solve`
+take NumPy arrays (:func:`system_record` fills a record). Systems of n <= 3 are solved with the
+closed-form (Cramer) formulas, larger ones by Gaussian elimination with partial pivoting. Nothing here raises: every solver returns a status code
 (``SOLVED``, ``NO_SOLUTION``, ``SINGULAR``).
 """
 
@@ -92,12 +95,36 @@ TANH_MAX_ITER = 60
 ENUMERATION_MAX_N = 3
 
 
-@jit
+#: the fields of a system record (:func:`system_dtype`): the problem, its solution, scratch
+SYSTEM_VECTORS = ("beta", "s", "w", "sigma", "w0", "rhs", "sol", "F", "sg", "dsig", "dw", "wtry",
+                  "Ftry", "sgtry")
+SYSTEM_INTS = ("hint", "pattern", "idx")
+
+
+def system_dtype(n: int) -> np.dtype:
+    """One system of the solvers, as a record of fixed-size fields (size n, at least 1).
+
+    The problem ``A`` (n, n), ``beta``, ``s``, the start ``w0`` (Newton's) and the sign pattern
+    ``hint``; the solution ``w``, ``sigma`` and the accepted ``pattern``; the scratch of the
+    face solves (``idx``, ``sub``, ``rhs``, ``sol``, ``work``) and of Newton's method (``F``,
+    ``sg``, ``dsig``, ``dw``, ``wtry``, ``Ftry``, ``sgtry``, ``J``). The solvers take the record
+    and scalars only: numba passes a record by pointer, where a call with the dozen arrays
+    of a system costs about 100 ns (measured, issue 19).
+    """
+    n = max(1, int(n))
+    return np.dtype([(f, "f8", (n,)) for f in SYSTEM_VECTORS]
+                    + [(f, "i8", (n,)) for f in SYSTEM_INTS]
+                    + [("A", "f8", (n, n)), ("sub", "f8", (n, n)), ("J", "f8", (n, n)),
+                       ("work", "f8", (n, n + 1))])
+
+
+@jit_inline
 def solve_linear(A, b, n, x, work):
     """Solve A[:n, :n] x = b[:n] into ``x``; returns False if the matrix is singular.
 
     n <= 3: Cramer's rule (the closed forms below); n > 3: Gaussian elimination with partial
-    pivoting in ``work`` (at least (n, n + 1)).
+    pivoting in ``work`` (at least (n, n + 1)). Inlined into its callers (which pass a system
+    record's fields), so no call boundary takes arrays.
     """
     if n == 0:
         return True
@@ -166,14 +193,22 @@ def solve_linear(A, b, n, x, work):
 
 
 @jit
-def solve_decoupled(M, r, n, x, idx, sub, rhs, sol, work):
-    """Solve M x = r (M symmetric, n x n), joints with no coupling solved alone.
+def solve_unconstrained(Y, n):
+    """Y.sol = A^-1 beta of the system record ``Y``; False if A is singular."""
+    return solve_linear(Y.A, Y.beta, n, Y.sol, Y.work)
+
+
+@jit
+def solve_decoupled(Y, n):
+    """Solve M x = r of the record ``Y`` (M = Y.A symmetric, r = Y.beta, x into Y.w; n x n),
+    joints with no coupling solved alone.
 
     A joint j whose row and column of M are zero off the diagonal (the paper's lift: a
     prismatic z axis under revolute z axes) is solved by one division; the remaining block by
-    :func:`solve_linear`. ``idx`` (n ints), ``sub`` (n, n), ``rhs``/``sol`` (n) and ``work``
-    are scratch. Returns False if a block is singular.
+    :func:`solve_linear` (Y.idx, Y.sub, Y.rhs, Y.sol, Y.work as scratch). Returns False if a
+    block is singular.
     """
+    M, r, x, idx, sub, rhs, sol = Y.A, Y.beta, Y.w, Y.idx, Y.sub, Y.rhs, Y.sol
     m = 0
     for j in range(n):
         alone = True
@@ -194,7 +229,7 @@ def solve_decoupled(M, r, n, x, idx, sub, rhs, sol, work):
         for b in range(m):
             sub[a, b] = M[idx[a], idx[b]]
         rhs[a] = r[idx[a]]
-    if not solve_linear(sub, rhs, m, sol, work):
+    if not solve_linear(sub, rhs, m, sol, Y.work):
         return False
     for a in range(m):
         x[idx[a]] = sol[a]
@@ -207,16 +242,17 @@ def _pattern_digit(d):
     return 1 if d == 0 else (-1 if d == 1 else 0)
 
 
-@jit
-def _face_solve(A, beta, s, gamma, p, n, ws):
-    """The minimiser of the inclusion's quadratic on the face of the pattern ``p``.
+@jit_inline
+def _face_solve(Y, p, n, gamma):
+    """The minimiser of the inclusion's quadratic on the face of the pattern ``p`` (Y.hint or
+    Y.pattern).
 
     With F = {j : p_j != 0} and w_j = 0 off F, the equations of F are
     (A_FF + gamma p_F p_F') w_F = beta_F - s_F o p_F. Writes the face's indices in increasing
-    order to ``idx[:nf]`` and its solution to ``sol[:nf]`` (``ws`` = (idx, sub, rhs, sol,
-    work)); returns nf, or -1 if the face's matrix is singular.
+    order to ``Y.idx[:nf]`` and its solution to ``Y.sol[:nf]``; returns nf, or -1 if the
+    face's matrix is singular.
     """
-    idx, sub, rhs, sol, work = ws
+    A, beta, s, idx, sub, rhs = Y.A, Y.beta, Y.s, Y.idx, Y.sub, Y.rhs
     nf = 0
     for j in range(n):
         if p[j] != 0:
@@ -228,21 +264,21 @@ def _face_solve(A, beta, s, gamma, p, n, ws):
             jb = idx[b]
             sub[a, b] = A[ja, jb] + gamma * float(p[ja]) * float(p[jb])
         rhs[a] = beta[ja] - s[ja] * float(p[ja])
-    if not solve_linear(sub, rhs, nf, sol, work):
+    if not solve_linear(sub, rhs, nf, Y.sol, Y.work):
         return -1
     return nf
 
 
-@jit
-def _accept(A, beta, s, gamma, p, n, tol, w, sigma, ws, nf):
+@jit_inline
+def _accept(Y, p, n, gamma, tol, nf):
     """Check the face solution of :func:`_face_solve` against the inclusion.
 
-    Writes w (the face solution, zeros off the face) and returns NO_SOLUTION at the first
+    Writes Y.w (the face solution, zeros off the face) and returns NO_SOLUTION at the first
     component whose sign contradicts ``p``; otherwise checks every j off the face,
     |beta_j - (A w)_j| <= s_j + gamma |w|_1 (+ tol (1 + |beta_j|)), writing the selection
-    sigma_j in [-1, 1] (sigma_j = p_j on the face). Returns SOLVED or NO_SOLUTION.
+    sigma_j in [-1, 1] (sigma_j = p_j on the face) to Y.sigma. Returns SOLVED or NO_SOLUTION.
     """
-    idx, sub, rhs, sol, work = ws
+    A, beta, s, w, sigma, idx, sol = Y.A, Y.beta, Y.s, Y.w, Y.sigma, Y.idx, Y.sol
     for j in range(n):
         w[j] = 0.0
     for a in range(nf):
@@ -276,40 +312,40 @@ def _accept(A, beta, s, gamma, p, n, tol, w, sigma, ws, nf):
 
 
 @jit
-def _try_pattern(A, beta, s, gamma, p, n, tol, w, sigma, ws):
-    """Solve the inclusion for the sign pattern ``p`` and check it.
-
-    Returns SOLVED (w, sigma written), NO_SOLUTION (pattern rejected) or SINGULAR.
-    ``ws`` is a tuple of scratch (idx ints, sub (n, n), rhs, sol, work).
-    """
-    nf = _face_solve(A, beta, s, gamma, p, n, ws)
+def _try_pattern(Y, use_hint, n, gamma, tol):
+    """Solve the inclusion of the record ``Y`` for the sign pattern Y.hint (``use_hint``) or
+    Y.pattern and check it. Returns SOLVED (Y.w, Y.sigma written), NO_SOLUTION (pattern
+    rejected) or SINGULAR."""
+    p = Y.hint if use_hint else Y.pattern
+    nf = _face_solve(Y, p, n, gamma)
     if nf < 0:
         return SINGULAR
-    return _accept(A, beta, s, gamma, p, n, tol, w, sigma, ws, nf)
+    return _accept(Y, p, n, gamma, tol, nf)
 
 
 @jit
-def enumerate_sign_patterns(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pattern, ws):
-    """The sign inclusion solved by enumeration: the method of :func:`solve_sign_inclusion`
-    for n <= :data:`ENUMERATION_MAX_N` (arguments and return value the same).
+def enumerate_sign_patterns(Y, n, gamma, has_hint, tol):
+    """The sign inclusion of the record ``Y`` solved by enumeration: the method of
+    :func:`solve_sign_inclusion` for n <= :data:`ENUMERATION_MAX_N` (arguments and return value
+    the same).
 
-    Tries the ``hint`` pattern (entries -1, 0, 1; if ``has_hint``), then the signs of
+    Tries the Y.hint pattern (entries -1, 0, 1; if ``has_hint``), then the signs of
     A^-1 beta, then all 3^n patterns in ``itertools.product((1, -1, 0), repeat=n)`` order,
-    and returns the first that :func:`_try_pattern` accepts.
+    and returns the first that :func:`_try_pattern` accepts (in Y.pattern).
     """
+    pattern = Y.pattern
     if has_hint:
-        code = _try_pattern(A, beta, s, gamma, hint, n, tol, w, sigma, ws)
+        code = _try_pattern(Y, True, n, gamma, tol)
         if code != NO_SOLUTION:
             for j in range(n):
-                pattern[j] = hint[j]
+                pattern[j] = Y.hint[j]
             return code
-    idx, sub, rhs, sol, work = ws
-    if not solve_linear(A, beta, n, sol, work):
+    if not solve_unconstrained(Y, n):
         return SINGULAR
     for j in range(n):
-        x = sol[j]
+        x = Y.sol[j]
         pattern[j] = 1 if x > 0 else (-1 if x < 0 else 0)
-    code = _try_pattern(A, beta, s, gamma, pattern, n, tol, w, sigma, ws)
+    code = _try_pattern(Y, False, n, gamma, tol)
     if code != NO_SOLUTION:
         return code
     total = 1
@@ -320,36 +356,36 @@ def enumerate_sign_patterns(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma,
         for j in range(n - 1, -1, -1):
             pattern[j] = _pattern_digit(rest % 3)
             rest //= 3
-        code = _try_pattern(A, beta, s, gamma, pattern, n, tol, w, sigma, ws)
+        code = _try_pattern(Y, False, n, gamma, tol)
         if code != NO_SOLUTION:
             return code
     return NO_SOLUTION
 
 
 @jit
-def active_set_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pattern,
-                              ws):
-    """The sign inclusion solved by a primal active-set method (the method of
-    :func:`solve_sign_inclusion` for n > :data:`ENUMERATION_MAX_N`; see the module docstring).
+def active_set_sign_inclusion(Y, n, gamma, has_hint, tol):
+    """The sign inclusion of the record ``Y`` solved by a primal active-set method (the method
+    of :func:`solve_sign_inclusion` for n > :data:`ENUMERATION_MAX_N`; see the module
+    docstring).
 
     Arguments as :func:`solve_sign_inclusion`; returns ``(status, face solves)``. The current
-    point x lives in ``w`` and its sign pattern in ``pattern``. NO_SOLUTION means that
-    round-off broke the descent (a face solution that contradicts the lemma, or
+    point x lives in Y.w and its sign pattern in Y.pattern. NO_SOLUTION means that round-off
+    broke the descent (a face solution that contradicts the lemma, or
     :func:`active_set_max_solves` face solves): the caller falls back to the enumeration.
     """
-    idx, sub, rhs, sol, work = ws
+    A, beta, s, w, pattern, idx, sol = Y.A, Y.beta, Y.s, Y.w, Y.pattern, Y.idx, Y.sol
     if has_hint:
         for j in range(n):
-            pattern[j] = hint[j]
+            pattern[j] = Y.hint[j]
     else:  # cold: the signs of the unconstrained minimiser A^-1 beta, as the enumeration
-        if not solve_linear(A, beta, n, sol, work):
+        if not solve_unconstrained(Y, n):
             return SINGULAR, 0
         for j in range(n):
             x = sol[j]
             pattern[j] = 1 if x > 0 else (-1 if x < 0 else 0)
     limit = active_set_max_solves(n)
     for it in range(limit):
-        nf = _face_solve(A, beta, s, gamma, pattern, n, ws)
+        nf = _face_solve(Y, pattern, n, gamma)
         if nf < 0:
             return SINGULAR, it + 1
         # the step from x (in w) to the face minimiser y (sol at idx) stays in the closed
@@ -365,7 +401,7 @@ def active_set_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigm
                     t_min = t
                     j_min = ja
         if j_min < 0:  # y has the pattern's signs: x = y minimises f on span(F)
-            code = _accept(A, beta, s, gamma, pattern, n, tol, w, sigma, ws, nf)
+            code = _accept(Y, pattern, n, gamma, tol, nf)
             if code == SOLVED:
                 return SOLVED, it + 1
             l1 = 0.0
@@ -423,26 +459,23 @@ def active_set_max_solves(n):
 
 
 @jit
-def solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma, pattern, ws):
-    """Unique solution of 0 in A w - beta + s o Sgn(w) + gamma Sgn(w) |w|_1 (n x n, A SPD).
+def solve_sign_inclusion(Y, n, gamma, has_hint, tol):
+    """Unique solution of 0 in A w - beta + s o Sgn(w) + gamma Sgn(w) |w|_1 (n x n, A SPD) of
+    the system record ``Y``.
 
     n <= :data:`ENUMERATION_MAX_N`: :func:`enumerate_sign_patterns`; larger n: the active-set
-    method :func:`active_set_sign_inclusion` started from the ``hint`` pattern (entries -1, 0,
+    method :func:`active_set_sign_inclusion` started from the Y.hint pattern (entries -1, 0,
     1; if ``has_hint``) or the signs of A^-1 beta, and the enumeration if round-off stops it.
-    Writes w, sigma (the selection of Sgn(w): sign of w_j, or in [-1, 1] where w_j = 0) and
-    the accepted ``pattern`` (which may be the ``hint`` array itself); returns SOLVED,
-    NO_SOLUTION or SINGULAR.
+    Writes Y.w, Y.sigma (the selection of Sgn(w): sign of w_j, or in [-1, 1] where w_j = 0)
+    and the accepted Y.pattern; returns SOLVED, NO_SOLUTION or SINGULAR.
     """
     if n <= ENUMERATION_MAX_N:
-        return enumerate_sign_patterns(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma,
-                                       pattern, ws)
-    code, _ = active_set_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, tol, w, sigma,
-                                        pattern, ws)
+        return enumerate_sign_patterns(Y, n, gamma, has_hint, tol)
+    code, _ = active_set_sign_inclusion(Y, n, gamma, has_hint, tol)
     if code != NO_SOLUTION:
         return code
-    # the hint was rejected by the first face solve (and may alias ``pattern``): not again
-    return enumerate_sign_patterns(A, beta, s, gamma, n, hint, False, tol, w, sigma, pattern,
-                                   ws)
+    # the hint was rejected by the first face solve: not again
+    return enumerate_sign_patterns(Y, n, gamma, False, tol)
 
 
 @jit
@@ -454,10 +487,11 @@ def _max_abs(x, n):
     return big
 
 
-@jit
-def _tanh_residual(A, beta, s, gamma, eps, n, w, F, sg):
+@jit_inline
+def _tanh_residual(Y, n, gamma, eps, w, F, sg):
     """F(w) = A w - beta + s o tanh(w/eps) + gamma tanh(w/eps) (tanh(w/eps)' w); returns
-    sig'w (F and sg = tanh(w/eps) written)."""
+    sig'w (F and sg = tanh(w/eps) written; w, F, sg fields of the record ``Y``)."""
+    A, beta, s = Y.A, Y.beta, Y.s
     for j in range(n):
         sg[j] = math.tanh(w[j] / eps)
     sw = 0.0
@@ -472,32 +506,41 @@ def _tanh_residual(A, beta, s, gamma, eps, n, w, F, sg):
 
 
 @jit
-def solve_tanh_equation(A, beta, s, gamma, eps, n, w0, tol, max_iter, sign_tol, w, sigma,
-                        ts, ws):
-    """Damped Newton solution of A w - beta + s o tanh(w/eps) + gamma tanh(w/eps) (tanh' w) = 0.
+def _residual(Y, n, gamma, eps):
+    """:func:`_tanh_residual` at Y.w into Y.F, Y.sg."""
+    return _tanh_residual(Y, n, gamma, eps, Y.w, Y.F, Y.sg)
 
-    Starts from ``w0`` and, if that fails, from the exact-sign solution (the limit eps -> 0),
+
+@jit
+def _residual_try(Y, n, gamma, eps):
+    """:func:`_tanh_residual` at Y.wtry into Y.Ftry, Y.sgtry."""
+    return _tanh_residual(Y, n, gamma, eps, Y.wtry, Y.Ftry, Y.sgtry)
+
+
+@jit
+def solve_tanh_equation(Y, n, gamma, eps, tol, max_iter, sign_tol):
+    """Damped Newton solution of A w - beta + s o tanh(w/eps) + gamma tanh(w/eps) (tanh' w) = 0
+    of the system record ``Y``.
+
+    Starts from Y.w0 and, if that fails, from the exact-sign solution (the limit eps -> 0),
     with backtracking on the residual norm (40 halvings); stops at a residual <= 1e-14 scale,
-    a step <= tol (1 + |w|), or at 1e-10 scale when no decrease is possible. Writes w and
-    sigma = tanh(w / eps); returns SOLVED, NO_SOLUTION or SINGULAR. ``ts`` is a tuple of
-    scratch vectors (F, sg, dsig, dw, w_try, F_try, sg_try, pattern) and a (n, n) Jacobian;
-    ``ws`` the pattern solver's scratch.
+    a step <= tol (1 + |w|), or at 1e-10 scale when no decrease is possible. Writes Y.w and
+    Y.sigma = tanh(w / eps); returns SOLVED, NO_SOLUTION or SINGULAR.
     """
-    F, sg, dsig, dw, w_try, F_try, sg_try, pat, J = ts
+    w, sigma, F, sg, dsig, dw, w_try, F_try, sg_try, J = (Y.w, Y.sigma, Y.F, Y.sg, Y.dsig,
+                                                          Y.dw, Y.wtry, Y.Ftry, Y.sgtry, Y.J)
+    A, beta, s = Y.A, Y.beta, Y.s
     for start in range(2):
         if start == 0:
             for j in range(n):
-                w[j] = w0[j]
+                w[j] = Y.w0[j]
         else:
-            code = solve_sign_inclusion(A, beta, s, gamma, n, pat, False, sign_tol, w_try,
-                                        sg_try, pat, ws)
+            code = solve_sign_inclusion(Y, n, gamma, False, sign_tol)
             if code == SINGULAR:
                 return SINGULAR
             if code == NO_SOLUTION:
                 break
-            for j in range(n):
-                w[j] = w_try[j]
-        sw = _tanh_residual(A, beta, s, gamma, eps, n, w, F, sg)
+        sw = _residual(Y, n, gamma, eps)
         norm = _max_abs(F, n)
         big_s = s[0]
         for j in range(1, n):
@@ -515,8 +558,7 @@ def solve_tanh_equation(A, beta, s, gamma, eps, n, w0, tol, max_iter, sign_tol, 
                 for m in range(n):
                     diag = s[j] * dsig[j] + gamma * dsig[j] * sw if j == m else 0.0
                     J[j, m] = A[j, m] + diag + gamma * sg[j] * (dsig[m] * w[m] + sg[m])
-            idx, sub, rhs, sol, work = ws
-            if not solve_linear(J, F, n, dw, work):
+            if not solve_linear(J, F, n, dw, Y.work):
                 return SINGULAR
             t = 1.0
             decreased = False
@@ -525,7 +567,7 @@ def solve_tanh_equation(A, beta, s, gamma, eps, n, w0, tol, max_iter, sign_tol, 
             for _ in range(40):
                 for j in range(n):
                     w_try[j] = w[j] - t * dw[j]
-                sw_try = _tanh_residual(A, beta, s, gamma, eps, n, w_try, F_try, sg_try)
+                sw_try = _residual_try(Y, n, gamma, eps)
                 norm_try = _max_abs(F_try, n)
                 if norm_try < norm or norm_try == 0.0:
                     decreased = True
@@ -555,49 +597,38 @@ def solve_tanh_equation(A, beta, s, gamma, eps, n, w0, tol, max_iter, sign_tol, 
 
 
 # --------------------------------------------------------------------------- the step's problem
-@jit_inline
-def step_scratch(W):
-    """The solvers' scratch arrays of a step's work record (``pinilc.sim.step.work_dtype``)."""
-    return W.ws_idx, W.ws_sub, W.ws_rhs, W.ws_sol, W.ws_work
-
-
-@jit_inline
-def tanh_step_scratch(W):
-    """The tanh solver's scratch arrays of a step's work record."""
-    return (W.ts_F, W.ts_sg, W.ts_dsig, W.ts_dw, W.ts_wtry, W.ts_Ftry, W.ts_sgtry, W.ts_pat,
-            W.ts_J)
-
-
-@jit_inline
-def solve_step(S, W, n, A, beta, s, gamma, w, sigma, w0, pattern, hint, has_hint):
-    """The implicit step's problem of size n, by the settings ``S`` (no switching terms: linear;
-    ``S.use_tanh``: the tanh equation from ``w0``; else the exact sign inclusion warm-started by
-    ``hint``): returns a solver status. The one dispatch the step (:mod:`pinilc.sim.step`) and
-    the servo law (:mod:`pinilc.sim.servo`) call."""
+@jit
+def solve_step(S, Y, n, gamma, has_hint):
+    """The implicit step's problem of size n in the system record ``Y``, by the settings ``S``
+    (no switching terms: linear; ``S.use_tanh``: the tanh equation from Y.w0; else the exact
+    sign inclusion warm-started by Y.hint): returns a solver status. The one dispatch the step
+    (:mod:`pinilc.sim.step`) and the servo law (:mod:`pinilc.sim.servo`) call, through
+    :func:`pinilc.sim.implicit.solve_directional`."""
     if not S.switching:
-        if not solve_linear(A, beta, n, w, W.ws_work):
+        if not solve_linear(Y.A, Y.beta, n, Y.w, Y.work):
             return SINGULAR
         for j in range(n):
-            sigma[j] = 0.0
+            Y.sigma[j] = 0.0
         return 1
     if S.use_tanh:
-        return solve_tanh_equation(A, beta, s, gamma, S.eps, n, w0, S.tanh_tol, S.tanh_iter,
-                                   S.sign_tol, w, sigma, tanh_step_scratch(W), step_scratch(W))
-    return solve_sign_inclusion(A, beta, s, gamma, n, hint, has_hint, S.sign_tol, w, sigma,
-                                pattern, step_scratch(W))
+        return solve_tanh_equation(Y, n, gamma, S.eps, S.tanh_tol, S.tanh_iter, S.sign_tol)
+    return solve_sign_inclusion(Y, n, gamma, has_hint, S.sign_tol)
 
 
-def solver_scratch(n: int):
-    """Scratch arrays of the pattern solver for systems up to n x n: (idx, sub, rhs, sol, work)."""
-    return (np.zeros(n, dtype=np.int64), np.zeros((n, n)), np.zeros(n), np.zeros(n),
-            np.zeros((n, n + 1)))
-
-
-def tanh_scratch(n: int):
-    """Scratch of the Newton solver for systems up to n x n."""
-    return (np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
-            np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros((n, n)))
-
+def system_record(A, beta=None, s=None, hint=None, w0=None):
+    """A system record (:func:`system_dtype`) filled from NumPy arrays, for calls from Python:
+    returns the one-element buffer (pass ``buf[0]`` to a solver)."""
+    A = np.ascontiguousarray(A, dtype=float)
+    n = A.shape[0]
+    buf = np.zeros(1, dtype=system_dtype(n))
+    Y = buf[0]
+    Y["A"][:n, :n] = A
+    for name, value in (("beta", beta), ("s", s), ("w0", w0)):
+        if value is not None:
+            Y[name][:n] = np.asarray(value, dtype=float)
+    if hint is not None:
+        Y["hint"][:n] = np.asarray(hint, dtype=np.int64)
+    return buf
 
 
 # --------------------------------------------------------------------------- from Python
@@ -608,42 +639,53 @@ class InclusionError(ArithmeticError):
 def sign_inclusion(A, beta, s, gamma, hint=None, tol=SIGN_TOL):
     """:func:`solve_sign_inclusion` from Python: returns ``(w, sigma, pattern)`` as arrays, or
     raises :class:`InclusionError` (no pattern fits) or ``ZeroDivisionError`` (singular)."""
-    A = np.ascontiguousarray(A, dtype=float)
-    n = A.shape[0]
-    beta = np.ascontiguousarray(beta, dtype=float)
-    s = np.ascontiguousarray(s, dtype=float)
-    w, sigma = np.zeros(n), np.zeros(n)
-    pattern = np.zeros(n, dtype=np.int64)
-    has = hint is not None
-    h = np.asarray(hint if has else np.zeros(n), dtype=np.int64)
-    code = solve_sign_inclusion(A, beta, s, float(gamma), n, h, has, tol, w, sigma, pattern,
-                                solver_scratch(n))
+    n = np.shape(A)[0]
+    buf = system_record(A, beta, s, hint)
+    code = solve_sign_inclusion(buf[0], n, float(gamma), hint is not None, tol)
     if code == NO_SOLUTION:
         raise InclusionError("no sign pattern satisfies the implicit step's inclusion")
     if code == SINGULAR:
         raise ZeroDivisionError("a singular system in the sign inclusion")
-    return w, sigma, pattern
+    Y = buf[0]
+    return Y["w"][:n].copy(), Y["sigma"][:n].copy(), Y["pattern"][:n].copy()
 
 
 def tanh_equation(A, beta, s, gamma, eps, w0=None):
     """:func:`solve_tanh_equation` from Python: returns ``(w, sigma)`` or raises."""
-    A = np.ascontiguousarray(A, dtype=float)
-    n = A.shape[0]
-    w0 = np.zeros(n) if w0 is None else np.ascontiguousarray(w0, dtype=float)
-    w, sigma = np.zeros(n), np.zeros(n)
-    code = solve_tanh_equation(A, np.ascontiguousarray(beta, dtype=float),
-                               np.ascontiguousarray(s, dtype=float), float(gamma), float(eps),
-                               n, w0, TANH_TOL, TANH_MAX_ITER, SIGN_TOL, w, sigma,
-                               tanh_scratch(n), solver_scratch(n))
+    n = np.shape(A)[0]
+    buf = system_record(A, beta, s, w0=np.zeros(n) if w0 is None else w0)
+    code = solve_tanh_equation(buf[0], n, float(gamma), float(eps), TANH_TOL, TANH_MAX_ITER,
+                               SIGN_TOL)
     if code == NO_SOLUTION:
         raise InclusionError(f"Newton's method did not converge (eps={eps})")
     if code == SINGULAR:
         raise ZeroDivisionError("a singular Jacobian in the tanh equation")
-    return w, sigma
+    Y = buf[0]
+    return Y["w"][:n].copy(), Y["sigma"][:n].copy()
+
+
+def linear_solve(A, b):
+    """:func:`solve_linear` from Python: x with A x = b, or ``ZeroDivisionError``."""
+    A = np.ascontiguousarray(A, dtype=float)
+    n = A.shape[0]
+    x = np.zeros(n)
+    if not solve_linear(A, np.ascontiguousarray(b, dtype=float), n, x, np.zeros((n, n + 1))):
+        raise ZeroDivisionError("a singular matrix")
+    return x
+
+
+def decoupled_solve(M, r):
+    """:func:`solve_decoupled` from Python: x with M x = r, or ``ZeroDivisionError``."""
+    n = np.shape(M)[0]
+    buf = system_record(M, r)
+    if not solve_decoupled(buf[0], n):
+        raise ZeroDivisionError("a singular block")
+    return buf[0]["w"][:n].copy()
 
 
 __all__ = ["ENUMERATION_MAX_N", "InclusionError", "NO_SOLUTION", "SIGN_TOL", "SINGULAR", "SOLVED",
-           "TANH_MAX_ITER", "TANH_TOL", "sign_inclusion", "tanh_equation",
-           "active_set_max_solves", "active_set_sign_inclusion", "enumerate_sign_patterns",
-           "solve_decoupled", "solve_linear", "solve_sign_inclusion", "solve_tanh_equation",
-           "solver_scratch", "tanh_scratch"]
+           "SYSTEM_INTS", "SYSTEM_VECTORS", "TANH_MAX_ITER", "TANH_TOL", "active_set_max_solves",
+           "active_set_sign_inclusion", "decoupled_solve", "enumerate_sign_patterns",
+           "linear_solve", "sign_inclusion", "solve_decoupled", "solve_linear",
+           "solve_sign_inclusion", "solve_step", "solve_tanh_equation", "solve_unconstrained",
+           "system_dtype", "system_record", "tanh_equation"]

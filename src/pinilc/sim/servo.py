@@ -82,12 +82,12 @@ from pinilc.control.base import NEED_BIAS, NEED_MASS
 from pinilc.jit import jit, jit_inline
 from pinilc.sim.implicit import (
     clip,
-    explicit_step,
     gain,
-    lam,
+    law_lam,
     mass_in_coordinate,
+    nominal_directional,
+    nominal_explicit_step,
     sign_of,
-    solve_directional,
 )
 from pinilc.sim.step import OK, errors, nut_coordinates
 from pinilc.sim.work import MAX_DELAY, OUT_FAIL, SLOTS
@@ -221,7 +221,7 @@ def start(S, X):
     """Reset the controller's record X for a trial (the queue is filled by the first sample)."""
     for j in range(S.n):
         X.w_prev[j] = 0.0
-        X.pattern[j] = 0
+        X.sys.hint[j] = 0
         X.sv_dh[j] = 0.0
         X.sv_ds[j] = 0.0
         X.sv_est1[j] = 0.0
@@ -362,8 +362,7 @@ def _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom):
     base = k // m
     for i in range(jj):
         _with_estimate(S, X, X.sv_u[(base + i) % SLOTS], i)
-        code, force, lam_s = explicit_step(S, X, nom.M, nom.b, S.nscale, X.sv_vp, T, 0.0, up,
-                                           X.cmdx)
+        code, force, lam_s = nominal_explicit_step(S, X, nom, T, up)
         if code != OK:
             return code
         for j in range(n):
@@ -371,7 +370,7 @@ def _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom):
             X.sv_vp[j] = X.vnew[j]
         if tj >= 0:
             up = X.sv_vp[tj] >= 0.0
-    lam_c = lam(S, up)
+    lam_c = law_lam(S, up)
     # the law at the predicted state and the desired motion at t_r (and q'_d at t_r + T)
     for j in range(3 * n):
         X.d[j] = table[r, j]
@@ -387,8 +386,7 @@ def _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom):
         return code
     # the implicit step of the nominal model over T, Lambda by the predicted direction
     _with_estimate(S, X, X.tau0, jj)
-    code, stuck, is_up = solve_directional(S, X, up, gamma, nom.M, nom.b, S.nscale, X.sv_vp,
-                                           T, X.cmdx, 0.0)
+    code, stuck, is_up = nominal_directional(S, X, nom, up, gamma, T)
     if code != OK:
         return code
     laws.commit(P, r, X, gamma, up, lam_c, mem_prev, mem, state, nom)
@@ -404,7 +402,7 @@ def _zoh_command(S, P, X, k, mem_prev, mem, state, nom):
     n = S.n
     tj = S.tj
     up = X.v[tj] >= 0.0 if tj >= 0 else True
-    lam_c = lam(S, up)
+    lam_c = law_lam(S, up)
     gamma, code, value = laws.law(P, k, X, up, lam_c, mem_prev, mem, state, nom)
     if code != OK:
         X.out[OUT_FAIL] = value

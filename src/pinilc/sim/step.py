@@ -79,12 +79,13 @@ from pinilc.control import laws
 from pinilc.jit import jit_inline
 from pinilc.sim.implicit import (
     clip,
-    explicit_step,
     free_acceleration,
     gain,
     lam,
+    law_lam,
+    plant_directional,
+    plant_explicit_step,
     sign_of,
-    solve_directional,
 )
 from pinilc.sim.work import (
     OUT_FAIL,
@@ -173,8 +174,7 @@ def nut_coordinates(S, W):
 def _implicit(S, W, dist, up, gamma):
     """The continuous-time implicit step with the plant's model: returns (status, stuck,
     gain, lam)."""
-    code, stuck, is_up = solve_directional(S, W, up, gamma, W.Mx, W.bx, S.scale, W.v, S.h,
-                                           W.tau0, dist)
+    code, stuck, is_up = plant_directional(S, W, up, gamma, dist)
     return code, stuck, gain(S, is_up), lam(S, is_up)
 
 
@@ -186,7 +186,7 @@ def advance(S, P, W, k, dist, mem_prev, mem, state, nom):
     explicit one evaluates the law at the measured state."""
     tj = S.tj
     up = W.v[tj] >= 0.0 if tj >= 0 else True
-    lam_c = lam(S, up)
+    lam_c = law_lam(S, up)  # the nominal model's Lambda: the law never sees the plant's
     W.out[OUT_K_CTRL] = k
     gamma, code, value = laws.law(P, k, W, up, lam_c, mem_prev, mem, state, nom)
     if code != OK:
@@ -222,7 +222,7 @@ def _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, ga
         # saturated: the clipped command as an explicit constant for the step, and the
         # memory updated with the error the step really ends with (the command that
         # commit computes then is not applied: the clipped one is put back)
-        code, force, lam_s = explicit_step(S, W, W.Mx, W.bx, S.scale, W.v, h, dist, up, W.u)
+        code, force, lam_s = plant_explicit_step(S, W, dist, up)
         if code != OK:
             return code
         for j in range(n):
@@ -265,7 +265,7 @@ def _advance_explicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, ga
         if S.rotor > 0.0:
             force = g * (W.u[tj] + dist - S.rotor * W.a[tj])
     W.out[OUT_FORCE] = force
-    W.out[OUT_LAM] = lam_c
+    W.out[OUT_LAM] = lam(S, up)
     return OK
 
 
@@ -305,7 +305,7 @@ def held(S, W, dist):
         W.u[j] = W.u_hold[j]
         W.w[j] = W.w_hold[j]
         W.sigma[j] = W.sig_hold[j]
-    code, force, lam_s = explicit_step(S, W, W.Mx, W.bx, S.scale, W.v, S.h, dist, up, W.u)
+    code, force, lam_s = plant_explicit_step(S, W, dist, up)
     W.out[OUT_FORCE] = force
     W.out[OUT_LAM] = lam_s
     return code
@@ -369,7 +369,7 @@ def start(S, W, table):
         W.q[j] = W.d[j]
         W.v[j] = W.d[n + j]
         W.w_prev[j] = 0.0
-        W.pattern[j] = 0
+        W.sys.hint[j] = 0
         for r in range(4):
             W.metrics[r, j] = 0.0
     W.flags[0] = 0

@@ -13,7 +13,7 @@ import numpy as np
 
 from pinilc import status
 from pinilc.control import laws
-from pinilc.control.base import NEED_PSI, NEED_REGRESSOR, nominal_dtype
+from pinilc.control.base import fill_record, nominal_dtype
 from pinilc.records import Record
 from pinilc.sim import servo, step, work
 from pinilc.sim.inclusion import SIGN_TOL, TANH_MAX_ITER, TANH_TOL
@@ -62,7 +62,8 @@ def settings_for(scenario, model, nominal, ctrl, n_steps: int, stride: int):
         eps=float(scenario.sign_epsilon), switching=bool(ctrl.switching),
         symmetric=bool(ctrl.symmetric_gain), transmission=bool(tr), tj=model.tj,
         scale=float(model.scale), nscale=float(nominal.scale), lam_up=float(lam_up),
-        lam_down=float(lam_down), gain_up=1.0 / (r * lam_up) if tr else 1.0,
+        lam_down=float(lam_down), nlam_up=float(nominal.lambda_up),
+        nlam_down=float(nominal.lambda_down), gain_up=1.0 / (r * lam_up) if tr else 1.0,
         gain_down=1.0 / (r * lam_down) if tr else 1.0, rotor=float(j_y), limits=limits,
         limited=bool(np.any(limits > 0.0)), hold=hold, q_limit=Q_LIMIT, v_limit=V_LIMIT,
         sign_tol=SIGN_TOL, tanh_tol=TANH_TOL, tanh_iter=TANH_MAX_ITER,
@@ -100,8 +101,7 @@ class TrialSetup:
         self.work = work.make_work(n)
         #: the sampled controller's own record (measured state, its law's numbers, its queue)
         self.controller_work = work.make_work(n)
-        n_par = ctrl.n_params if ctrl.needs & (NEED_REGRESSOR | NEED_PSI) else 1
-        self.nominal_arrays = Record(nominal_dtype(n, n_par))
+        self.nominal_arrays = Record(nominal_dtype(n))
         traj = trajectory_of(scenario, nominal) if trajectory is None else trajectory
         self.trajectory = traj
         self.table = traj.table(self.n_steps, h)
@@ -198,7 +198,7 @@ def evaluate_law(ctrl, plant, k, q, v, e, ed, qd, vd, ad, nominal=None) -> dict:
     """
     n = ctrl.n
     P = ctrl.law_params(plant)
-    nom = Record(nominal_dtype(n, max(1, int(ctrl.n_params))), **(nominal or {}))
+    nom = fill_record(nominal_dtype(n), nominal or {})
     W = work.make_work(n)
     W.e[:], W.ed[:], W.q[:], W.v[:] = e, ed, q, v
     W.d[:n], W.d[n:2 * n], W.d[2 * n:3 * n] = qd, vd, ad

@@ -1,40 +1,25 @@
-"""Template of an engine module: the trial driver, and a block for where the dynamics come from.
+"""The trial driver, written out whole as each engine's module: only where ``dynamics`` comes
+from differs.
 
-:mod:`pinilc.sim.engines.codegen` replaces the block between the ``# >>> dynamics`` and
-``# <<< dynamics`` markers with the engine's ``dynamics(W, nom, par, npar, needs)`` -- the
-SymPy-generated M(q) and bias evaluated inside the loop (``compiled``), or a call back into
-Pinocchio (``pinocchio``) -- and caches the module under a key of its text and of every source
-it compiles. The driver below is the same for both engines: everything a step does is in
-:mod:`pinilc.sim.step`. Importing this file directly gives only the placeholder, which fails.
+:mod:`pinilc.sim.engines.codegen` writes this file's text with the line marked
+``# engine: dynamics`` replaced by the engine's import of ``dynamics(W, nom, par, npar, needs)``
+(and its name ``ENGINE``), the only engine-specific line: the SymPy-generated M(q) and bias evaluated inside the loop
+(``compiled``, a generated module of its own), or the call back into Pinocchio (``pinocchio``,
+:func:`pinilc.sim.engines.pinocchio.dynamics`). It caches the module under a key of its text and
+of every source it compiles. The driver is the same for both engines: everything a step does is
+in :mod:`pinilc.sim.step`. As it stands this file is the Pinocchio engine's text (its line imports
+Pinocchio's ``dynamics``), valid Python with no placeholder.
 """
 
 from __future__ import annotations
 
-import math  # noqa: F401  (the generated block's functions)
+from numba import njit
 
-from numba import njit, objmode  # noqa: F401  (objmode: the Pinocchio block)
-
-from pinilc.control.base import (  # noqa: F401  (the generated block)
-    NEED_BIAS,
-    NEED_CORIOLIS_VD,
-    NEED_MASS,
-    NEED_PSI,
-    NEED_REGRESSOR,
-)
-from pinilc.jit import jit  # noqa: F401  (the generated block's decorator)
 from pinilc.sim import servo, step
+from pinilc.sim.engines.pinocchio import ENGINE, dynamics  # engine: dynamics
 
 #: the driver is compiled once per machine and loaded from numba's cache after
 cached = njit(cache=True, nogil=True, error_model="numpy")
-
-# >>> dynamics
-ENGINE = None
-
-
-def dynamics(W, nom, par, npar, needs):
-    """Placeholder: codegen writes the engine's dynamics here."""
-    raise NotImplementedError("kernel.py is a template: use pinilc.sim.engines.codegen")
-# <<< dynamics
 
 
 @cached

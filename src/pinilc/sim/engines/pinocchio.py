@@ -1,7 +1,8 @@
 """The Pinocchio engine's dynamics: the compiled driver calls back into Pinocchio each step.
 
 The driver (:mod:`pinilc.sim.engines.kernel`) runs the step of :mod:`pinilc.sim.step` in numba;
-where the compiled engine evaluates its generated M(q) and bias, this engine's block leaves
+where the compiled engine evaluates its generated M(q) and bias, this engine's :func:`dynamics`
+(a numba function the engine module imports) leaves
 numba for one Python call per step (``numba.objmode``), :func:`call`, which runs the callback
 of the current trial (:class:`Dynamics`): ``pin.crba`` (upper triangle, mirrored) and
 ``pin.nonLinearEffects`` of the plant at the state the step wrote into its work arrays, and the
@@ -20,9 +21,11 @@ import warnings
 
 import numpy as np
 import pinocchio as pin
+from numba import objmode
 from numba.core.errors import NumbaWarning
 
 from pinilc.control.base import NEED_BIAS, NEED_CORIOLIS_VD, NEED_MASS, NEED_PSI, NEED_REGRESSOR
+from pinilc.jit import jit
 from pinilc.model.polarisation import polarised
 
 # the driver is nogil for the compiled engine; the Pinocchio block holds the GIL by design
@@ -34,24 +37,22 @@ warnings.filterwarnings("ignore", message=".*Code running in object mode won't a
 CALLBACKS: dict[int, object] = {}
 _IDS = itertools.count(1)
 
-#: the engine's dynamics block (see pinilc.sim.engines.codegen)
-DYNAMICS_BLOCK = '''import pinilc.sim.engines.pinocchio as _pinocchio_callback
+#: the engine this module's :func:`dynamics` makes (the engine module imports both)
+ENGINE = "pinocchio"
 
 
 @jit
 def dynamics(W, nom, par, npar, needs):
     """M(q) and the bias from Pinocchio (one call back into Python per step, to the callback
-    the record's ``cb`` names)."""
+    the record's ``cb`` names): the Pinocchio engine's dynamics, which its module imports
+    (:mod:`pinilc.sim.engines.kernel`)."""
     cb = W.cb
     with objmode():
-        _pinocchio_callback.call(cb, needs)
+        call(cb, needs)
     n = W.q.shape[0]
     for i in range(n):
         for j in range(i + 1, n):
             W.Mx[j, i] = W.Mx[i, j]  # CRBA fills the upper triangle
-
-
-ENGINE = "pinocchio"'''
 
 
 def call(cb, needs) -> None:
@@ -108,7 +109,7 @@ class Dynamics:
                 nc[:] = C @ vdn + pin.computeGeneralizedGravity(nmodel, ndata, x)
             if needs & NEED_REGRESSOR:
                 Y = pin.computeJointTorqueRegressor(nmodel, ndata, x, vn, adn)
-                nY[:, :] = Y[:, cols]
+                nY[:, :len(cols)] = Y[:, cols]
             if needs & NEED_PSI:
                 # C(q, q') q'_d + G by polarisation (the one definition)
                 np.add(vn, vdn, out=vp)
@@ -116,7 +117,7 @@ class Dynamics:
                 ya[...] = reg(nmodel, ndata, x, vp, zero)
                 yb[...] = reg(nmodel, ndata, x, vm, zero)
                 yc = polarised(ya, yb, reg(nmodel, ndata, x, zero, zero))
-                np.take(yc, cols, axis=1, out=nY)
+                nY[:, :len(cols)] = yc[:, cols]
 
         self.callback = with_nominal
         self.work = W
@@ -142,4 +143,4 @@ def _configuration_map(robot):
     return robot.configuration
 
 
-__all__ = ["CALLBACKS", "DYNAMICS_BLOCK", "Dynamics", "call"]
+__all__ = ["CALLBACKS", "ENGINE", "Dynamics", "call", "dynamics"]
