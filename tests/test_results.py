@@ -18,6 +18,7 @@ import pytest
 
 from pinilc import files
 from pinilc.errors import InvalidParameterError, OutputError, ResultFormatError
+from pinilc.sim import resultfiles
 from pinilc.sim.results import ARRAY_WIDTHS, Experiment, Trial, check_result_dir
 from pinilc.sim.scenario import Scenario
 
@@ -33,8 +34,14 @@ def make_experiment(iterations: int = 2, seed: int = 0) -> Experiment:
     for i in range(1, iterations + 1):
         arrays = {k: rng.normal(size=N_OUT) if w == 1 else rng.normal(size=(N_OUT, w))
                   for k, w in ARRAY_WIDTHS.items()}
+        # what a simulation writes: the output grid, e = q_d - q, metrics >= the stored samples
+        arrays["t"] = np.arange(N_OUT) * (sc.output_stride * sc.dt)
+        arrays["e"] = arrays["qd"] - arrays["q"]
+        arrays["edot"] = arrays["vd"] - arrays["v"]
         trials.append(Trial(iteration=i, disturbance_amplitude=0.25 * i,
-                            max_abs_e=rng.uniform(size=3), max_abs_edot=rng.uniform(size=3),
+                            max_abs_e=np.abs(arrays["e"]).max(axis=0) + rng.uniform(size=3),
+                            max_abs_edot=np.abs(arrays["edot"]).max(axis=0)
+                            + rng.uniform(size=3),
                             rms_e=rng.uniform(size=3), rms_edot=rng.uniform(size=3),
                             steps=sc.n_steps, **arrays))
     return Experiment(scenario=sc, trials=trials, seed=0, wall_time=0.5, engine="compiled")
@@ -58,8 +65,9 @@ def test_round_trip_leaves_nothing_behind(saved, tmp_path):
     exp, d = saved
     assert_same(Experiment.load(d), exp)
     assert sorted(os.listdir(tmp_path)) == ["run"], "temporary directories left beside"
-    assert sorted(os.listdir(d)) == ["metrics.csv", "metrics.json", "scenario.toml",
-                                     "summary.json", "trials.npz"], "files of a result"
+    assert sorted(os.listdir(d)) == ["manifest.json", "metrics.csv", "metrics.json",
+                                     "scenario.toml", "summary.json", "trials.npz"], \
+        "files of a result"
     umask = os.umask(0)
     os.umask(umask)
     assert stat.S_IMODE(d.stat().st_mode) == 0o777 & ~umask, "a plain mkdir's permissions"
@@ -110,7 +118,7 @@ DAMAGE = {
     "meta-count": (lambda d: _summary(d, lambda s: dict(s, iterations=3)),
                    r"'iterations' is 3 but trial_meta lists 2"),
     "meta-cut": (lambda d: _summary(d, _cut_meta),
-                 r"holds arrays of iteration\(s\) \[2\] that summary\.json's trial_meta does "
+                 r"array 'it2_t' belongs to iteration 2, which summary\.json's trial_meta does "
                  r"not list"),
     "ok-but-short": (lambda d: _summary(d, lambda s: dict(s, trial_meta=s["trial_meta"][:1],
                                                           iterations=1)),
@@ -135,11 +143,24 @@ DAMAGE = {
 }
 
 
+def restamp(d: Path) -> None:
+    """Record the files as they are now in the manifest (a crafted result whose manifest
+    agrees), so that the checks behind the manifest are what refuses it."""
+    doc = json.loads((d / "manifest.json").read_text())
+    doc["files"] = {p.name: {"sha256": resultfiles.sha256_of(p), "bytes": p.stat().st_size}
+                    for p in sorted(d.iterdir()) if p.name != "manifest.json"}
+    (d / "manifest.json").write_text(json.dumps(doc))
+
+
 @pytest.mark.parametrize("damage", list(DAMAGE), ids=list(DAMAGE))
 def test_damaged_result_is_a_result_format_error(saved, damage):
     _, d = saved
     change, match = DAMAGE[damage]
     change(d)
+    with pytest.raises(ResultFormatError, match=r"was changed after the result was saved|"
+                                                r"cannot be read|is missing|" + match):
+        Experiment.load(d)  # the manifest sees every change (a summary it cannot read first)
+    restamp(d)
     with pytest.raises(ResultFormatError, match=match):
         Experiment.load(d)
 
@@ -214,17 +235,17 @@ def test_full_disk_keeps_the_previous_result(saved, tmp_path, monkeypatch):
 def test_stale_temporaries_are_removed(saved, tmp_path):
     _, d = saved
     dead = 2 ** 22 + 12345  # above the default pid_max: no such process
-    stale_part = d / f".trials.npz.{dead}-abc123.part"
-    old_part = d / ".metrics.csv.k3j4h5g6.part"  # pinilc < 0.2: no process id
-    live_part = d / ".metrics.json.1-abc123.part"  # pid 1 always runs
-    stale_dir = tmp_path / f".run.{dead}-xyz.tmp"
-    for p in (stale_part, old_part, live_part):
+    token = "0123456789abcdef"
+    stale_part = d / f".trials.npz.pinilc-{dead}-{token}.part"
+    live_part = d / f".metrics.json.pinilc-1-{token}.part"  # pid 1 always runs
+    stale_dir = tmp_path / f".run.pinilc-{dead}-{token}.tmp"
+    for p in (stale_part, live_part):
         p.write_bytes(b"half")
     stale_dir.mkdir()
     (stale_dir / "trials.npz").write_bytes(b"half")
     assert check_result_dir(d) == d, "temporaries do not make a directory foreign"
     removed = files.remove_stale(d)
-    assert sorted(p.name for p in removed) == sorted([stale_part.name, old_part.name])
+    assert sorted(p.name for p in removed) == [stale_part.name]
     assert live_part.exists(), "a live writer's temporary is kept"
     live_part.unlink()
     make_experiment().save(d)

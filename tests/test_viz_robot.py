@@ -365,12 +365,11 @@ def test_a_result_whose_urdf_is_gone_names_the_file(ur5_experiment, tmp_path):
         with pytest.raises(ModelError, match=r"ur5_copy\.urdf: file does not exist \(the "
                                               r"experiment ran on robot"):
             viz.export_html(exp, tmp_path / "x.html")
-        # a saved result: Experiment.load already refuses the scenario, naming the file
-        with pytest.raises(PinilcError, match=r"ur5_copy\.urdf: file does not exist"):
-            viz.export_html(saved, tmp_path / "x.html")
+        assert not (tmp_path / "x.html").exists()
+        # a saved result holds its copy of the URDF (issue 20): it still draws
+        assert viz.export_html(saved, tmp_path / "x.html").stat().st_size > 0
     finally:
         robots._load.cache_clear()
-    assert not (tmp_path / "x.html").exists()
 
 
 def test_a_result_whose_robot_package_is_not_installed(ur5_experiment, tmp_path, monkeypatch):

@@ -10,9 +10,14 @@
   naming the path and the problem.
 * :func:`remove_stale`: temporary files and directories left by an interrupted write (by a
   process that no longer runs) are deleted.
+* :func:`output_lock`: one writer per output directory (``fcntl.flock`` on the directory);
+  a second is refused with an :class:`OutputError`.
 
-Temporary names are ``.<name>.<pid>-<random>.part`` (files) and ``.<name>.<pid>-<random>.tmp``
-/ ``.old`` (directories); the process id tells a live writer's temporary from a stale one.
+Temporary names are ``.<name>.pinilc-<pid>-<token>.part`` (files) and
+``.<name>.pinilc-<pid>-<token>.tmp`` / ``.old`` (directories), ``<token>`` 16 random hex
+digits (:func:`temp_name`); the process id tells a live writer's temporary from a stale one.
+Only names of exactly that form, owned by the current user, are ever cleaned: a user's
+``.notes.999999-abc.part`` is left alone.
 A disk that fills up (``ENOSPC``, ``EDQUOT``, ``EFBIG``), a read-only file system or an I/O
 error while writing raises :class:`~pinilc.errors.OutputError` (an ``OSError``).
 """
@@ -22,9 +27,12 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
+import fcntl
 import os
 import re
+import secrets
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
@@ -34,14 +42,19 @@ from pinilc.errors import InvalidParameterError, OutputError
 DISK_ERRNOS = frozenset(e for e in (errno.ENOSPC, getattr(errno, "EDQUOT", None), errno.EFBIG,
                                     errno.EROFS, errno.EIO) if e is not None)
 
-_TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-[A-Za-z0-9_]+\.(?P<kind>part|tmp|old)$")
-#: the temporary files of pinilc < 0.2 (no process id): ``.<name>.<8 random>.part``
-_OLD_PART = re.compile(r"^\..+\.[a-z0-9_]{8}\.part$")
+_TEMP = re.compile(r"^\.(?P<name>.+)\.pinilc-(?P<pid>\d+)-[0-9a-f]{16}\.(?P<kind>part|tmp|old)$")
+#: characters a temporary name adds to the target's (``.`` + ``.pinilc-<pid>-<16>.part``)
+TEMP_NAME_EXTRA = len(".") + len(".pinilc-") + 10 + len("-") + 16 + len(".part")
+
+
+def temp_name(name: str, kind: str) -> str:
+    """``.<name>.pinilc-<pid>-<16 random hex>.<kind>`` (``kind``: part, tmp or old)."""
+    return f".{name}.pinilc-{os.getpid()}-{secrets.token_hex(8)}.{kind}"
 
 
 def is_temp_name(name: str) -> bool:
     """True for the name of a temporary file or directory of pinilc's writes."""
-    return bool(_TEMP.match(name) or _OLD_PART.match(name))
+    return bool(_TEMP.match(name))
 
 
 def bytes_text(n: float) -> str:
@@ -75,14 +88,13 @@ def atomic_open(path, mode: str = "wb", **kwargs):
     """
     path = Path(path)
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}-",
-                                   suffix=".part")
+        tmp = path.parent / temp_name(path.name, "part")
+        # O_EXCL: never an existing file; mode 0666 less the umask, as a plain open
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0),
+                     0o666)
     except OSError as e:
         raise OutputError(path, f"cannot be written: {e.strerror or e}") from e
     try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, mode, **kwargs) as fh:
             yield fh
             fh.flush()
@@ -113,16 +125,13 @@ def atomic_write(path, data: bytes | str) -> Path:
 
 # --------------------------------------------------------------------------- directories
 def temp_dir_beside(target) -> Path:
-    """A new empty directory ``.<name>.<pid>-<random>.tmp`` beside ``target`` (for
+    """A new empty directory ``.<name>.pinilc-<pid>-<token>.tmp`` beside ``target`` (for
     :func:`replace_dir`); the parent is created if needed."""
     target = Path(target)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=target.parent,
-                                    prefix=f".{target.name}.{os.getpid()}-", suffix=".tmp"))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)  # a plain mkdir's permissions, not mkdtemp's 0700
+        tmp = target.parent / temp_name(target.name, "tmp")
+        os.mkdir(tmp, 0o777)  # a plain mkdir's permissions (less the umask)
         return tmp
     except OSError as e:
         raise OutputError(target, f"cannot be written: {e.strerror or e}") from e
@@ -165,9 +174,7 @@ def replace_dir(new, target) -> Path:
         if _exchange(new, target):
             shutil.rmtree(new)  # now the old directory
             return target
-        old = Path(tempfile.mkdtemp(dir=target.parent,
-                                    prefix=f".{target.name}.{os.getpid()}-", suffix=".old"))
-        os.rmdir(old)
+        old = target.parent / temp_name(target.name, "old")
         os.rename(target, old)
         os.rename(new, target)
         shutil.rmtree(old)
@@ -190,8 +197,8 @@ def _pid_alive(pid: int) -> bool:
 
 def remove_stale(directory, name: str | None = None) -> list[Path]:
     """Delete the temporary files and directories in ``directory`` left by interrupted writes
-    of processes that no longer run (``.<name>.<pid>-<random>.part/.tmp/.old``, and the
-    ``.part`` files of older pinilc versions); only those of ``name`` if given.
+    of processes that no longer run (``.<name>.pinilc-<pid>-<token>.part/.tmp/.old``, owned by
+    the current user); only those of ``name`` if given. Nothing else is touched.
 
     Returns the paths removed. Errors while removing are ignored (the next call retries).
     """
@@ -203,10 +210,12 @@ def remove_stale(directory, name: str | None = None) -> list[Path]:
         return removed
     for p in entries:
         m = _TEMP.match(p.name)
-        if m is not None:
-            if (name is not None and m["name"] != name) or _pid_alive(int(m["pid"])):
+        if m is None or (name is not None and m["name"] != name) or _pid_alive(int(m["pid"])):
+            continue
+        try:
+            if p.lstat().st_uid != os.getuid():
                 continue
-        elif not (_OLD_PART.match(p.name) and (name is None or p.name.startswith(f".{name}."))):
+        except OSError:
             continue
         with contextlib.suppress(OSError):
             if p.is_dir() and not p.is_symlink():
@@ -262,6 +271,7 @@ def check_output_dir(path, *, name: str = "out", need_bytes: int = 0,
         raise InvalidParameterError(name, path, "a directory path (an empty path would write "
                                     "into the current directory; write . for that)")
     p = Path(os.fsdecode(path)).expanduser()
+    check_path_usable(p, temp=beside)
     if p.exists() and not p.is_dir():
         raise OutputError(p, "exists and is not a directory")
     probe_dirs = []
@@ -292,5 +302,128 @@ def check_output_dir(path, *, name: str = "out", need_bytes: int = 0,
     return p
 
 
-__all__ = ["DISK_ERRNOS", "atomic_open", "atomic_write", "bytes_text", "check_output_dir",
-           "is_temp_name", "remove_stale", "replace_dir", "temp_dir_beside"]
+def name_max(directory) -> int:
+    """The longest file name the file system of ``directory`` (or its nearest existing
+    ancestor) takes (``PC_NAME_MAX``; 255 where it cannot be asked)."""
+    for a in (Path(directory), *Path(directory).parents):
+        try:
+            return int(os.pathconf(a, "PC_NAME_MAX"))
+        except (OSError, ValueError):
+            continue
+    return 255  # pragma: no cover
+
+
+def check_path_usable(p: Path, *, temp: bool = True) -> None:
+    """Refuse, before any work, a path whose save would fail: a symbolic link (the path or an
+    ancestor) that dangles or loops, or a name longer than the file system allows (with the
+    characters a temporary name adds, :data:`TEMP_NAME_EXTRA`, when ``temp``).
+
+    Raises
+    ------
+    OutputError
+        Naming the path, the problem and what is allowed.
+    """
+    p = Path(p)
+    for a in (p, *p.parents):
+        if not os.path.islink(a):
+            continue
+        target = os.readlink(a)
+        try:
+            os.stat(a)
+        except FileNotFoundError:
+            raise OutputError(p, f"{a} is a symbolic link to {target}, which does not exist; "
+                              "create its target or give another path") from None
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                raise OutputError(p, f"{a} is a symbolic link that loops ({a} -> {target}); "
+                                  "give another path") from None
+            raise OutputError(p, f"{a} cannot be followed: {e.strerror or e}") from None
+    limit = name_max(p.parent)
+    extra = TEMP_NAME_EXTRA if temp else 0
+    for part in p.parts:
+        if len(os.fsencode(part)) + (extra if part == p.name else 0) > limit:
+            allowed = limit - (extra if part == p.name else 0)
+            raise OutputError(p, f"the name {part[:40]!r}... is {len(os.fsencode(part))} bytes "
+                              f"long; this file system allows {allowed} here (its limit is "
+                              f"{limit}{', less the temporary name pinilc writes first' if part == p.name and extra else ''})")
+
+
+def check_new_file(path, *, overwrite: bool = False, name: str = "path") -> Path:
+    """Check, before any work, that a file can be written at ``path``: not a directory, its
+    folder usable (:func:`check_output_dir`), and, unless ``overwrite``, no existing file there
+    (pinilc replaces no file it is not told to).
+
+    Raises
+    ------
+    InvalidParameterError
+        For an empty path.
+    OutputError
+        Naming the path and the problem.
+    """
+    if path is None or not str(path).strip():
+        raise InvalidParameterError(name, path, "a file path")
+    p = Path(os.fsdecode(path)).expanduser()
+    check_path_usable(p)
+    if p.is_dir():
+        raise OutputError(p, f"is a directory; give a file name for {name}")
+    check_output_dir(p.parent if str(p.parent) else Path("."), name=name)
+    if (p.exists() or p.is_symlink()) and not overwrite:
+        raise OutputError(p, f"exists; pinilc does not replace it unless told to (--overwrite)")
+    return p
+
+
+#: output locks held by this process: (st_dev, st_ino) of the directory -> its descriptor
+_HELD: dict = {}
+
+
+@contextlib.contextmanager
+def output_lock(path, *, name: str = "out"):
+    """Hold an exclusive lock on the output directory ``path`` (``fcntl.flock`` on the
+    directory itself, created if absent and removed again on exit if left empty) while a
+    command writes there; a lock already held by this process is re-entered.
+
+    Raises
+    ------
+    OutputError
+        If another process holds the lock (another pinilc writing there), or the directory
+        cannot be created or opened.
+    """
+    p = Path(os.fsdecode(path)).expanduser()
+    created = not p.exists()
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError as e:
+        raise OutputError(p, f"cannot be created or opened: {e.strerror or e}") from e
+    st = os.fstat(fd)
+    key = (st.st_dev, st.st_ino)
+    if key in _HELD:
+        os.close(fd)
+        yield p
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as e:
+        os.close(fd)
+        if created:
+            with contextlib.suppress(OSError):
+                os.rmdir(p)
+        if e.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+            raise OutputError(p, f"another process is writing into it ({name} is locked); "
+                              "wait until it has finished, or choose another directory") from None
+        raise OutputError(p, f"cannot be locked: {e.strerror or e}") from e
+    _HELD[key] = fd
+    try:
+        yield p
+    finally:
+        del _HELD[key]
+        if created:
+            with contextlib.suppress(OSError):
+                os.rmdir(p)  # only succeeds while empty: nothing was written
+        os.close(fd)
+
+
+__all__ = ["DISK_ERRNOS", "TEMP_NAME_EXTRA", "atomic_open", "atomic_write", "bytes_text",
+           "check_new_file", "check_output_dir", "check_path_usable", "is_temp_name",
+           "name_max", "output_lock", "remove_stale", "replace_dir", "temp_dir_beside",
+           "temp_name"]

@@ -11,17 +11,26 @@ Files written by :meth:`Experiment.save` into a result directory
     units for joint 1 and rad, rad/s for joints 2-3), ``status``. The JSON file is
     ``{"schema": "pinilc.metrics/1", "coordinate": ..., "units": {...}, "rows": [...]}``.
 ``scenario.toml``
-    The scenario that produced the result (loadable with ``Scenario.from_toml``).
+    The scenario that produced the result (loadable with ``Scenario.from_toml``); a URDF
+    ``robot`` or a trajectory file it names is the copy in the result (below).
+``input_robot.urdf``, ``input_trajectory.csv`` / ``.npz``
+    Copies of the robot's URDF and of the trajectory file, when the scenario names files
+    (:mod:`pinilc.sim.resultfiles`; the meshes a URDF names are listed by SHA-256 only).
 ``summary.json``
-    ``{"schema": "pinilc.experiment/1", "status", "message", "seed", "wall_time", "engine",
-    "iterations", "trial_meta": [{"iteration", "status", "message", "steps",
-    "disturbance_amplitude"}...]}``. Written last: a directory holding it is complete.
+    ``{"schema": "pinilc.experiment/2", "run_id", "status", "message", "seed", "wall_time",
+    "engine", "external_plant", "iterations", "trial_meta": [{"iteration", "status",
+    "message", "steps", "disturbance_amplitude"}...]}``.
+``manifest.json``
+    Every other file's SHA-256 and size and the run id they share. Written last.
 
 The files are written into a new directory beside the target, which then replaces the target
 as a whole (:func:`pinilc.files.replace_dir`): an interrupted or failed save never leaves a
 half-written file under a final name, nor a mix of old and new files. :meth:`Experiment.load`
-checks what it reads and raises :class:`~pinilc.errors.ResultFormatError` naming the file and
-the problem.
+checks the manifest (an edited file or one from another run is refused), reads nothing from
+outside the result, reads each array's header before its data, checks what it reads and raises
+:class:`~pinilc.errors.ResultFormatError` naming the file and the problem. Results of format
+``pinilc.experiment/1`` (no manifest) still load when their scenario names no file outside
+them; otherwise they are refused with a message naming the format.
 """
 
 from __future__ import annotations
@@ -36,8 +45,6 @@ import os
 import re
 import shutil
 import stat
-import zipfile
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,12 +60,18 @@ from pinilc.files import (
     temp_dir_beside,
 )
 from pinilc.files import atomic_write as _atomic_write
+from pinilc.files import output_lock
 from pinilc.model.plant import joint1_units
+from pinilc.sim import resultfiles as rf
 
 METRIC_NAMES = ("max_abs_e", "max_abs_edot", "rms_e", "rms_edot")
 ARRAY_FIELDS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "motor_torque", "nut_force", "lam",
                 "theta", "edot_law", "sigma")
 OPTIONAL_FIELDS = ("theta", "edot_law", "sigma")
+#: finite in every trial that ran to its end (motor_torque, nut_force and lam are NaN without
+#: a screw, the optional fields may hold NaN where a law has no such number)
+FINITE_FIELDS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "max_abs_e", "max_abs_edot",
+                 "rms_e", "rms_edot")
 #: floats per stored sample of each array of :data:`ARRAY_FIELDS` (1: shape (n,), else (n, w));
 #: the shapes :meth:`Experiment.load` checks and the sizes :mod:`pinilc.sim.budget` estimates
 def array_widths(n: int = 3, theta: int | None = 5) -> dict:
@@ -74,9 +87,17 @@ ARRAY_WIDTHS = array_widths(3, 5)
 #: statuses of a trial or an experiment
 STATUSES = ("ok", "diverged", "failed")
 #: the files of a result directory
-RESULT_FILES = ("trials.npz", "metrics.csv", "metrics.json", "scenario.toml", "summary.json")
+RESULT_FILES = ("trials.npz", "metrics.csv", "metrics.json", "scenario.toml", "summary.json",
+                rf.MANIFEST, rf.INPUT_ROBOT, *rf.INPUT_TRAJECTORIES)
 METRICS_SCHEMA = "pinilc.metrics/1"
-SUMMARY_SCHEMA = "pinilc.experiment/1"
+SUMMARY_SCHEMA = "pinilc.experiment/2"
+#: the format before manifests (read when it names no file outside the result)
+SUMMARY_SCHEMA_1 = "pinilc.experiment/1"
+#: the engines a result can name (a run_loop plant of the user's is saved as external_plant)
+KNOWN_ENGINES = ("compiled", "pinocchio", "mujoco")
+_PLANT_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]{0,63}$")
+#: the widest learning memory a stored theta may have (eq. (7) with p + 1 base parameters)
+MAX_THETA_WIDTH = 4096
 _KEY = re.compile(r"^it(\d+)_(" + "|".join(ARRAY_FIELDS + METRIC_NAMES) + r")$")
 
 
@@ -203,20 +224,27 @@ class Experiment:
         """
         d, state = _result_target(directory, overwrite=overwrite,
                                   need_bytes=self._stored_bytes() + (1 << 16))
-        remove_stale(d.parent, d.name)
-        tmp = temp_dir_beside(d)
-        try:
-            if state in ("result", "empty"):
-                with contextlib.suppress(OSError):  # keep the directory's permissions
-                    os.chmod(tmp, stat.S_IMODE(d.stat().st_mode))
-            self._write_files(tmp)
-            if state == "foreign" or d.is_symlink():
-                _move_files_into(tmp, d)
-            else:
-                replace_dir(tmp, d)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+        with output_lock(d, name=str(directory)):
+            state = result_dir_state(d)[0] if state == "absent" else state
+            remove_stale(d.parent, d.name)
+            tmp = temp_dir_beside(d)
+            try:
+                if state in ("result", "empty"):
+                    with contextlib.suppress(OSError):  # keep the directory's permissions
+                        os.chmod(tmp, stat.S_IMODE(d.stat().st_mode))
+                try:
+                    self._write_files(tmp)
+                except (OSError, shutil.Error) as e:
+                    if isinstance(e, OutputError):
+                        raise
+                    raise OutputError(d, f"cannot be written: {e}") from e
+                if state == "foreign" or d.is_symlink():
+                    _move_files_into(tmp, d)
+                else:
+                    replace_dir(tmp, d)
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
         return d
 
     def _stored_bytes(self) -> int:
@@ -224,7 +252,9 @@ class Experiment:
                    for name in ARRAY_FIELDS + METRIC_NAMES if getattr(tr, name) is not None)
 
     def _write_files(self, d: Path) -> None:
-        arrays = {}
+        run_id = rf.new_run_id()
+        changes, inputs = rf.copy_inputs(self.scenario, d)
+        arrays = {"run_id": np.array(run_id)}
         for tr in self.trials:
             for name in ARRAY_FIELDS:
                 val = getattr(tr, name)
@@ -240,15 +270,17 @@ class Experiment:
         pos, vel = joint1_units(coordinate)
         units = {"joint1": {"e": pos, "edot": vel}, "joint2": {"e": "rad", "edot": "rad/s"},
                  "joint3": {"e": "rad", "edot": "rad/s"}}
-        metrics_doc = {"schema": METRICS_SCHEMA, "coordinate": coordinate, "units": units,
-                       "rows": rows}
+        metrics_doc = {"schema": METRICS_SCHEMA, "run_id": run_id, "coordinate": coordinate,
+                       "units": units, "rows": rows}
         _atomic_write(d / "metrics.json", json.dumps(metrics_doc, indent=1).encode())
         to_toml = getattr(self.scenario, "to_toml", None)
         if to_toml is not None:
-            _atomic_write(d / "scenario.toml", to_toml().encode())
+            text = _with_copies(to_toml(), changes)
+            _atomic_write(d / "scenario.toml", f"{rf.RUN_ID_LINE}{run_id}\n{text}".encode())
         summary = {
-            "schema": SUMMARY_SCHEMA, "status": self.status, "message": self.message,
-            "seed": int(self.seed), "wall_time": float(self.wall_time), "engine": self.engine,
+            "schema": SUMMARY_SCHEMA, "run_id": run_id, "status": self.status,
+            "message": self.message, "seed": int(self.seed), "wall_time": float(self.wall_time),
+            "engine": self.engine, "external_plant": self.engine not in KNOWN_ENGINES,
             "iterations": self.iterations,
             "trial_meta": [{"iteration": tr.iteration, "status": tr.status, "message": tr.message,
                             "steps": int(tr.steps),
@@ -256,28 +288,37 @@ class Experiment:
                            for tr in self.trials],
         }
         _atomic_write(d / "summary.json", json.dumps(summary, indent=1).encode())
+        rf.write_manifest(d, run_id, inputs)
 
     @classmethod
     def load(cls, directory) -> Experiment:
         """Read a directory written by :meth:`save`, checking it on the way.
 
-        Checked: the three files exist; ``summary.json`` is an object of schema
-        ``pinilc.experiment/1`` with every key of the right type, statuses from
-        :data:`STATUSES`, ``trial_meta`` numbered 1..n with n = ``iterations`` (all of the
-        scenario's iterations when the status is "ok", the last trial's status equal to the
-        experiment's); ``scenario.toml`` is a valid scenario; ``trials.npz`` is readable, holds
-        every array of each listed trial with the shape of :data:`ARRAY_WIDTHS` on a common
-        number of samples (the scenario's output grid for a trial that ran to its end, at most
-        that otherwise) and real dtype, no arrays of unlisted trials, and finite metrics for
-        trials with status "ok".
+        Checked, before any array is read: ``manifest.json`` lists every file with the size
+        and SHA-256 it has (a file edited or from another run is refused, naming which);
+        ``summary.json`` is an object of schema ``pinilc.experiment/2`` with every key of the
+        right type (statuses from :data:`STATUSES`, ``wall_time`` >= 0, ``engine`` one of
+        :data:`KNOWN_ENGINES` or a plant name marked ``external_plant``), ``trial_meta``
+        numbered 1..n with n = ``iterations`` (all of the scenario's iterations when the status
+        is "ok", the last trial's status equal to the experiment's), ``steps`` = the scenario's
+        (or its controller samples) for a trial that ran to its end and at most that otherwise; ``scenario.toml`` is a valid
+        scenario whose files are the copies in the result. Then ``trials.npz``: each array's
+        header first (shape and dtype against the summary and the scenario: the output grid's
+        samples for a trial that ran to its end, at most the samples of its ``steps`` otherwise, the
+        widths of :func:`array_widths`; no more bytes are decompressed than that), no arrays of
+        unlisted trials; the time increasing on the output grid; for trials with status "ok"
+        finite arrays (:data:`FINITE_FIELDS`), e = q_d - q and e' = q'_d - q' to round-off,
+        the state inside the simulator's divergence bounds and the stored max |e|, max |e'|
+        within the full-rate metrics.
+
+        Results of format ``pinilc.experiment/1`` (before the manifest) load with the same
+        data checks when their scenario names no file; otherwise they are refused.
 
         Raises
         ------
         ResultFormatError
             Naming the file and the problem; never a partial load.
         """
-        from pinilc.sim.scenario import Scenario
-
         d = Path(directory)
         if not d.is_dir():
             raise ResultFormatError(f"{d} is not a directory holding a pinilc result "
@@ -285,31 +326,33 @@ class Experiment:
         for name in ("summary.json", "trials.npz", "scenario.toml"):
             if not (d / name).is_file():
                 raise ResultFormatError(f"{d} is not a complete pinilc result: {name} is missing")
-        summary = _read_summary(d / "summary.json")
-        try:
-            scenario = Scenario.from_toml(d / "scenario.toml")
-        except PinilcError as e:
-            raise ResultFormatError(f"{d / 'scenario.toml'} is not a valid scenario: {e}") from e
+        version = _summary_version(d / "summary.json")
+        if version == 2:
+            manifest = rf.read_manifest(d)
+            rf.check_manifest(d, manifest, ("summary.json", "trials.npz", "scenario.toml"))
+        summary = _read_summary(d / "summary.json", version)
+        if version == 2 and summary["run_id"] != manifest["run_id"]:
+            raise _bad(d / "summary.json", f"is of run {summary['run_id']}, the manifest of "
+                       f"run {manifest['run_id']}: the files do not belong together")
+        scenario = _read_scenario(d, version)
         _check_counts(d / "summary.json", summary, scenario)
-        data = _read_npz(d / "trials.npz")
         n_out = -(-scenario.n_steps // scenario.output_stride)
-        n_joints = scenario.n_joints
+        expect = _Expect(d / "trials.npz", summary, scenario, n_out, version)
+        data = rf.read_arrays(d / "trials.npz", expect)
+        if version == 2:
+            got = str(data.pop("run_id", ""))
+            if got != summary["run_id"]:
+                raise _bad(d / "trials.npz", f"is of run {got or '(none)'}, the summary of run "
+                           f"{summary['run_id']}: the files do not belong together")
         trials = []
-        listed = set()
         for meta in summary["trial_meta"]:
             i = meta["iteration"]
-            listed.add(i)
-            kw = _trial_arrays(d / "trials.npz", data, i, meta["status"], n_out, n_joints)
+            kw = _trial_arrays(d / "trials.npz", data, i, meta["status"], n_out,
+                               scenario.n_joints)
+            _check_values(d / "trials.npz", i, meta["status"], kw, scenario)
             trials.append(Trial(iteration=i, disturbance_amplitude=meta["disturbance_amplitude"],
                                 status=meta["status"], message=meta["message"],
                                 steps=meta["steps"], **kw))
-        extra = sorted({int(m[1]) for m in map(_KEY.match, data) if m} - listed)
-        unknown = sorted(k for k in data if not _KEY.match(k))
-        if extra or unknown:
-            what = (f"arrays of iteration(s) {extra} that summary.json's trial_meta does not "
-                    f"list (it lists {len(listed)})" if extra else f"unknown arrays {unknown[:5]}")
-            raise ResultFormatError(f"{d / 'trials.npz'} holds {what}: the files do not belong "
-                                    "together")
         return cls(scenario=scenario, trials=trials, status=summary["status"],
                    message=summary["message"], seed=summary["seed"],
                    wall_time=summary["wall_time"], engine=summary["engine"])
@@ -366,7 +409,7 @@ def _has_pinilc_summary(path: Path) -> bool:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError):
         return False
-    return isinstance(doc, dict) and doc.get("schema") == SUMMARY_SCHEMA
+    return isinstance(doc, dict) and doc.get("schema") in (SUMMARY_SCHEMA, SUMMARY_SCHEMA_1)
 
 
 def check_result_dir(directory, *, overwrite: bool = False, need_bytes: int = 0,
@@ -405,8 +448,10 @@ def _move_files_into(tmp: Path, d: Path) -> None:
     """Overwrite mode: the old summary goes first, the new one comes last; other files stay."""
     try:
         d.mkdir(parents=True, exist_ok=True)
+        (d / rf.MANIFEST).unlink(missing_ok=True)
         (d / "summary.json").unlink(missing_ok=True)
-        for name in sorted(os.listdir(tmp), key=lambda n: n == "summary.json"):
+        last = {"summary.json": 1, rf.MANIFEST: 2}
+        for name in sorted(os.listdir(tmp), key=lambda n: last.get(n, 0)):
             os.replace(tmp / name, d / name)
         tmp.rmdir()
     except OSError as e:
@@ -419,20 +464,40 @@ def _bad(path, problem: str) -> ResultFormatError:
     return ResultFormatError(f"{path}: {problem}")
 
 
-def _read_summary(path: Path) -> dict:
+def _summary_version(path: Path) -> int:
     try:
-        summary = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as e:
         raise ResultFormatError(f"{path} cannot be read: {e}") from e
-    if not isinstance(summary, dict):
-        raise _bad(path, f"holds a JSON {type(summary).__name__}, expected an object with "
+    if not isinstance(doc, dict):
+        raise _bad(path, f"holds a JSON {type(doc).__name__}, expected an object with "
                    f"schema {SUMMARY_SCHEMA!r}")
-    if summary.get("schema") != SUMMARY_SCHEMA:
-        raise ResultFormatError(f"{path} has schema {summary.get('schema')!r}, "
-                                f"expected {SUMMARY_SCHEMA!r}")
-    _check_keys(path, summary, {"status": "status", "message": str, "seed": "int",
-                                "wall_time": "number", "engine": str, "iterations": "int",
-                                "trial_meta": list}, "")
+    schema = doc.get("schema")
+    if schema == SUMMARY_SCHEMA:
+        return 2
+    if schema == SUMMARY_SCHEMA_1:
+        return 1
+    raise ResultFormatError(f"{path} has schema {schema!r}, expected {SUMMARY_SCHEMA!r} (or "
+                            f"the older {SUMMARY_SCHEMA_1!r})")
+
+
+def _read_summary(path: Path, version: int = 2) -> dict:
+    summary = json.loads(path.read_text(encoding="utf-8"))
+    spec = {"status": "status", "message": str, "seed": "int", "wall_time": "number",
+            "engine": str, "iterations": "int", "trial_meta": list}
+    if version == 2:
+        spec.update(run_id=str, external_plant=bool)
+    _check_keys(path, summary, spec, "")
+    if summary["wall_time"] < 0:
+        raise _bad(path, f"wall_time is {summary['wall_time']!r}, expected a time >= 0 [s]")
+    engine = summary["engine"]
+    if engine not in KNOWN_ENGINES and not (summary.get("external_plant")
+                                            and _PLANT_NAME.match(engine)):
+        raise _bad(path, f"engine is {engine!r}, expected one of "
+                   + ", ".join(map(repr, KNOWN_ENGINES))
+                   + " (or a plant's name with external_plant = true)")
+    if version == 2 and summary["external_plant"] == (engine in KNOWN_ENGINES):
+        raise _bad(path, f"external_plant is {summary['external_plant']} for engine {engine!r}")
     for k, meta in enumerate(summary["trial_meta"]):
         where = f"trial_meta[{k}]"
         if not isinstance(meta, dict):
@@ -447,6 +512,47 @@ def _read_summary(path: Path) -> dict:
         raise _bad(path, f"'iterations' is {summary['iterations']} but trial_meta lists {n} "
                    "trial(s)")
     return summary
+
+
+def _with_copies(text: str, changes: dict) -> str:
+    """The scenario's TOML text with the file keys naming the copies in the result."""
+    from pinilc.sim.scenario.toml import toml_value
+
+    for key, value in changes.items():
+        text = re.sub(rf"(?m)^{key} = .*$", lambda m, k=key, v=value:
+                      f"{k} = {toml_value(v)}  # the copy in this result", text)
+    return text
+
+
+def _read_scenario(d: Path, version: int):
+    """The saved scenario, its files taken from the result's folder only."""
+    from pinilc.sim.scenario import Scenario
+    from pinilc.sim.scenario.toml import flatten, read_toml
+
+    path = d / "scenario.toml"
+    try:
+        flat = flatten(read_toml(path.read_bytes().decode("utf-8"), str(path)))
+    except (OSError, UnicodeDecodeError, PinilcError) as e:
+        raise ResultFormatError(f"{path} is not a valid scenario: {e}") from e
+    if version == 1:
+        outside = rf.external_inputs(flat)
+        if outside:
+            raise ResultFormatError(
+                f"{d} was saved in format {SUMMARY_SCHEMA_1!r}, which names files outside the "
+                f"result ({', '.join(outside)}); this pinilc reads such results only in format "
+                f"{SUMMARY_SCHEMA!r} (the files copied in): run the scenario again to save it")
+    else:
+        for key, value in flat.items():
+            if key in ("robot", "trajectory") and isinstance(value, str) and \
+                    rf.external_inputs({key: value}) and \
+                    value not in (rf.INPUT_ROBOT, *rf.INPUT_TRAJECTORIES):
+                raise _bad(path, f"{key} = {value!r} names a file outside the result (a saved "
+                           f"scenario names only its copies, {rf.INPUT_ROBOT} or "
+                           f"{' / '.join(rf.INPUT_TRAJECTORIES)})")
+    try:
+        return Scenario.from_dict(flat, context=str(path), folder=d)
+    except PinilcError as e:
+        raise ResultFormatError(f"{path} is not a valid scenario: {e}") from e
 
 
 def _check_keys(path, doc: dict, spec: dict, prefix: str) -> None:
@@ -466,7 +572,7 @@ def _check_keys(path, doc: dict, spec: dict, prefix: str) -> None:
             text = "one of " + ", ".join(map(repr, STATUSES))
         else:
             ok = isinstance(v, kind)
-            text = {str: "a string", list: "a list"}[kind]
+            text = {str: "a string", list: "a list", bool: "true or false"}[kind]
         if not ok:
             raise _bad(path, f"{prefix}{key} is {v!r}, expected {text}")
 
@@ -487,37 +593,91 @@ def _check_counts(path: Path, summary: dict, scenario) -> None:
                        "trials follow (an experiment stops at its first trial that is not ok)")
     if metas and summary["status"] == "ok" and metas[-1]["status"] != "ok":
         raise _bad(path, f"status 'ok' but trial {n} has status {metas[-1]['status']!r}")
+    if metas and summary["status"] != "ok" and metas[-1]["status"] == "ok" \
+            and n == scenario.iterations:
+        raise _bad(path, f"status {summary['status']!r} but every trial has status 'ok'")
+    want = scenario.n_steps
+    # a loop around a ServoController (plant = "mujoco", run_loop) counts controller samples
+    hold = _hold(scenario)
+    counts = (want,) if hold == 1 else (want, want // hold)
+    for meta in metas:
+        steps = meta["steps"]
+        if meta["status"] == "ok" and steps not in counts:
+            raise _bad(path, f"trial {meta['iteration']} (status 'ok') ran {steps} steps, the "
+                       f"scenario's trial has {' or '.join(map(str, counts))}")
+        if steps > want:
+            raise _bad(path, f"trial {meta['iteration']} ran {steps} steps, more than the "
+                       f"scenario's {want}")
 
 
-_NPZ_ERRORS = (OSError, ValueError, EOFError, KeyError, RuntimeError, NotImplementedError,
-               zipfile.BadZipFile, zlib.error)
+def _hold(scenario) -> int:
+    """Plant steps per controller sample (1 without a sampled controller)."""
+    rate = getattr(scenario, "control_rate", None)
+    return max(1, int(round(1.0 / (rate * scenario.dt)))) if rate else 1
 
 
-def _read_npz(path: Path) -> dict:
-    try:
-        z = np.load(path, allow_pickle=False)
-    except _NPZ_ERRORS as e:
-        raise ResultFormatError(f"{path} cannot be read (damaged or not an .npz archive): "
-                                f"{type(e).__name__}: {e}") from e
-    if not isinstance(z, np.lib.npyio.NpzFile):
-        raise _bad(path, "is a single .npy array, not the .npz archive of a result")
-    try:
-        with z:
-            return {k: z[k] for k in z.files}
-    except _NPZ_ERRORS as e:
-        raise ResultFormatError(f"{path} cannot be read (damaged archive): "
-                                f"{type(e).__name__}: {e}") from e
+class _Expect:
+    """What each array's header may say: shape and dtype from the summary and the scenario."""
+
+    def __init__(self, path, summary, scenario, n_out, version):
+        self.path = path
+        self.n = scenario.n_joints
+        self.stride = scenario.output_stride
+        self.hold = _hold(scenario)
+        self.n_out = n_out
+        self.version = version
+        self.metas = {m["iteration"]: m for m in summary["trial_meta"]}
+        self.samples: dict = {}
+        self.theta: int | None = None
+        widths = array_widths(self.n, None)
+        self.widths = widths
+
+    def __call__(self, key, shape, dtype):
+        if key == "run_id" and self.version == 2:
+            return None if (dtype.kind == "U" and shape == () and dtype.itemsize <= 256) \
+                else f"has shape {shape} and dtype {dtype}, expected a run id string"
+        m = _KEY.match(key)
+        if m is None:
+            return "is not an array of a result (expected it<i>_<field>)"
+        i, name = int(m[1]), m[2]
+        if i not in self.metas:
+            return (f"belongs to iteration {i}, which summary.json's trial_meta does not list "
+                    f"(it lists {len(self.metas)}): the files do not belong together")
+        if dtype.kind not in "fiu" or dtype.itemsize > 8 or dtype.hasobject:
+            return f"has dtype {dtype}, expected real numbers"
+        if name in METRIC_NAMES:
+            return None if shape == (self.n,) else \
+                f"has shape {shape}, expected ({self.n},)"
+        width = self.widths[name]
+        if width == 1:
+            if len(shape) != 1:
+                return f"has shape {shape}, expected (n,)"
+        elif len(shape) != 2 or (width is not None and shape[1] != width):
+            return f"has shape {shape}, expected (n, {width if width is not None else 'w'})"
+        if name == "theta":
+            if not 1 <= shape[1] <= MAX_THETA_WIDTH:
+                return f"has {shape[1]} columns, expected 1..{MAX_THETA_WIDTH}"
+            if self.theta is not None and shape[1] != self.theta:
+                return f"has {shape[1]} columns, another trial's theta {self.theta}"
+            self.theta = shape[1]
+        meta = self.metas[i]
+        most = self.n_out if meta["status"] == "ok" else \
+            min(self.n_out, meta["steps"] * self.hold // self.stride + 1)
+        if shape[0] > most:
+            return (f"has {shape[0]} samples; trial {i} ({meta['steps']} steps, status "
+                    f"{meta['status']!r}) stores at most {most}")
+        first, count = self.samples.setdefault(i, (key, shape[0]))
+        if count != shape[0]:
+            return f"has {shape[0]} samples, {first} has {count}"
+        return None
 
 
 def _trial_arrays(path: Path, data: dict, i: int, status: str, n_out: int,
                   n_joints: int = 3) -> dict:
-    """The arrays of trial ``i``, checked (shapes, dtypes, sample counts, finite metrics)."""
+    """The arrays of trial ``i`` (their headers checked by :class:`_Expect`): every field
+    there (the optional ones may be absent), and a trial that ran to its end on the whole
+    output grid."""
     kw: dict = {}
-    n = None
-    # the paper's theta has 5 entries; eq. (7) with psi from the regressor has p + 1
-    widths = ARRAY_WIDTHS if n_joints == 3 and f"it{i}_theta" in data and \
-        np.ndim(data[f"it{i}_theta"]) == 2 and data[f"it{i}_theta"].shape[1] == 5 \
-        else array_widths(n_joints, None)
     for name in ARRAY_FIELDS + METRIC_NAMES:
         key = f"it{i}_{name}"
         if key not in data:
@@ -525,35 +685,44 @@ def _trial_arrays(path: Path, data: dict, i: int, status: str, n_out: int,
                 kw[name] = None
                 continue
             raise ResultFormatError(f"{path} lacks array {key!r}")
-        a = data[key]
-        if a.dtype.kind not in "fiu":
-            raise _bad(path, f"array {key!r} has dtype {a.dtype}, expected real numbers")
-        if name in METRIC_NAMES:
-            if a.shape != (n_joints,):
-                raise _bad(path, f"array {key!r} has shape {a.shape}, expected ({n_joints},)")
-            if status == "ok" and not np.all(np.isfinite(a)):
-                raise _bad(path, f"array {key!r} of trial {i} (status 'ok') is not finite: "
-                           f"{a.tolist()}")
-            kw[name] = a
-            continue
-        width = widths[name]
-        good = a.ndim == 1 if width == 1 else (a.ndim == 2 and (width is None
-                                                                 or a.shape[1] == width))
-        if not good:
-            want = "(n,)" if width == 1 else f"(n, {width if width is not None else 'w'})"
-            raise _bad(path, f"array {key!r} has shape {a.shape}, expected {want}")
-        if n is None:
-            n = a.shape[0]
-        elif a.shape[0] != n:
-            raise _bad(path, f"array {key!r} has {a.shape[0]} samples, it{i}_t has {n}")
-        kw[name] = a
+        kw[name] = data[key]
+    n = kw["t"].shape[0]
     if status == "ok" and n != n_out:
         raise _bad(path, f"trial {i} (status 'ok') holds {n} samples, the scenario's output "
                    f"grid has {n_out}")
-    if n is not None and n > n_out:
-        raise _bad(path, f"trial {i} holds {n} samples, more than the scenario's output grid "
-                   f"of {n_out}")
     return kw
+
+
+def _check_values(path: Path, i: int, status: str, kw: dict, scenario) -> None:
+    """The numbers of trial ``i`` are what a simulation writes (see :meth:`Experiment.load`)."""
+    from pinilc.sim.trial import Q_LIMIT, V_LIMIT
+
+    t = kw["t"]
+    if t.size:
+        grid = np.arange(t.size) * (scenario.output_stride * scenario.dt)
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0) or \
+                not np.allclose(t, grid, rtol=1e-9, atol=1e-12 * scenario.duration):
+            raise _bad(path, f"it{i}_t is not the scenario's output grid (0, "
+                       f"{scenario.output_stride * scenario.dt:g}, ... s, increasing): "
+                       f"{t[:3].tolist()} ...")
+    if status != "ok":
+        return
+    for name in FINITE_FIELDS:
+        a = kw[name]
+        if not np.all(np.isfinite(a)):
+            raise _bad(path, f"array 'it{i}_{name}' of trial {i} (status 'ok') is not finite")
+    if np.any(np.abs(kw["q"]) >= Q_LIMIT) or np.any(np.abs(kw["v"]) >= V_LIMIT):
+        raise _bad(path, f"trial {i} (status 'ok') holds a state outside the simulator's "
+                   f"bounds |q| < {Q_LIMIT:g}, |q'| < {V_LIMIT:g}")
+    for err, want, have in (("e", "qd", "q"), ("edot", "vd", "v")):
+        scale = 1.0 + np.abs(kw[want]) + np.abs(kw[have])
+        if np.any(np.abs(kw[err] - (kw[want] - kw[have])) > 1e-9 * scale):
+            raise _bad(path, f"it{i}_{err} of trial {i} is not it{i}_{want} - it{i}_{have}")
+    for err, metric in (("e", "max_abs_e"), ("edot", "max_abs_edot")):
+        stored = np.max(np.abs(kw[err]), axis=0) if kw[err].size else 0.0
+        if np.any(stored > kw[metric] * (1 + 1e-9) + 1e-300):
+            raise _bad(path, f"trial {i}'s stored |{err}| exceeds its full-rate {metric} "
+                       f"{kw[metric].tolist()}: the arrays and metrics disagree")
 
 
 def _rows_to_csv(rows: list[dict]) -> str:
