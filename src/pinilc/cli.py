@@ -30,8 +30,12 @@ examples:
 
 exit status:
   0  done
-  1  the run diverged (simulate), some sweep points failed, or a cross-check failed
-  2  bad input, an unusable output location or a resource limit: nothing was run
+  1  the run diverged (simulate), some sweep points failed, a cross-check failed, or the
+     work ran and stopped on an error
+  2  refused before any work: bad input, an unusable or locked output location, a damaged
+     result, or a resource limit; nothing was run and nothing written
+  3  the work ran, but its output could not be saved (a full disk, a location that went
+     away); the message names the path
   130, 143  interrupted by Ctrl-C (SIGINT) or terminated (SIGTERM)
 
 limits: a run is refused before it starts when its estimated memory exceeds 80 % of the
@@ -39,8 +43,8 @@ machine's ($PINILC_MEMORY_LIMIT), its run time a day ($PINILC_TIME_LIMIT, or --y
 sweep 100000 points ($PINILC_MAX_SWEEP_POINTS).
 """
 
-#: exit codes (see EPILOG)
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+#: exit codes (see EPILOG): each means one thing
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_NOT_SAVED = 0, 1, 2, 3
 EXIT_SIGINT, EXIT_SIGTERM = 128 + signal.SIGINT, 128 + signal.SIGTERM
 
 
@@ -50,6 +54,12 @@ class _Terminated(KeyboardInterrupt):
 
 def _on_sigterm(signum, frame):
     raise _Terminated
+
+
+def _started(args) -> None:
+    """Every check before the work has passed: from here an output error is "ran, but could
+    not save" (exit 3), not a refusal (exit 2)."""
+    args.started = True
 
 
 def _progress_enabled(args) -> bool:
@@ -70,6 +80,32 @@ def _int_at_least(low: int):
 
     parse.__name__ = f"integer >= {low}"
     return parse
+
+
+def _int_in(low: int, high: int, why: str = ""):
+    def parse(text: str) -> int:
+        value = _int_at_least(low)(text)
+        if value > high:
+            raise argparse.ArgumentTypeError(f"{value} is more than {high}{why}")
+        return value
+
+    parse.__name__ = f"integer in {low}..{high}"
+    return parse
+
+
+def _fps(text: str) -> float:
+    from pinilc.output.viz.animation import MAX_FPS
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 < value <= MAX_FPS:
+        raise argparse.ArgumentTypeError(f"{text} is not a frame rate in (0, {MAX_FPS:g}]")
+    return value
+
+
+_fps.__name__ = "frame rate"
 
 
 def _budget_note(command: str, est) -> None:
@@ -152,12 +188,16 @@ def cmd_simulate(args) -> int:
 
     scenario = load_scenario(args.scenario, args.set or [])
     est = budget.check(scenario, allow_long=args.yes)
+    from pinilc.files import output_lock
+
     out = check_result_dir(args.out, overwrite=args.overwrite, need_bytes=est.output_bytes,
                            name="--out")
     _budget_note("simulate", est)
-    with ProgressBar(scenario, enabled=_progress_enabled(args)) as bar:
-        exp = run_experiment(scenario, progress=bar.update, on_build=bar.on_build)
-    exp.save(out, overwrite=args.overwrite)
+    with output_lock(out, name="--out"):  # a second writer is refused, not silently replaced
+        _started(args)
+        with ProgressBar(scenario, enabled=_progress_enabled(args)) as bar:
+            exp = run_experiment(scenario, progress=bar.update, on_build=bar.on_build)
+        exp.save(out, overwrite=args.overwrite)
     rows = exp.metric_array("max_abs_e")
     print(f"{scenario.name}: {exp.status} {exp.message}".rstrip())
     for i, row in enumerate(rows, 1):
@@ -173,6 +213,7 @@ def cmd_reproduce(args) -> int:
     check_output_dir(args.out, name="--out")
     if args.gallery is not None:
         check_output_dir(args.gallery, name="--gallery")
+    _started(args)
     summary = reproduce(args.out, quick=args.quick, engine=args.engine,
                         progress=_progress_enabled(args), gallery=args.gallery)
     print(f"wrote {summary['report']}")
@@ -180,7 +221,7 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from pinilc.files import check_output_dir
+    from pinilc.files import check_new_file, check_output_dir
     from pinilc.output import export
     from pinilc.sim.results import Experiment
 
@@ -190,12 +231,14 @@ def cmd_export(args) -> int:
     if args.csv is not None:
         check_output_dir(args.csv, name="--csv")
     if args.mat is not None:
-        check_output_dir(Path(args.mat).parent or Path("."), name="--mat")
-        if Path(args.mat).is_dir():
-            print(f"pinilc export: --mat {args.mat} is a directory; give a file name",
-                  file=sys.stderr)
-            return 2
+        check_new_file(args.mat, overwrite=args.overwrite, name="--mat")
     exp = Experiment.load(args.result)
+    if args.csv is not None:
+        names = ([export.CSV_NAME] if not args.per_iteration else
+                 [f"timeseries_it{tr.iteration}.csv" for tr in exp.trials])
+        for name in names:
+            check_new_file(Path(args.csv) / name, overwrite=args.overwrite, name="--csv")
+    _started(args)
     if args.csv is not None:
         for p in export.to_csv(exp, args.csv, per_iteration=args.per_iteration):
             print(f"wrote {p}")
@@ -235,10 +278,10 @@ def cmd_view(args) -> int:
         except KeyboardInterrupt:
             pass
         return 0
-    if Path(args.html).exists() and not args.overwrite:
-        print(f"pinilc view: --html {args.html} exists; pass --overwrite to replace it",
-              file=sys.stderr)
-        return 2
+    from pinilc.files import check_new_file
+
+    check_new_file(args.html, overwrite=args.overwrite, name="--html")
+    _started(args)
     path = export_html(exp, args.html, iteration=args.iteration, fps=args.fps, lift_scale=scale,
                        tool_frame=args.tool_frame)
     if lifted:
@@ -286,11 +329,16 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from pinilc.experiments.studies import run_study
-    from pinilc.files import check_output_dir
+    from pinilc.experiments.studies import STUDIES, check_study_dir, run_study
+    from pinilc.files import output_lock
 
-    check_output_dir(args.out, name="--out")
-    path = run_study(args.name, args.out, quick=args.quick, progress=_progress_enabled(args))
+    if args.name not in STUDIES and args.name != "all":
+        raise InvalidParameterError("name", args.name, "one of " + ", ".join(STUDIES)
+                                    + ", or 'all'", "pinilc study")
+    out = check_study_dir(args.out, args.name, overwrite=args.overwrite)
+    with output_lock(out, name="--out"):
+        _started(args)
+        path = run_study(args.name, out, quick=args.quick, progress=_progress_enabled(args))
     print(f"wrote {path}")
     return 0
 
@@ -333,8 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("check", help="cross-check Pinocchio, SymPy and the paper's equations",
                        formatter_class=raw, epilog=_examples("pinilc check --states 1000"))
-    c.add_argument("--states", type=_int_at_least(1), default=200,
-                   help="random states (default 200)")
+    c.add_argument("--states", type=_int_in(1, 100_000, " (about 4 ms per state)"),
+                   default=200, help="random states, 1..100000 (default 200)")
     c.add_argument("--seed", type=_int_at_least(0), default=0,
                    help="seed of the random states (an integer >= 0, default 0)")
     c.set_defaults(func=cmd_check)
@@ -383,7 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--html", default=None, help="write a self-contained HTML file instead")
     v.add_argument("--overwrite", action="store_true", help="replace an existing --html file")
     v.add_argument("--iteration", type=int, default=None, help="1-based iteration (default all)")
-    v.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
+    v.add_argument("--fps", type=_fps, default=30.0,
+                   help="animation frames per second, in (0, 240] (default 30)")
     v.add_argument("--lift-scale", type=float, default=None,
                    help="factor on the drawn nut travel (default: automatic, so that the lift "
                         "is seen; screw_angle moves the nut < 1 mm); the factor used is printed")
@@ -402,6 +451,8 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--per-iteration", action="store_true",
                    help="one CSV file per iteration (default: one long table)")
     x.add_argument("--mat", default=None, help="MATLAB .mat file to write")
+    x.add_argument("--overwrite", action="store_true",
+                   help="replace existing files of the same names (refused otherwise)")
     x.set_defaults(func=cmd_export)
 
     w = sub.add_parser("sweep", help="run a scenario over a grid of values and seeds",
@@ -456,6 +507,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", required=True, help="output directory (created)")
     t.add_argument("--quick", action="store_true",
                    help="reduced runs for a smoke test (seconds; not the study's findings)")
+    t.add_argument("--overwrite", action="store_true",
+                   help="replace a report.md, measurements.json, figures/ or STUDIES.md there "
+                        "that pinilc did not write (refused otherwise)")
     t.add_argument("--quiet", action="store_true", help="no progress bars")
     t.set_defaults(func=cmd_study)
     return p
@@ -474,11 +528,20 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     on_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if on_main_thread else None
+    args.started = False
     try:
         return args.func(args)
-    except PinilcError as e:
+    except (PinilcError, OSError) as e:
+        from pinilc.errors import OutputError
+
+        if getattr(args, "started", False) and isinstance(e, (OutputError, OSError)):
+            print(f"pinilc {args.command}: error: the work ran, but its output could not be "
+                  f"saved: {e}", file=sys.stderr)
+            return EXIT_NOT_SAVED
+        if not isinstance(e, PinilcError):
+            raise
         print(f"pinilc {args.command}: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return EXIT_FAILED if getattr(args, "started", False) else EXIT_BAD_INPUT
     except KeyboardInterrupt as e:
         term = isinstance(e, _Terminated)
         print(f"pinilc {args.command}: {'terminated' if term else 'interrupted'}"

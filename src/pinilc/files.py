@@ -84,7 +84,8 @@ def atomic_open(path, mode: str = "wb", **kwargs):
     ------
     OutputError
         If the temporary file cannot be created (missing or unwritable directory), or the disk
-        refuses the write (full, read-only, I/O error); ``path`` is then unchanged.
+        or the file system refuses the write or the rename (full, read-only, I/O error,
+        permissions); ``path`` is then unchanged.
     """
     path = Path(path)
     try:
@@ -103,9 +104,9 @@ def atomic_open(path, mode: str = "wb", **kwargs):
     except OSError as e:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
-        if e.errno in DISK_ERRNOS and not isinstance(e, OutputError):
-            raise _disk_error(path, e) from e
-        raise
+        if isinstance(e, OutputError):
+            raise
+        raise _disk_error(path, e) from e
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

@@ -191,6 +191,10 @@ def _states(n: int, seed: int):
     return out
 
 
+#: the most random states a check runs (about 4 ms each, measured: 7 min at the bound)
+MAX_STATES = 100_000
+
+
 def run_checks(n_states: int = 200, seed: int = 0, params: ArmParameters | None = None,
                screw: ScrewNut | None = None) -> CheckReport:
     """Cross-check Pinocchio, the SymPy derivation and the paper's corrected equations.
@@ -212,8 +216,11 @@ def run_checks(n_states: int = 200, seed: int = 0, params: ArmParameters | None 
     CheckReport
         ``.passed`` is True if every cross-check is within its tolerance.
     """
-    if isinstance(n_states, bool) or not isinstance(n_states, (int, np.integer)) or n_states < 1:
-        raise InvalidParameterError("n_states", n_states, "an integer >= 1", "run_checks")
+    if isinstance(n_states, bool) or not isinstance(n_states, (int, np.integer)) \
+            or not 1 <= n_states <= MAX_STATES:
+        raise InvalidParameterError("n_states", n_states, f"an integer in 1..{MAX_STATES} "
+                                    "(about 4 ms per state: the largest runs some minutes)",
+                                    "run_checks")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise InvalidParameterError("seed", seed, "an integer", "run_checks")
     params = ArmParameters.paper() if params is None else params

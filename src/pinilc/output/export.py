@@ -41,7 +41,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pinilc.errors import InvalidParameterError, OptionalDependencyError, ResultFormatError
+from pinilc.errors import (
+    InvalidParameterError,
+    OptionalDependencyError,
+    OutputError,
+    ResultFormatError,
+)
 from pinilc.files import atomic_open, atomic_write
 from pinilc.model.plant import joint1_units
 
@@ -197,13 +202,14 @@ def _csv_text(table: dict[str, np.ndarray]) -> str:
 
 
 def to_csv(experiment, directory, *, per_iteration: bool = False) -> list[Path]:
-    """Write the time series as CSV into ``directory`` (created if needed).
+    """Write the time series as CSV into ``directory`` (created if needed), or, for a path
+    ending in ``.csv`` that is not a directory, the long table into that file.
 
     Parameters
     ----------
     experiment : Experiment
     directory : str or os.PathLike
-        Target directory.
+        Target directory, or a ``.csv`` file for the long table.
     per_iteration : bool
         False: one long table :data:`CSV_NAME` with an ``iteration`` column. True: one file
         ``timeseries_it{i}.csv`` per trial, without the ``iteration`` column.
@@ -212,11 +218,25 @@ def to_csv(experiment, directory, *, per_iteration: bool = False) -> list[Path]:
     -------
     list of pathlib.Path
         The files written.
+
+    Raises
+    ------
+    OutputError
+        If the directory or a file cannot be written (read-only disk, permissions, full disk).
     """
     if not isinstance(per_iteration, bool):
         raise InvalidParameterError("per_iteration", per_iteration, "True or False")
     d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
+    if d.suffix.lower() == ".csv" and not d.is_dir():
+        if per_iteration:
+            raise InvalidParameterError("directory", str(directory), "a directory for "
+                                        "per_iteration=True (one file per trial), not a .csv "
+                                        "file")
+        return [atomic_write(d, _csv_text(time_series(experiment)))]
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(d, f"cannot be created: {e.strerror or e}") from e
     table = time_series(experiment)
     if not per_iteration:
         return [atomic_write(d / CSV_NAME, _csv_text(table))]

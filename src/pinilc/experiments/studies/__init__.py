@@ -124,6 +124,48 @@ def run(name: str, out, quick: bool = False, progress: bool = False,
     return res
 
 
+#: what :func:`run_study` writes into its directory (``figures`` is a folder)
+STUDY_ENTRIES = ("report.md", "measurements.json", "figures", "STUDIES.md")
+
+
+def _is_study_output(d: Path) -> bool:
+    """``d`` holds a study pinilc wrote: a measurements.json naming a study, or the index
+    STUDIES.md of ``all`` with such subdirectories."""
+    try:
+        doc = json.loads((d / "measurements.json").read_text(encoding="utf-8"))
+        return isinstance(doc, dict) and doc.get("study") in STUDIES and "tables" in doc
+    except (OSError, UnicodeDecodeError, ValueError):
+        pass
+    index = d / "STUDIES.md"
+    return index.is_file() and index.read_text(encoding="utf-8", errors="replace").startswith(
+        "# Studies") and any(_is_study_output(d / n) for n in STUDIES)
+
+
+def check_study_dir(out, name: str, *, overwrite: bool = False) -> Path:
+    """Check, before any work, that study ``name`` may write into ``out``: an existing
+    ``report.md``, ``measurements.json``, ``figures/`` or ``STUDIES.md`` there (or in
+    ``out/<study>/`` for ``"all"``) is refused unless pinilc wrote it for a study, or
+    ``overwrite``.
+
+    Raises
+    ------
+    OutputError
+        Naming the directory and the entries in the way.
+    """
+    from pinilc.errors import OutputError
+    from pinilc.files import check_output_dir
+
+    out = check_output_dir(out, name="--out")
+    dirs = [out] + ([out / n for n in STUDIES] if name == "all" else [])
+    for d in dirs:
+        clash = [e for e in STUDY_ENTRIES if (d / e).exists() or (d / e).is_symlink()]
+        if clash and not overwrite and not _is_study_output(d):
+            raise OutputError(d, f"holds {', '.join(clash)}, which pinilc did not write for a "
+                              "study; choose another directory, or pass --overwrite to replace "
+                              "them")
+    return out
+
+
 def run_study(name: str, out, quick: bool = False, progress: bool = False,
               workers: int | None = None) -> Path:
     """Run study ``name`` and write its report, measurements and figures under ``out``.
@@ -187,7 +229,7 @@ def run_study(name: str, out, quick: bool = False, progress: bool = False,
     return report
 
 
-__all__ = ["MISMATCH_CASES", "MISMATCH_CONTROLLERS", "RECOMMENDED", "ROBUST_SETTINGS",
+__all__ = ["MISMATCH_CASES", "STUDY_ENTRIES", "check_study_dir", "MISMATCH_CONTROLLERS", "RECOMMENDED", "ROBUST_SETTINGS",
            "STUDIES", "StudyResult", "actuator", "default_workers", "long_run", "mismatch",
            "monte_carlo", "regressor", "robots", "robust", "run", "run_many", "run_study",
            "sampled_gain_bound", "servo_rate", "summarise", "torque_need", "with_engine"]

@@ -70,7 +70,7 @@ from pinilc.experiments.sweep.store import (
     _pyarrow,
 )
 from pinilc.experiments.sweep.worker import _failed_payload, _run_point, _worker_init
-from pinilc.files import atomic_write, check_output_dir, remove_stale
+from pinilc.files import atomic_write, check_output_dir, output_lock, remove_stale
 from pinilc.sim.scenario import Scenario, load_scenario
 
 #: Local pool: futures in flight per worker (bounds the points re-run after a worker death).
@@ -139,11 +139,19 @@ def run_sweep(base: Scenario, grid: dict[str, list], seeds: int | list[int], out
         workers) or run time exceeds the limits -- before any point runs.
     OutputError
         ``out`` is a file, under a file, not writable or holds other files (module
-        docstring), or the disk fills up.
+        docstring), the disk fills up, or another process runs a sweep into it (an
+        ``fcntl.flock`` on the directory, :func:`pinilc.files.output_lock`).
     """
+    out = check_output_dir(out, name="out")
+    with output_lock(out, name="out"):  # one sweep per directory at a time
+        return _run_sweep(base, grid, seeds, out, workers, scheduler, quiet, retries,
+                          experiment=experiment, overwrite=overwrite, allow_long=allow_long)
+
+
+def _run_sweep(base, grid, seeds, out: Path, workers, scheduler, quiet, retries, *, experiment,
+               overwrite, allow_long) -> SweepResult:
     t0 = time.perf_counter()
     _pyarrow()
-    out = check_output_dir(out, name="out")
     base = load_scenario(base)
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise InvalidParameterError("workers", workers, "an integer >= 1")

@@ -57,6 +57,22 @@ class Segment:
     status: str
 
 
+#: the highest frame rate drawn [1/s], and the most frames of one animation
+MAX_FPS = 240.0
+MAX_FRAMES = 200_000
+
+
+def check_fps(fps) -> float:
+    """``fps`` in (0, :data:`MAX_FPS`] frames/s, else an InvalidParameterError naming it."""
+    from pinilc.errors import InvalidParameterError
+
+    fps = check_positive("fps", fps, unit="[1/s]")
+    if fps > MAX_FPS:
+        raise InvalidParameterError("fps", fps, f"a frame rate in (0, {MAX_FPS:g}] frames/s "
+                                    "(a screen shows at most that many)")
+    return fps
+
+
 def build_animation(experiment, arm: Robot | None = None, iteration=None, fps: float = 50.0,
                     speed: float = 1.0, lift_scale: float = 1.0):
     """Meshcat animation of the arm following q_i(t): one track per moving link.
@@ -90,7 +106,7 @@ def build_animation(experiment, arm: Robot | None = None, iteration=None, fps: f
     """
     mc = _meshcat()
     experiment = _check_experiment(experiment)
-    fps = check_positive("fps", fps, unit="[1/s]")
+    fps = check_fps(fps)
     speed = check_positive("speed", speed)
     lift_scale = check_positive("lift_scale", lift_scale)
     trials = _selected_trials(experiment, iteration)
@@ -100,6 +116,7 @@ def build_animation(experiment, arm: Robot | None = None, iteration=None, fps: f
     tracks = link_tracks(arm)
     keys = {body: [] for body in tracks}
     segments = []
+    frames = 0
     for tr in trials:
         n_ok = _finite_prefix(tr)
         if n_ok == 0:
@@ -108,6 +125,13 @@ def build_animation(experiment, arm: Robot | None = None, iteration=None, fps: f
             continue
         t = np.asarray(tr.t[:n_ok], dtype=float)
         times = frame_times(t, fps)
+        frames += len(times)
+        if frames > MAX_FRAMES:
+            from pinilc.errors import InvalidParameterError
+
+            raise InvalidParameterError("fps", fps, f"a rate giving at most {MAX_FRAMES} frames "
+                                        "for the trials drawn (choose a lower fps or one "
+                                        "--iteration)")
         q = nut_coordinates(experiment.scenario, _resample(t, np.asarray(tr.q[:n_ok]), times),
                             lift_scale)
         first = len(next(iter(keys.values())))

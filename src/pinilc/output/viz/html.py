@@ -81,7 +81,9 @@ def export_html(result, path, iteration=None, fps: float = 30.0, *, speed: float
     _meshcat()
     experiment = _check_experiment(_as_experiment(result))
     _selected_trials(experiment, iteration)
-    check_positive("fps", fps, unit="[1/s]")
+    from pinilc.output.viz.animation import check_fps
+
+    check_fps(fps)
     check_positive("speed", speed)
     if lift_scale is not None:
         check_positive("lift_scale", lift_scale)

@@ -1,0 +1,256 @@
+"""Nothing of the user's replaced, and refusals before the work (issue 20, items 3-4): export
+and study refuse existing files, temporaries are pinilc's own, one writer per output
+directory, save checks before the run, one meaning per exit code."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pinilc import cli, files
+from pinilc.errors import InvalidParameterError, OutputError
+from pinilc.output import export
+from pinilc.sim.results import Experiment
+from pinilc.sim.scenario import Scenario
+
+from test_result_integrity import TINY, fake  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM = ["simulate", "paper", "--set", "iterations=1", "--set", "duration=0.05", "--set",
+       "dt=1e-3", "--set", "output_rate=100", "--quiet"]
+
+
+@pytest.fixture
+def result(tmp_path):
+    return fake(Scenario.paper().replace(**TINY)).save(tmp_path / "run")
+
+
+@pytest.fixture
+def no_run(monkeypatch):
+    """run_experiment must not be reached: the refusal comes before the work."""
+    import pinilc.sim.simulate as simulate
+
+    def boom(*a, **k):
+        raise AssertionError("the simulation ran although the command should have refused")
+
+    monkeypatch.setattr(simulate, "run_experiment", boom)
+
+
+# --------------------------------------------------------------------------- export, study
+def test_export_refuses_existing_files_unless_overwrite(result, tmp_path, capsys):
+    mat = tmp_path / "data.mat"
+    mat.write_bytes(b"the user's data")
+    csv_dir = tmp_path / "csv"
+    csv_dir.mkdir()
+    (csv_dir / "timeseries.csv").write_text("mine")
+    for argv, victim in ((["--mat", str(mat)], mat),
+                         (["--csv", str(csv_dir)], csv_dir / "timeseries.csv")):
+        before = victim.read_bytes()
+        assert cli.main(["export", str(result), *argv]) == 2
+        err = capsys.readouterr().err
+        assert re.search(r"exists; pinilc does not replace it unless told to \(--overwrite\)",
+                         err), err
+        assert victim.read_bytes() == before, "a refused export changed the user's file"
+        assert cli.main(["export", str(result), *argv, "--overwrite"]) == 0
+        assert victim.read_bytes() != before
+
+
+def test_study_refuses_a_report_it_did_not_write(tmp_path, capsys, monkeypatch):
+    import pinilc.experiments.studies as studies
+
+    monkeypatch.setattr(studies, "run", lambda *a, **k: pytest.fail("the study ran"))
+    d = tmp_path / "D"
+    d.mkdir()
+    (d / "report.md").write_text("my notes")
+    assert cli.main(["study", "robust", "--quick", "--out", str(d)]) == 2
+    assert "holds report.md, which pinilc did not write for a study" in capsys.readouterr().err
+    assert (d / "report.md").read_text() == "my notes"
+    # a directory pinilc wrote for a study is its own: accepted again
+    (d / "measurements.json").write_text(json.dumps({"study": "robust", "tables": {}}))
+    assert studies.check_study_dir(d, "robust") == d
+
+
+def test_to_csv_into_a_csv_name_writes_that_file(tmp_path):
+    exp = fake(Scenario.paper().replace(**TINY))
+    (path,) = export.to_csv(exp, tmp_path / "x.csv")
+    assert path == tmp_path / "x.csv" and path.is_file(), "a file, not a folder x.csv"
+    with pytest.raises(InvalidParameterError, match="per_iteration=True"):
+        export.to_csv(exp, tmp_path / "y.csv", per_iteration=True)
+
+
+def test_to_csv_on_a_refusing_disk_is_an_output_error(tmp_path, monkeypatch):
+    exp = fake(Scenario.paper().replace(**TINY))
+
+    def refuse(src, dst):
+        raise OSError(errno.EROFS, "Read-only file system")
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(OutputError, match=r"timeseries\.csv: cannot be written: Read-only"):
+        export.to_csv(exp, tmp_path / "out")
+
+    def denied(self, *a, **k):
+        raise PermissionError(errno.EACCES, "Permission denied")
+
+    monkeypatch.setattr(Path, "mkdir", denied)
+    with pytest.raises(OutputError, match=r"cannot be created: Permission denied"):
+        export.to_csv(exp, tmp_path / "other")
+
+
+# --------------------------------------------------------------------------- temporaries
+def test_files_that_look_like_temporaries_are_kept(result, tmp_path):
+    dead = 2 ** 22 + 777
+    mine = [result / ".notes.999999-abc.part", tmp_path / ".backup.999999-x.tmp",
+            result / f".notes.{dead}-abcdefgh.part"]
+    for p in mine:
+        p.write_text("the user's")
+    # pinilc's own pattern, but another user's file: not ours either
+    theirs = result / f".trials.npz.pinilc-{dead}-0123456789abcdef.part"
+    theirs.write_text("x")
+    os.chown(theirs, 65534, 65534)
+    fake(Scenario.paper().replace(**TINY), seed=1).save(result, overwrite=True)
+    assert files.remove_stale(result) == []
+    for p in mine + [theirs]:
+        assert p.exists(), f"{p.name} deleted"
+
+
+def test_temporary_names_are_pinilc_s_and_unguessable():
+    a, b = files.temp_name("x", "part"), files.temp_name("x", "part")
+    assert a != b and files.is_temp_name(a)
+    assert re.fullmatch(rf"\.x\.pinilc-{os.getpid()}-[0-9a-f]{{16}}\.part", a)
+    assert not files.is_temp_name(".x.123-abcdefgh.part")
+
+
+# --------------------------------------------------------------------------- one writer
+HOLD = """
+import sys, time
+from pinilc.files import output_lock
+with output_lock(sys.argv[1]):
+    print("locked", flush=True)
+    time.sleep(60)
+"""
+
+
+@pytest.fixture
+def locked(tmp_path):
+    d = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    proc = subprocess.Popen([sys.executable, "-c", HOLD, str(d)], stdout=subprocess.PIPE,
+                            text=True, env=env)
+    assert proc.stdout.readline().strip() == "locked"
+    yield d
+    proc.kill()
+    proc.wait()
+
+
+def test_a_second_writer_is_refused_and_says_so(locked, capsys):
+    assert cli.main([*SIM, "--out", str(locked)]) == 2
+    out, err = capsys.readouterr()
+    assert "wrote" not in out, out
+    assert "another process is writing into it" in err, err
+    with pytest.raises(OutputError, match="another process is writing into it"):
+        fake(Scenario.paper().replace(**TINY)).save(locked)
+    assert os.listdir(locked) == [], "nothing written into the locked directory"
+
+
+def test_a_second_sweep_into_one_directory_is_refused(locked):
+    pytest.importorskip("pyarrow")
+    from pinilc.experiments.sweep import run_sweep
+
+    with pytest.raises(OutputError, match="another process is writing into it"):
+        run_sweep(Scenario.paper().replace(**TINY), {"friction": [0.1, 0.2]}, 1, locked)
+
+
+def test_the_lock_leaves_no_directory_when_nothing_was_written(tmp_path):
+    with files.output_lock(tmp_path / "new"):
+        assert (tmp_path / "new").is_dir()
+    assert not (tmp_path / "new").exists()
+
+
+# --------------------------------------------------------------------------- before the work
+@pytest.mark.parametrize("make, match", [
+    (lambda t: t / ("n" * 240), r"is 240 bytes long; this file system allows"),
+    (lambda t: (t / "dangling").symlink_to(t / "nowhere") or t / "dangling",
+     r"is a symbolic link to .*nowhere, which does not exist"),
+    (lambda t: ((t / "a").symlink_to(t / "b"), (t / "b").symlink_to(t / "a")) and t / "a",
+     r"is a symbolic link that loops"),
+], ids=["long-name", "dangling-symlink", "looping-symlink"])
+def test_save_targets_are_checked_before_the_run(tmp_path, capsys, no_run, make, match):
+    out = make(tmp_path)
+    assert cli.main([*SIM, "--out", str(out)]) == 2
+    assert re.search(match, capsys.readouterr().err)
+
+
+def test_too_little_free_disk_is_refused_before_the_run(tmp_path, capsys, no_run,
+                                                        monkeypatch):
+    import shutil
+
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage._replace(free=100))
+    assert cli.main([*SIM, "--out", str(tmp_path / "r")]) == 2
+    assert "of disk for its output, only 100 B free" in capsys.readouterr().err
+
+
+def test_a_save_that_fails_after_the_run_exits_3(tmp_path, capsys, monkeypatch):
+    real = os.fsync
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    import pinilc.sim.simulate as simulate
+
+    ran = []
+    run = simulate.run_experiment
+
+    def run_then_fill(*a, **k):
+        ran.append(1)
+        monkeypatch.setattr(os, "fsync", full)
+        return run(*a, **k)
+
+    monkeypatch.setattr(simulate, "run_experiment", run_then_fill)
+    code = cli.main([*SIM, "--out", str(tmp_path / "r")])
+    monkeypatch.setattr(os, "fsync", real)
+    out, err = capsys.readouterr()
+    assert ran and code == cli.EXIT_NOT_SAVED == 3, err
+    assert "the work ran, but its output could not be saved" in err and "no space left" in err
+    assert "wrote" not in out
+    assert not (tmp_path / "r").exists()
+
+
+def test_exit_codes_are_documented_once_each():
+    text = cli.EPILOG
+    for code in ("0", "1", "2", "3", "130, 143"):
+        assert re.search(rf"(?m)^  {re.escape(code)}  ", text), code
+    assert "refused before any work" in text and "could not be saved" in text
+
+
+# --------------------------------------------------------------------------- bounded options
+@pytest.mark.parametrize("argv, match", [
+    (["view", "r", "--fps", "1e9"], r"is not a frame rate in \(0, 240\]"),
+    (["view", "r", "--fps", "0"], r"is not a frame rate"),
+    (["check", "--states", "1000000000"], r"1000000000 is more than 100000"),
+])
+def test_unbounded_options_are_refused(argv, match, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    assert e.value.code == 2
+    assert re.search(match, capsys.readouterr().err)
+
+
+def test_the_library_bounds_fps_and_states():
+    from pinilc.model.check import run_checks
+    from pinilc.output.viz.animation import check_fps
+
+    with pytest.raises(InvalidParameterError, match=r"`fps` = 1000000000.0 is invalid"):
+        check_fps(1e9)
+    with pytest.raises(InvalidParameterError, match=r"`n_states` = 1000000000 is invalid"):
+        run_checks(n_states=10 ** 9)
+    assert time.time() and np.isfinite(check_fps(240))
