@@ -10,6 +10,8 @@ refused with the reason, never ignored. The robot's rules are in
 
 from __future__ import annotations
 
+import math
+
 from pinilc.errors import InvalidParameterError, ScenarioError
 from pinilc.sim.scenario.tables import SCENARIO_KEYS
 
@@ -24,16 +26,28 @@ ADAPTIVE_CONTROLLERS = ("adaptive_ilc", "adaptive_ilc_regressor")
 def steps_per_period(s, key: str, rate: float, allowed: str) -> int:
     """k = 1 / (rate dt) when it is an integer >= 1 (within STEP_TOLERANCE), else a
     ScenarioError naming ``key`` (``allowed`` is formatted with ``dt`` and ``m``)."""
-    m = 1.0 / (rate * s.dt)
+    prod = rate * s.dt
+    m = 1.0 / prod if prod > 0.0 else math.inf  # underflow of rate dt
+    if not m <= MAX_STEPS:
+        raise ScenarioError(key, rate, allowed.format(dt=s.dt, m=m))
     k = round(m)
     if k < 1 or abs(m - k) > STEP_TOLERANCE * k:
         raise ScenarioError(key, rate, allowed.format(dt=s.dt, m=m))
     return k
 
 
+#: the most steps per trial: float64 counts k dt exactly up to 2^53 (int64 holds 2^63)
+MAX_STEPS = 2 ** 53
+
+
 def check_steps(s) -> None:
-    """dt divides duration, 1/output_rate is a multiple of dt, >= 2 output samples."""
+    """dt divides duration, 1/output_rate is a multiple of dt, >= 2 output samples, at most
+    :data:`MAX_STEPS` steps per trial."""
     n = s.duration / s.dt
+    if not n <= MAX_STEPS:  # also inf
+        raise ScenarioError("dt", s.dt, f"a step giving at most 2^53 = {MAX_STEPS} steps per "
+                            f"trial (duration/dt = {n:g}); the kernels count steps as integers "
+                            "and time as k dt in float64, exact only up to 2^53")
     n_int = round(n)
     if n < 10.0 * (1.0 - STEP_TOLERANCE):
         raise ScenarioError("dt", s.dt, f"a step <= duration/10 = {s.duration / 10!r} s "

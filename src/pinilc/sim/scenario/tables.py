@@ -16,7 +16,7 @@ from pinilc.model.parameters import PAPER_ARM
 from pinilc.model.plant import COORDINATES, LAMBDA_CONVENTIONS
 from pinilc.model.transmission import LEAD_ANGLE_MODES, PAPER_SCREW
 from pinilc.sim.engines import ENGINES
-from pinilc.sim.scenario.keys import NONNEG, POS, KeySpec, key, specs_of
+from pinilc.sim.scenario.keys import MAX_JOINTS, NONNEG, POS, KeySpec, key, specs_of
 from pinilc.sim.servo import MAX_DELAY, SERVO_LAWS
 from pinilc.sim.step import SCHEMES, SIGNS
 
@@ -250,7 +250,7 @@ class RobotKeys:
         none_means="the robot's default: the Panda's fingers, else none")
     screw_joint: int | None = key(
         None, "optional_int", "0-based index of the prismatic joint driven through the screw-nut "
-        "of [screw] (eqs. (3)-(4)), in the joint-1 coordinate", low=0,
+        "of [screw] (eqs. (3)-(4)), in the joint-1 coordinate", low=0, high=MAX_JOINTS - 1,
         none_means="joint 0 on the paper's arm, no screw on another robot")
     psi: str = key(
         "auto", "str", "psi of eq. (7): the paper's hand-derived 3 x 4 form (eq. (2)), or "
