@@ -7,6 +7,7 @@ import dataclasses
 import importlib.util
 import math
 import os
+import stat
 import signal
 import socket
 import subprocess
@@ -567,10 +568,9 @@ def test_viewer_server_listens_on_127_0_0_1_only(arm):
     with viz.Viewer(arm) as viewer:
         assert viewer.url.startswith("http://127.0.0.1:"), viewer.url
         listening = _assert_loopback_only(viewer.server.pid, viewer.url)
-        zmq_port = urllib.parse.urlsplit(viewer.server.zmq_url.replace("tcp:", "http:")).port
-        # HTTP and WebSocket share the page's port; ZMQ has its own
-        assert listening == {("127.0.0.1", urllib.parse.urlsplit(viewer.url).port),
-                             ("127.0.0.1", zmq_port)}, listening
+        # HTTP and WebSocket share the page's port; ZMQ is a Unix socket (issue 20)
+        assert listening == {("127.0.0.1", urllib.parse.urlsplit(viewer.url).port)}, listening
+        assert viewer.server.zmq_url.startswith("ipc://"), viewer.server.zmq_url
         with urllib.request.urlopen(viewer.url, timeout=10) as page:
             assert page.status == 200 and b"MeshCat" in page.read(), "the page is not served"
 
@@ -738,3 +738,65 @@ def test_view_html_refuses_to_overwrite_an_existing_file(experiment, tmp_path, c
     assert "--overwrite" in capsys.readouterr().err
     assert main(["view", str(run), "--html", str(target), "--overwrite"]) == 0
     assert target.read_text() != "someone's page"
+
+
+# --------------------------------------------------------------------------- who can connect
+NOBODY = 65534
+
+
+def _as_nobody(action) -> int:
+    """Run ``action()`` in a forked child with uid/gid ``nobody``; its exit code (0: the
+    action returned True)."""
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child
+        code = 2
+        try:
+            os.setgid(NOBODY)
+            os.setuid(NOBODY)
+            code = 0 if action() else 1
+        finally:
+            os._exit(code)
+    return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+
+
+@needs_meshcat
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to become another user")
+def test_another_user_cannot_reach_the_zmq_channel(arm):
+    import socket as sk
+
+    with viz.Viewer(arm) as viewer:
+        path = viewer.server.zmq_url[len("ipc://"):]
+        assert stat.S_IMODE(os.stat(os.path.dirname(path)).st_mode) == 0o700
+
+        def connect() -> bool:
+            s = sk.socket(sk.AF_UNIX, sk.SOCK_STREAM)
+            try:
+                s.connect(path)
+            except PermissionError:
+                return True  # refused: the directory is not theirs
+            return False
+
+        assert _as_nobody(connect) == 0, "uid nobody reached the ZMQ socket"
+        # the owner still draws through it
+        viewer.vis["check"].set_object(viz.server._meshcat().geometry.Box([0.1, 0.1, 0.1]))
+    assert not os.path.exists(os.path.dirname(path)), "the socket directory is left"
+
+
+@needs_meshcat
+@pytest.mark.parametrize("host, status", [("127.0.0.1", 200), ("localhost", 200),
+                                          ("evil.example", 403), ("127.0.0.1.evil.example", 403)])
+def test_only_loopback_host_headers_are_answered(arm, host, status):
+    import http.client
+
+    with viz.Viewer(arm) as viewer:
+        port = urllib.parse.urlsplit(viewer.url).port
+        for path, headers, ok in (
+                ("/static/", {}, 200),
+                ("/", {"Upgrade": "websocket", "Connection": "Upgrade",
+                       "Sec-WebSocket-Version": "13", "Sec-WebSocket-Key": "dGhlIHNhbXBsZQ==",
+                       "Origin": f"http://{host}:{port}"}, 101)):
+            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            conn.request("GET", path, headers={"Host": f"{host}:{port}", **headers})
+            got = conn.getresponse().status
+            conn.close()
+            assert got == (ok if status == 200 else 403), (path, host, got)

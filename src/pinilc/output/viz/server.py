@@ -1,9 +1,15 @@
 """Meshcat itself, imported lazily (the ``viz`` extra), and its server process on 127.0.0.1.
 
 A :class:`Viewer` without ``zmq_url`` starts a :class:`MeshcatServer`: meshcat's server in a
-subprocess (``python -m pinilc.output.viz``) whose sockets (HTTP and WebSocket on one port, ZMQ
-on another) listen on 127.0.0.1 only, and which exits when the process that started it dies,
-also by SIGKILL (it checks every :data:`WATCHDOG_PERIOD` seconds).
+subprocess (``python -m pinilc.output.viz``) whose HTTP and WebSocket port listens on
+127.0.0.1 only, and which exits when the process that started it dies, also by SIGKILL (it
+checks every :data:`WATCHDOG_PERIOD` seconds).
+
+Who can reach it: the ZMQ channel (which reads and changes the whole scene) is a Unix socket
+``ipc://<dir>/zmq`` in a directory of mode 0700 (``tempfile.mkdtemp``), so only its owner's
+processes (and root) can connect; the WebSocket and the page answer only requests whose
+``Host`` header names a loopback host (127.0.0.1, localhost, [::1]): a page of another site
+that a DNS rebinding points at 127.0.0.1 gets 403.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ import atexit
 import contextlib
 import os
 import pathlib
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -22,7 +29,21 @@ import warnings
 from pinilc.errors import OptionalDependencyError, PinilcError
 from pinilc.validation import check_positive
 
-__all__ = ["LOOPBACK", "SERVER_START_TIMEOUT", "WATCHDOG_PERIOD", "MeshcatServer"]
+__all__ = ["LOOPBACK", "LOOPBACK_HOSTS", "SERVER_START_TIMEOUT", "WATCHDOG_PERIOD",
+           "MeshcatServer", "is_loopback_host"]
+
+#: The host names a request to the page or the WebSocket may give in its ``Host`` header.
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]", "::1")
+
+
+def is_loopback_host(host: str) -> bool:
+    """True for a ``Host`` header (or an origin's netloc) naming a loopback host, any port."""
+    host = (host or "").strip().lower()
+    if host.startswith("["):
+        name = host.split("]", 1)[0] + "]"
+    else:
+        name = host.rsplit(":", 1)[0] if host.count(":") == 1 else host
+    return name in LOOPBACK_HOSTS
 
 #: The address every socket of a :class:`MeshcatServer` listens on.
 LOOPBACK = "127.0.0.1"
@@ -30,6 +51,7 @@ LOOPBACK = "127.0.0.1"
 WATCHDOG_PERIOD = 0.2
 #: How long :class:`MeshcatServer` waits for the server to report its addresses [s].
 SERVER_START_TIMEOUT = 60.0
+_SOCKET_DIR_PREFIX = "pinilc-meshcat-"
 
 
 def _meshcat():
@@ -52,8 +74,9 @@ class MeshcatServer:
 
     meshcat 0.3.2's ``ZMQWebSocketBridge`` calls tornado's ``app.listen(port)`` without an
     address, which binds every interface. This runs ``python -m pinilc.output.viz --parent
-    <pid>``: the same bridge with ``listen(port, address="127.0.0.1")`` and its ZMQ socket on
-    127.0.0.1, plus a watchdog that stops the server once its parent process is gone (checked
+    <pid>``: the same bridge with ``listen(port, address="127.0.0.1")``, only loopback
+    ``Host`` headers answered, and its ZMQ socket a Unix socket in a 0700 directory (module
+    docstring), plus a watchdog that stops the server once its parent process is gone (checked
     every :data:`WATCHDOG_PERIOD` seconds; unlike a handler in the parent this also works when
     the parent is killed by SIGKILL). :meth:`stop` also runs at interpreter exit, so a parent
     that exits normally leaves no server behind.
@@ -67,7 +90,8 @@ class MeshcatServer:
     ----------
     process : subprocess.Popen
     zmq_url : str
-        Where :class:`meshcat.Visualizer` connects, e.g. ``"tcp://127.0.0.1:6000"``.
+        Where :class:`meshcat.Visualizer` connects: ``"ipc:///tmp/pinilc-meshcat-XXXX/zmq"``,
+        a Unix socket in a directory of mode 0700.
     web_url : str
         The viewer page, e.g. ``"http://127.0.0.1:7000/static/"``.
 
@@ -130,12 +154,16 @@ class MeshcatServer:
         return self.process.poll() is None
 
     def stop(self, keep_log: bool = False) -> None:
-        """Kill the server and wait for it (idempotent)."""
+        """Kill the server, wait for it and remove its socket directory (idempotent)."""
         atexit.unregister(self.stop)
         if self.process.poll() is None:
             self.process.kill()
         with contextlib.suppress(subprocess.TimeoutExpired):
             self.process.wait(timeout=10)
+        if self.zmq_url.startswith("ipc://"):
+            folder = pathlib.Path(self.zmq_url[len("ipc://"):]).parent
+            if folder.name.startswith(_SOCKET_DIR_PREFIX):
+                shutil.rmtree(folder, ignore_errors=True)
         if not keep_log:
             self._stderr.close()
 
@@ -161,15 +189,47 @@ def _server_main(argv=None) -> int:
         import tornado.ioloop
         from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
+    import tornado.web
+    from meshcat.servers.zmqserver import (
+        VIEWER_HTML,
+        VIEWER_ROOT,
+        StaticFileHandlerNoCache,
+        WebSocketHandler,
+    )
+
+    class LoopbackPage(StaticFileHandlerNoCache):
+        def prepare(self):
+            if not is_loopback_host(self.request.host):
+                raise tornado.web.HTTPError(403, "Host is not a loopback address")
+            return super().prepare()
+
+    class LoopbackWebSocket(WebSocketHandler):
+        async def get(self, *args, **kwargs):
+            if not is_loopback_host(self.request.host):  # DNS rebinding: a foreign Host
+                self.set_status(403)
+                self.finish("Host is not a loopback address")
+                return
+            await super().get(*args, **kwargs)
+
+        def check_origin(self, origin):
+            import urllib.parse
+
+            return super().check_origin(origin) and \
+                is_loopback_host(urllib.parse.urlsplit(origin).netloc)
+
     class LoopbackBridge(ZMQWebSocketBridge):
-        """meshcat's bridge, its HTTP/WebSocket port bound to 127.0.0.1 only.
+        """meshcat's bridge, its HTTP/WebSocket port bound to 127.0.0.1 only, answering
+        loopback ``Host`` headers only.
 
         meshcat 0.3.2 calls ``self.app.listen(port)`` without an address, which tornado
         binds on every interface; this app's ``listen`` adds the address.
         """
 
         def make_app(self):
-            app = super().make_app()
+            app = tornado.web.Application([
+                (r"/static/(.*)", LoopbackPage, {"path": VIEWER_ROOT,
+                                                 "default_filename": VIEWER_HTML}),
+                (r"/", LoopbackWebSocket, {"bridge": self})])
             listen = app.listen
 
             def listen_on_loopback(port, **kwargs):
@@ -178,7 +238,14 @@ def _server_main(argv=None) -> int:
             app.listen = listen_on_loopback
             return app
 
-    bridge = LoopbackBridge(host=LOOPBACK)  # host: the ZMQ socket and the reported web_url
+    # the ZMQ channel: a Unix socket in a directory only this user can enter
+    folder = tempfile.mkdtemp(prefix=_SOCKET_DIR_PREFIX)
+    os.chmod(folder, 0o700)
+    try:
+        bridge = LoopbackBridge(zmq_url=f"ipc://{folder}/zmq", host=LOOPBACK)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
 
     def watchdog():
         if os.getppid() != args.parent:
@@ -191,6 +258,9 @@ def _server_main(argv=None) -> int:
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, sys.stdout.fileno())
     os.close(devnull)
-    bridge.run()
-    bridge.zmq_socket.close(linger=0)
+    try:
+        bridge.run()
+    finally:
+        bridge.zmq_socket.close(linger=0)
+        shutil.rmtree(folder, ignore_errors=True)
     return 0
