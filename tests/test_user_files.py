@@ -254,3 +254,39 @@ def test_the_library_bounds_fps_and_states():
     with pytest.raises(InvalidParameterError, match=r"`n_states` = 1000000000 is invalid"):
         run_checks(n_states=10 ** 9)
     assert time.time() and np.isfinite(check_fps(240))
+
+
+SWALLOW = r"""
+import ctypes, sys, time
+from pinilc import cli
+
+def slow(args):  # a ctypes callback, as numba's LLVM build runs Python: exceptions are lost
+    CMP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)
+    def cmp(a, b):
+        time.sleep(0.2)
+        return 0
+    arr = (ctypes.c_int * 200)()
+    print("building", flush=True)
+    ctypes.CDLL(None).qsort(arr, 200, 4, CMP(cmp))
+    print("finished", flush=True)
+    return 0
+
+cli.cmd_check = slow
+sys.exit(cli.main(["check"]))
+"""
+
+
+def test_sigterm_inside_a_ctypes_callback_still_ends_with_143():
+    import signal
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    proc = subprocess.Popen([sys.executable, "-c", SWALLOW], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    assert proc.stdout.readline().strip() == "building"
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, (proc.returncode, err[-500:])
+    assert "finished" not in out, "the work went on after SIGTERM"
+    assert time.monotonic() - t0 < cli.TERM_GRACE + 5
+    assert "terminated" in err

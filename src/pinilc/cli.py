@@ -7,6 +7,7 @@ Sub-commands: ``check``, ``robots``, ``simulate``, ``reproduce``, ``view``, ``ex
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -52,7 +53,23 @@ class _Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread so that the running command unwinds as on Ctrl-C."""
 
 
+#: how long a SIGTERM may take to unwind the command before the process ends at once [s]
+TERM_GRACE = 3.0
+_term = {"received": False, "unwound": threading.Event()}
+
+
 def _on_sigterm(signum, frame):
+    """Raise _Terminated; where it is swallowed (inside a ctypes callback, as numba's LLVM
+    build calls Python), end the process with 143 after :data:`TERM_GRACE` seconds anyway."""
+    if not _term["received"]:
+        _term["received"] = True
+
+        def watch():
+            if not _term["unwound"].wait(TERM_GRACE):
+                print("pinilc: terminated (SIGTERM)", file=sys.stderr, flush=True)
+                os._exit(EXIT_SIGTERM)
+
+        threading.Thread(target=watch, name="pinilc-sigterm", daemon=True).start()
     raise _Terminated
 
 
@@ -529,8 +546,14 @@ def main(argv=None) -> int:
     on_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if on_main_thread else None
     args.started = False
+    _term["received"] = False
+    _term["unwound"].clear()
     try:
-        return args.func(args)
+        code = args.func(args)
+        if _term["received"]:  # a SIGTERM swallowed where Python could not raise it
+            print(f"pinilc {args.command}: terminated", file=sys.stderr)
+            return EXIT_SIGTERM
+        return code
     except (PinilcError, OSError) as e:
         from pinilc.errors import OutputError
 
@@ -543,6 +566,7 @@ def main(argv=None) -> int:
         print(f"pinilc {args.command}: error: {e}", file=sys.stderr)
         return EXIT_FAILED if getattr(args, "started", False) else EXIT_BAD_INPUT
     except KeyboardInterrupt as e:
+        _term["unwound"].set()
         term = isinstance(e, _Terminated)
         print(f"pinilc {args.command}: {'terminated' if term else 'interrupted'}"
               f"{_interrupt_note(args)}", file=sys.stderr)
