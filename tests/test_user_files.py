@@ -290,3 +290,55 @@ def test_sigterm_inside_a_ctypes_callback_still_ends_with_143():
     assert "finished" not in out, "the work went on after SIGTERM"
     assert time.monotonic() - t0 < cli.TERM_GRACE + 5
     assert "terminated" in err
+
+
+# --------------------------------------------------------------------------- URDF checks
+def _one_joint(limit: str, inertial: str = '<mass value="1"/><inertia ixx="0.01" ixy="0" '
+               'ixz="0" iyy="0.01" iyz="0" izz="0.01"/>') -> str:
+    return f"""<?xml version="1.0"?>
+<robot name="one">
+  <link name="base"/>
+  <link name="l1"><inertial>{inertial}</inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/>{limit}</joint>
+</robot>
+"""
+
+
+@pytest.mark.parametrize("limit, match", [
+    ('<limit lower="1" upper="-1" effort="1" velocity="1"/>', r"lower = 1, upper = -1"),
+    ('<limit lower="1" upper="1" effort="1" velocity="1"/>', r"lower = 1, upper = 1"),
+], ids=["reversed", "equal"])
+def test_reversed_or_equal_joint_limits_are_refused(tmp_path, limit, match):
+    from pinilc.errors import ModelError
+    from pinilc.model.robot import Robot
+
+    path = tmp_path / "one.urdf"
+    path.write_text(_one_joint(limit))
+    with pytest.raises(ModelError, match=rf"joint 'j1' has limits {match}: lower < upper is "
+                                         r"required"):
+        Robot.from_urdf(path)
+    path.write_text(_one_joint('<limit lower="0" upper="0" effort="1" velocity="1"/>'))
+    assert Robot.from_urdf(path).n == 1, "0 = 0 is URDF's 'no limit'"
+
+
+def test_zero_mass_with_inertia_is_refused(tmp_path):
+    from pinilc.errors import ModelError
+    from pinilc.model.robot import Robot
+
+    path = tmp_path / "one.urdf"
+    path.write_text(_one_joint('<limit lower="-1" upper="1" effort="1" velocity="1"/>',
+                               '<mass value="0"/><inertia ixx="0.01" ixy="0" ixz="0" '
+                               'iyy="0.01" iyz="0" izz="0.01"/>'))
+    with pytest.raises(ModelError, match=r"link 'l1' has mass 0 but inertia .* a body without "
+                                         r"mass has no inertia"):
+        Robot.from_urdf(path)
+
+
+def test_robots_lists_z1_with_the_joints_it_drives():
+    from pinilc.model.robots import ROBOTS, available_robots, load_robot
+
+    assert "7 DOF" in ROBOTS["z1"].description
+    if available_robots().get("z1") is None:
+        pytest.skip("example-robot-data is not installed")
+    assert load_robot("z1").n == 7

@@ -205,6 +205,7 @@ class Robot:
                                       "mimic joint is not independent; lock it "
                                       f"(lock = [\"{j.name}\"])")
         check_link_inertias(urdf, source=src)
+        check_joint_limits(urdf, source=src, skip=lock)
         try:
             model = pin.buildModelFromUrdf(src)
         except Exception as e:
@@ -453,6 +454,10 @@ def check_link_inertias(robot, *, source: str = "URDF") -> None:
         if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
             raise ModelError(source, f"{where} has inertia {matrix.tolist()}: six finite values "
                                      "are required")
+        if (mass is None or mass == 0.0) and np.any(matrix != 0.0):
+            raise ModelError(source, f"{where} has mass {mass or 0} but inertia "
+                                     f"{matrix.tolist()} kg m^2: a body without mass has no "
+                                     "inertia (give its mass, or zero inertia)")
         moments = np.linalg.eigvalsh(0.5 * (matrix + matrix.T))
         tol = INERTIA_RTOL * max(1.0e-300, float(np.max(np.abs(moments))))
         shown = ", ".join(f"{x:.6g}" for x in moments)
@@ -465,6 +470,31 @@ def check_link_inertias(robot, *, source: str = "URDF") -> None:
             raise ModelError(source, f"{where} has principal moments of inertia {shown} kg m^2 "
                                      f"that violate the triangle inequality ({c:.6g} > "
                                      f"{a:.6g} + {b:.6g}): no mass distribution has them")
+
+
+def check_joint_limits(robot, *, source: str = "URDF", skip=()) -> None:
+    """Check that every revolute or prismatic joint's ``<limit>`` has lower < upper.
+
+    Reversed limits (lower > upper) and equal ones other than 0 = 0 (which URDF files write
+    for "no limit") are refused: they were read as "no limit" before, and the sine motion
+    then left them. Joints in ``skip`` (locked) are not checked.
+
+    Raises
+    ------
+    ModelError
+        Naming the joint, its limits and what is allowed.
+    """
+    for j in robot.robot.joints:
+        if j.type not in ("revolute", "prismatic") or j.name in skip or j.limit is None:
+            continue
+        lo, hi = j.limit.lower, j.limit.upper
+        if lo is None or hi is None:
+            continue
+        lo, hi = float(lo), float(hi)
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi or (lo == hi and lo != 0.0):
+            raise ModelError(source, f"joint '{j.name}' has limits lower = {lo:g}, upper = "
+                                     f"{hi:g}: lower < upper is required (or 0 and 0 for no "
+                                     "limit)")
 
 
 def coriolis_regressor(model, data, q, v, w) -> np.ndarray:
@@ -501,4 +531,5 @@ def build_visual_model(robot):
 
 
 __all__ = ["CONTINUOUS_MODELS", "INERTIA_RTOL", "PRISMATIC_MODELS", "REVOLUTE_MODELS", "Robot",
-           "build_visual_model", "check_link_inertias", "coriolis_regressor", "joint_kind"]
+           "build_visual_model", "check_joint_limits", "check_link_inertias",
+           "coriolis_regressor", "joint_kind"]

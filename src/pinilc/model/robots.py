@@ -41,7 +41,7 @@ ROBOTS: dict[str, RobotSpec] = {
     "panda": RobotSpec("panda_description/urdf/panda.urdf",
                        ("panda_finger_joint1", "panda_finger_joint2"),
                        "Franka Emika Panda, 7 DOF (fingers locked)"),
-    "z1": RobotSpec("z1_description/urdf/z1.urdf", (), "Unitree Z1 arm, 6 DOF"),
+    "z1": RobotSpec("z1_description/urdf/z1.urdf", (), "Unitree Z1 arm: 6 arm joints and the gripper joint, 7 DOF driven"),
     "so100": RobotSpec("so_arm_description/urdf/so100.urdf", (), "SO-100 arm, 6 DOF"),
     "double_pendulum": RobotSpec("double_pendulum_description/urdf/double_pendulum.urdf", (),
                                  "double pendulum, 2 revolute joints"),
