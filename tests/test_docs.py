@@ -95,3 +95,14 @@ def test_no_import_cycle_even_through_function_level_imports():
         if v not in index:
             strong(v)
     assert not cycles, f"import cycles: {cycles}"
+
+
+def test_guarantees_name_tests_that_exist():
+    import re
+
+    text = (ROOT / "docs" / "guarantees.md").read_text(encoding="utf-8")
+    named = re.findall(r"`(test_\w+\.py)::(\w+)`", text)
+    assert len(named) >= 20, "docs/guarantees.md names its tests as `file::test`"
+    missing = [f"{f}::{t}" for f, t in named
+               if f"def {t}(" not in (ROOT / "tests" / f).read_text(encoding="utf-8")]
+    assert not missing, f"docs/guarantees.md names tests that do not exist: {missing}"
