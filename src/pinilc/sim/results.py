@@ -93,6 +93,11 @@ METRICS_SCHEMA = "pinilc.metrics/1"
 SUMMARY_SCHEMA = "pinilc.experiment/2"
 #: the format before manifests (read when it names no file outside the result)
 SUMMARY_SCHEMA_1 = "pinilc.experiment/1"
+#: a trial is declared diverged when |q_j| or |q'_j| exceeds these (coordinate units), or when
+#: anything becomes non-finite (the step's bounds, :mod:`pinilc.sim.trial`); a trial with
+#: status "ok" stored no state outside them
+Q_LIMIT = 1.0e4
+V_LIMIT = 1.0e6
 #: the engines a result can name (a run_loop plant of the user's is saved as external_plant)
 KNOWN_ENGINES = ("compiled", "pinocchio", "mujoco")
 _PLANT_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]{0,63}$")
@@ -695,8 +700,6 @@ def _trial_arrays(path: Path, data: dict, i: int, status: str, n_out: int,
 
 def _check_values(path: Path, i: int, status: str, kw: dict, scenario) -> None:
     """The numbers of trial ``i`` are what a simulation writes (see :meth:`Experiment.load`)."""
-    from pinilc.sim.trial import Q_LIMIT, V_LIMIT
-
     t = kw["t"]
     if t.size:
         grid = np.arange(t.size) * (scenario.output_stride * scenario.dt)

@@ -17,13 +17,9 @@ from pinilc.control.base import NEED_PSI, NEED_REGRESSOR, nominal_dtype
 from pinilc.records import Record
 from pinilc.sim import servo, step, work
 from pinilc.sim.inclusion import SIGN_TOL, TANH_MAX_ITER, TANH_TOL
-from pinilc.sim.results import Trial
+from pinilc.sim.results import Q_LIMIT, V_LIMIT, Trial  # noqa: F401 (the step's bounds)
 from pinilc.sim.trajectory import trajectory_of
 
-#: a trial is declared diverged when |q_j| or |q'_j| exceeds these (coordinate units), or when
-#: anything becomes non-finite
-Q_LIMIT = 1.0e4
-V_LIMIT = 1.0e6
 
 
 def _rod_parameters(arm) -> np.ndarray:
