@@ -11,7 +11,22 @@ from __future__ import annotations
 
 
 class PinilcError(Exception):
-    """Base class of all pinilc errors."""
+    """Base class of all pinilc errors.
+
+    Every pinilc error pickles (a worker process's error reaches the parent whole: the
+    constructors take other arguments than the message, which plain exceptions would pass
+    again on unpickling)."""
+
+    def __reduce__(self):
+        return _rebuild, (type(self), self.args, self.__dict__.copy())
+
+
+def _rebuild(cls, args, state):
+    """The unpickled error: its message arguments and attributes, no constructor call."""
+    error = cls.__new__(cls, *args)
+    error.args = args
+    error.__dict__.update(state)
+    return error
 
 
 class InvalidParameterError(PinilcError, ValueError):
