@@ -268,7 +268,8 @@ def test_every_module_with_numba_functions_is_in_the_cache_key():
         text = Path(spec.origin).read_text(encoding="utf-8")
         if "from pinilc.jit import" in text or mod.name == "pinilc.jit":
             jitted.append(mod.name)
-    jitted.remove("pinilc.sim.engines.kernel")  # the template: its text is the module's text
+    # the driver (which uses numba's njit itself): its text is the engine module's text
+    jitted = [m for m in jitted if m != "pinilc.sim.engines.kernel"]
     missing = sorted(set(jitted) - set(codegen.KERNEL_SOURCES))
     assert not missing, f"numba modules missing from codegen.KERNEL_SOURCES: {missing}"
 
