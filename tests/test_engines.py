@@ -265,8 +265,9 @@ def test_every_module_with_numba_functions_is_in_the_cache_key():
         spec = importlib.util.find_spec(mod.name)
         if spec is None or not spec.origin or not spec.origin.endswith(".py"):
             continue
-        text = Path(spec.origin).read_text(encoding="utf-8")
-        if "from pinilc.jit import" in text or mod.name == "pinilc.jit":
+        # its imports, read from its syntax tree (the generated module's header inside a
+        # string of codegen.py is not an import)
+        if "pinilc.jit" in codegen._pinilc_imports(mod.name) or mod.name == "pinilc.jit":
             jitted.append(mod.name)
     # the driver (which uses numba's njit itself): its text is the engine module's text
     jitted = [m for m in jitted if m != "pinilc.sim.engines.kernel"]
