@@ -51,11 +51,24 @@ def save_figure(fig: Figure, stem, formats=("png", "svg"), *, dpi: float = 150) 
         raise InvalidParameterError("formats", formats, "at least one format, e.g. ('png',)")
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
-    written = []
-    for fmt in formats:
-        target = stem.parent / f"{stem.name}.{fmt}"
-        with atomic_open(target, "wb") as fh, rc_context({"svg.hashsalt": "pinilc"}):
-            metadata = {"Date": None} if fmt in ("svg", "pdf") else None
-            fig.savefig(fh, format=fmt, dpi=dpi, metadata=metadata)
-        written.append(target)
+    written = {}
+    engine = fig.get_layout_engine()
+    # vector formats first: their layout is computed as if each were saved alone (so the same
+    # figure gives the same SVG bytes whatever else is saved); the formats after the first
+    # reuse its layout (constrained layout was half of a figure's save time, measured in
+    # `pinilc reproduce`)
+    order = sorted(formats, key=lambda f: f not in ("svg", "pdf"))
+    try:
+        for i, fmt in enumerate(order):
+            target = stem.parent / f"{stem.name}.{fmt}"
+            with atomic_open(target, "wb") as fh, rc_context({"svg.hashsalt": "pinilc"}):
+                metadata = {"Date": None} if fmt in ("svg", "pdf") else None
+                fig.savefig(fh, format=fmt, dpi=dpi, metadata=metadata)
+            written[fmt] = target
+            if i == 0 and engine is not None:
+                fig.set_layout_engine("none")
+    finally:
+        if engine is not None:
+            fig.set_layout_engine(engine)
+    written = [written[fmt] for fmt in formats]
     return written
