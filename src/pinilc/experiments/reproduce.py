@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -119,10 +120,12 @@ def plan(base: Scenario | None = None, quick: bool = False,
 
 def reproduce(out, *, quick: bool = False, engine: str | None = None, progress: bool = True,
               base: Scenario | None = None, studies: tuple[str, ...] | None = None,
-              gallery=None) -> dict:
+              gallery=None, workers: int | None = None) -> dict:
     """Run the reproduction and write figures, tables and ``REPORT.md`` into ``out``.
 
     ``gallery``: a directory to copy the README's figures into (:data:`GALLERY`).
+    ``workers``: processes for the experiments (default: the machine's cores, at most 4; 1 runs
+    every experiment in this process). The measurements do not depend on it.
     Returns a summary dict (paths and the measured tables).
     """
     engine = "auto" if engine is None else engine
@@ -141,7 +144,8 @@ def reproduce(out, *, quick: bool = False, engine: str | None = None, progress: 
     remove_stale(final.parent, final.name)
     out = temp_dir_beside(final)
     try:
-        result = _reproduce_into(out, final, all_plans, quick, engine, progress, gallery)
+        result = _reproduce_into(out, final, all_plans, quick, engine, progress, gallery,
+                                 workers)
     except BaseException:
         shutil.rmtree(out, ignore_errors=True)
         raise
@@ -165,7 +169,20 @@ def _check_reproduction_dir(final: Path) -> None:
                           + "); choose an empty or new directory, or a previous reproduction's")
 
 
-def _reproduce_into(out, final, all_plans, quick, engine, progress, gallery) -> dict:
+def _run_job(scenario: dict):
+    """One experiment in a pool worker (the scenario as its dict)."""
+    from pinilc.sim.simulate import run_experiment
+
+    return run_experiment(Scenario.from_dict(scenario))
+
+
+def _cost(sc: Scenario) -> float:
+    """Relative cost: the steps of the experiment (the longest start first on the pool)."""
+    return sc.iterations * sc.duration / sc.dt
+
+
+def _reproduce_into(out, final, all_plans, quick, engine, progress, gallery,
+                    workers=None) -> dict:
     from pinilc.output import report as report_mod
     from pinilc.sim.simulate import run_experiment
 
@@ -180,22 +197,44 @@ def _reproduce_into(out, final, all_plans, quick, engine, progress, gallery) -> 
 
         bar = tqdm(total=n_total, desc="reproduce", unit="experiment")
     t0 = time.perf_counter()
-    results: dict[str, dict] = {}
-    for study, scenarios in all_plans.items():
-        results[study] = {}
+    jobs = [(study, label, sc.replace(engine=engine))
+            for study, scenarios in all_plans.items() for label, sc in scenarios.items()]
+    done: dict[tuple[str, str], object] = {}
+
+    def finished(study, label, exp):
+        done[study, label] = exp
         if bar is not None:
             bar.set_description(f"reproduce: {study}")
-        for label, sc in scenarios.items():
-            sc = sc.replace(engine=engine)
-            exp = run_experiment(sc, on_build=on_build)
-            results[study][label] = exp
-            if study in ("main", "lambda", "baselines"):
-                exp.save(out / "experiments" / sc.name)
-            if bar is not None:
-                bar.set_postfix_str(label)
-                bar.update(1)
+            bar.set_postfix_str(label)
+            bar.update(1)
+
+    # the first in this process (an engine build announces itself there), the rest on a
+    # process pool (the experiments are independent; each result is the same as run alone)
+    if jobs:
+        study, label, sc = jobs[0]
+        finished(study, label, run_experiment(sc, on_build=on_build))
+    if workers is None:
+        from pinilc.experiments.studies.running import default_workers
+
+        workers = min(default_workers(), len(jobs) - 1)
+    workers = int(workers)
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(_run_job, sc.to_dict()): (study, label)
+                       for study, label, sc in sorted(jobs[1:], key=lambda j: -_cost(j[2]))}
+            for future in as_completed(futures):
+                finished(*futures[future], future.result())
+    else:
+        for study, label, sc in jobs[1:]:
+            finished(study, label, run_experiment(sc, on_build=on_build))
     if bar is not None:
         bar.close()
+    results: dict[str, dict] = {}
+    for study, label, sc in jobs:  # in the plan's order
+        exp = done[study, label]
+        results.setdefault(study, {})[label] = exp
+        if study in ("main", "lambda", "baselines"):
+            exp.save(out / "experiments" / sc.name)
     wall = time.perf_counter() - t0
     tables = measure(results)
     tables["wall_time"] = wall
