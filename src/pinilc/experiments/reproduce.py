@@ -242,7 +242,7 @@ def _reproduce_into(out, final, all_plans, quick, engine, progress, gallery,
                                          for exp in runs.values()}))
     tables["quick"] = quick
     _write_tables(out / "tables", tables)
-    figures = make_figures(results, out / "figures")
+    figures = make_figures(results, out / "figures", workers)
     report_mod.write_report(out, tables, figures)
     replace_dir(out, final)
     figures = {name: [str(final / Path(p).relative_to(out)) for p in paths]
@@ -512,8 +512,48 @@ def _write_tables(d: Path, tables: dict) -> None:
 
 
 # ---------------------------------------------------------------------------- figures
-def make_figures(results: dict, d: Path) -> dict[str, list[str]]:
-    """Draw and save every figure; returns {name: [file paths]}."""
+def make_figures(results: dict, d: Path, workers: int = 1) -> dict[str, list[str]]:
+    """Draw and save every figure; returns {name: [file paths]} (in the order below).
+
+    ``workers`` > 1 draws them on a process pool (each figure is drawn and saved alone, so the
+    files are the same)."""
+    jobs = []  # (name, function of pinilc.output.plots, arguments, keyword arguments)
+    for c, exp in results.get("main", {}).items():
+        jobs += [(f"fig3_position_errors_{c}", "position_errors", (exp,), {}),
+                 (f"fig4_velocity_errors_{c}", "velocity_errors", (exp,), {}),
+                 (f"fig5_max_errors_{c}", "max_errors", (exp,), {}),
+                 (f"control_input_{c}", "control_input", (exp,), {})]
+        if exp.trials[-1].theta is not None:
+            jobs.append((f"theta_{c}", "theta_history", (exp,), {}))
+    lam = results.get("lambda", {})
+    for c in ("screw_angle", "nut_position"):
+        sel = {label.split(" | ")[1]: exp for label, exp in lam.items()
+               if label.startswith(c + " |")}
+        if sel:
+            jobs += [(f"fig6_screw_velocity_error_{c}", "screw_errors", (sel,),
+                      {"quantity": "edot"}),
+                     (f"fig7_screw_angle_error_{c}", "screw_errors", (sel,), {"quantity": "e"})]
+    if "steps" in results:
+        rows = [r for r in measure({"steps": results["steps"]})["steps"] if r["joint"] > 0
+                and r["scheme"] == "implicit"]
+        jobs.append(("step_convergence", "step_convergence", (rows,), {}))
+    base = results.get("baselines", {})
+    for c in ("screw_angle", "direct"):
+        sel = {label.split(" | ")[1]: exp for label, exp in base.items()
+               if label.startswith(c + " |")}
+        if sel:
+            jobs.append((f"baselines_{c}", "baselines", (sel,), {}))
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+            drawn = dict(pool.map(_draw, [(d,) + job for job in jobs]))
+    else:
+        drawn = dict(_draw((d,) + job) for job in jobs)
+    return {name: drawn[name] for name, *_ in jobs}
+
+
+def _draw(job) -> tuple[str, list[str]]:
+    """One figure of :func:`make_figures`: drawn, saved, closed."""
+    d, name, function, args, kwargs = job
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -521,35 +561,8 @@ def make_figures(results: dict, d: Path) -> dict[str, list[str]]:
 
     from pinilc.output import plots
 
-    figs: dict[str, list[str]] = {}
-
-    def save(name, fig):
-        paths = plots.save_figure(fig, d / name)
-        figs[name] = [str(p) for p in paths]
+    fig = getattr(plots, function)(*args, **kwargs)
+    try:
+        return name, [str(p) for p in plots.save_figure(fig, d / name)]
+    finally:
         plt.close(fig)
-
-    for c, exp in results.get("main", {}).items():
-        save(f"fig3_position_errors_{c}", plots.position_errors(exp))
-        save(f"fig4_velocity_errors_{c}", plots.velocity_errors(exp))
-        save(f"fig5_max_errors_{c}", plots.max_errors(exp))
-        save(f"control_input_{c}", plots.control_input(exp))
-        if exp.trials[-1].theta is not None:
-            save(f"theta_{c}", plots.theta_history(exp))
-    lam = results.get("lambda", {})
-    for c in ("screw_angle", "nut_position"):
-        sel = {label.split(" | ")[1]: exp for label, exp in lam.items()
-               if label.startswith(c + " |")}
-        if sel:
-            save(f"fig6_screw_velocity_error_{c}", plots.screw_errors(sel, quantity="edot"))
-            save(f"fig7_screw_angle_error_{c}", plots.screw_errors(sel, quantity="e"))
-    if "steps" in results:
-        rows = [r for r in measure({"steps": results["steps"]})["steps"] if r["joint"] > 0
-                and r["scheme"] == "implicit"]
-        save("step_convergence", plots.step_convergence(rows))
-    base = results.get("baselines", {})
-    for c in ("screw_angle", "direct"):
-        sel = {label.split(" | ")[1]: exp for label, exp in base.items()
-               if label.startswith(c + " |")}
-        if sel:
-            save(f"baselines_{c}", plots.baselines(sel))
-    return figs
