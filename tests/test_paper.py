@@ -10,7 +10,8 @@ import pytest
 
 from pinilc.errors import InvalidParameterError, ShapeError
 from pinilc.model import paper
-from pinilc.model.paper import COORDINATES, FINDINGS, Errata
+from pinilc.model.findings import FINDINGS
+from pinilc.model.paper import COORDINATES, Errata
 from pinilc.model.parameters import ArmParameters
 from pinilc.model.transmission import ScrewNut
 

@@ -69,7 +69,7 @@ def render(tables: dict, figures: dict, out: Path, check_report=None) -> str:
 
 
 def _errata(L, check_report, claims):
-    from pinilc.model.paper import FINDINGS
+    from pinilc.model.findings import FINDINGS
 
     A = L.append
     A("## Errata and findings in the paper")
