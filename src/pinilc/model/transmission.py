@@ -90,6 +90,11 @@ def _eq4(delta: float, psi: float, friction: float) -> tuple[float, float, float
     return s_x, s_z, lam_u, lam_d
 
 
+def _derived(attr: str, doc: str) -> property:
+    """A read-only property returning what ``__post_init__`` cached in ``attr`` (a float)."""
+    return property(lambda self: getattr(self, attr), doc=doc)
+
+
 @dataclass(frozen=True)
 class ScrewNut:
     """Power screw and nut of the lift joint (paper eqs. (3)-(4)).
@@ -181,31 +186,17 @@ class ScrewNut:
         """Flank half-angle psi [rad]."""
         return math.radians(self.thread_angle)
 
-    @property
-    def lead_angle(self) -> float:
-        """Lead angle delta [rad] (under eq. (4); depends on ``lead_angle_mode``)."""
-        return self._delta
-
-    @property
-    def tan_lead(self) -> float:
-        """tan(delta) [-]: nut travel per screw rotation is r tan(delta) [m/rad]."""
-        return self._tan
-
-    @property
-    def normal_flank_angle(self) -> float:
-        """Flank angle in the plane normal to the thread, alpha_n [rad]: tan(alpha_n) =
-        tan(psi) cos(delta)."""
-        return self._alpha_n
-
-    @property
-    def s_x(self) -> float:
-        """S_x = -sin(delta) cos(psi) / sqrt(1 - (sin(delta) sin(psi))^2) [-], eq. (4)."""
-        return self._s_x
-
-    @property
-    def s_z(self) -> float:
-        """S_z = cos(delta) cos(psi) / sqrt(1 - (sin(delta) sin(psi))^2) [-], eq. (4)."""
-        return self._s_z
+    lead_angle = _derived(
+        "_delta", "Lead angle delta [rad] (under eq. (4); depends on ``lead_angle_mode``).")
+    tan_lead = _derived(
+        "_tan", "tan(delta) [-]: nut travel per screw rotation is r tan(delta) [m/rad].")
+    normal_flank_angle = _derived(
+        "_alpha_n", "Flank angle in the plane normal to the thread, alpha_n [rad]: "
+        "tan(alpha_n) = tan(psi) cos(delta).")
+    s_x = _derived(
+        "_s_x", "S_x = -sin(delta) cos(psi) / sqrt(1 - (sin(delta) sin(psi))^2) [-], eq. (4).")
+    s_z = _derived(
+        "_s_z", "S_z = cos(delta) cos(psi) / sqrt(1 - (sin(delta) sin(psi))^2) [-], eq. (4).")
 
     # ------------------------------------------------------------ eq. (4) ratios
     @property
