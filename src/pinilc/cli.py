@@ -324,32 +324,35 @@ def _examples(*lines: str) -> str:
     return "examples:\n" + "".join(f"  {line}\n" for line in lines)
 
 
+def _command(sub, name: str, func, help: str, *examples: str, **kwargs) -> argparse.ArgumentParser:
+    """The parser of sub-command ``name``: its ``help``, the ``examples`` as its epilog (printed
+    as written), ``func`` to run."""
+    c = sub.add_parser(name, help=help, formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog=_examples(*examples) if examples else None, **kwargs)
+    c.set_defaults(func=func)
+    return c
+
+
 def build_parser() -> argparse.ArgumentParser:
-    raw = argparse.RawDescriptionHelpFormatter
     p = argparse.ArgumentParser(prog="pinilc", description=DESCRIPTION, epilog=EPILOG,
-                                formatter_class=raw)
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"pinilc {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    c = sub.add_parser("check", help="cross-check Pinocchio, SymPy and the paper's equations",
-                       formatter_class=raw, epilog=_examples("pinilc check --states 1000"))
+    c = _command(sub, "check", cmd_check, "cross-check Pinocchio, SymPy and the paper's equations",
+                 "pinilc check --states 1000")
     c.add_argument("--states", type=_int_at_least(1), default=200,
                    help="random states (default 200)")
     c.add_argument("--seed", type=_int_at_least(0), default=0,
                    help="seed of the random states (an integer >= 0, default 0)")
-    c.set_defaults(func=cmd_check)
 
-    b = sub.add_parser("robots", help="list the robots known by name and where they are",
-                       formatter_class=raw,
-                       epilog=_examples("pinilc robots", "pinilc simulate paper --set robot=ur5 "
-                                        "--out out/ur5"))
-    b.set_defaults(func=cmd_robots)
+    _command(sub, "robots", cmd_robots, "list the robots known by name and where they are",
+             "pinilc robots", "pinilc simulate paper --set robot=ur5 --out out/ur5")
 
-    s = sub.add_parser("simulate", help="run one scenario and save its result",
-                       formatter_class=raw, epilog=_examples(
-                           "pinilc simulate paper --out runs/paper",
-                           "pinilc simulate paper --set coordinate=direct --set iterations=10 "
-                           "--out runs/direct"))
+    s = _command(sub, "simulate", cmd_simulate, "run one scenario and save its result",
+                 "pinilc simulate paper --out runs/paper",
+                 "pinilc simulate paper --set coordinate=direct --set iterations=10 "
+                 "--out runs/direct")
     s.add_argument("scenario", help="scenario TOML file, or 'paper'")
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key (repeatable), e.g. --set friction=0.19")
@@ -362,12 +365,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--yes", action="store_true",
                    help="start a run estimated to take longer than the time limit")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
-    s.set_defaults(func=cmd_simulate)
 
-    r = sub.add_parser("reproduce", help="reproduce the paper's §III: figures, tables, REPORT.md",
-                       formatter_class=raw,
-                       epilog=_examples("pinilc reproduce --out reproduction",
-                                        "pinilc reproduce --quick --out /tmp/repro"))
+    r = _command(sub, "reproduce", cmd_reproduce,
+                 "reproduce the paper's §III: figures, tables, REPORT.md",
+                 "pinilc reproduce --out reproduction", "pinilc reproduce --quick --out /tmp/repro")
     r.add_argument("--out", default="reproduction", help="output directory")
     r.add_argument("--quick", action="store_true", help="reduced runs (smoke test)")
     r.add_argument("--engine", choices=("auto", "pinocchio", "compiled"), default=None,
@@ -376,9 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--gallery", default=None, metavar="DIR",
                    help="also copy the README's figures into DIR (docs/gallery)")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
-    r.set_defaults(func=cmd_reproduce)
 
-    v = sub.add_parser("view", help="animate a saved result with meshcat / export static HTML")
+    v = _command(sub, "view", cmd_view, "animate a saved result with meshcat / export static HTML")
     v.add_argument("result", help="result directory written by simulate")
     v.add_argument("--html", default=None, help="write a self-contained HTML file instead")
     v.add_argument("--overwrite", action="store_true", help="replace an existing --html file")
@@ -390,26 +390,21 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--tool-frame", default=None, metavar="FRAME",
                    help="frame drawn as the tool tip (default: the paper arm's 'tool', else the "
                         "last joint's child link; e.g. tool0 on the UR5)")
-    v.set_defaults(func=cmd_view)
 
-    x = sub.add_parser("export", help="write a saved result's time series as CSV and/or .mat",
-                       formatter_class=raw, epilog=_examples(
-                           "pinilc export runs/paper --csv runs/paper/csv",
-                           "pinilc export runs/paper --mat paper.mat --csv csv "
-                           "--per-iteration"))
+    x = _command(sub, "export", cmd_export, "write a saved result's time series as CSV and/or .mat",
+                 "pinilc export runs/paper --csv runs/paper/csv",
+                 "pinilc export runs/paper --mat paper.mat --csv csv --per-iteration")
     x.add_argument("result", help="directory written by `pinilc simulate --out`")
     x.add_argument("--csv", default=None, help="directory for CSV files (units in the headers)")
     x.add_argument("--per-iteration", action="store_true",
                    help="one CSV file per iteration (default: one long table)")
     x.add_argument("--mat", default=None, help="MATLAB .mat file to write")
-    x.set_defaults(func=cmd_export)
 
-    w = sub.add_parser("sweep", help="run a scenario over a grid of values and seeds",
-                       formatter_class=raw, epilog=_examples(
-                           "pinilc sweep paper --grid friction=0.10:0.25:7 --grid "
-                           "thread_angle=5,10,15,20 --seeds 10 --workers 2 --out sweeps/screw",
-                           "pinilc sweep --plot --out sweeps/screw",
-                           "(an interrupted sweep resumes: run the same command again)"))
+    w = _command(sub, "sweep", cmd_sweep, "run a scenario over a grid of values and seeds",
+                 "pinilc sweep paper --grid friction=0.10:0.25:7 --grid "
+                 "thread_angle=5,10,15,20 --seeds 10 --workers 2 --out sweeps/screw",
+                 "pinilc sweep --plot --out sweeps/screw",
+                 "(an interrupted sweep resumes: run the same command again)")
     w.add_argument("scenario", nargs="?",
                    help="scenario TOML file, or 'paper' (omit with --plot to draw an existing "
                         "sweep)")
@@ -432,13 +427,11 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--yes", action="store_true",
                    help="start a sweep estimated to take longer than the time limit")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
-    w.set_defaults(func=cmd_sweep)
 
-    lr = sub.add_parser("learn", help="commit the learning of a trial logged elsewhere into a "
-                        "learned state (pinilc.ServoController)", formatter_class=raw,
-                        epilog=_examples("pinilc learn trial3.csv --state learned.npz "
-                                         "--scenario paper --set control_rate=1000 "
-                                         "--table next.csv"))
+    lr = _command(sub, "learn", cmd_learn, "commit the learning of a trial logged elsewhere into "
+                  "a learned state (pinilc.ServoController)",
+                  "pinilc learn trial3.csv --state learned.npz --scenario paper "
+                  "--set control_rate=1000 --table next.csv")
     lr.add_argument("log", help="the recorded trial: CSV or NPZ of t, q, qdot, u per sample")
     lr.add_argument("--state", required=True, help="the learned state file (.npz; created "
                     "with --scenario when absent)")
@@ -448,16 +441,14 @@ def build_parser() -> argparse.ArgumentParser:
     lr.add_argument("--table", help="also write the next trial's memory on the sample grid "
                     "(CSV)")
     lr.add_argument("--overwrite", action="store_true", help="replace existing outputs")
-    lr.set_defaults(func=cmd_learn)
 
-    t = sub.add_parser("study", help="run a study beyond the paper (see docs/studies.md)",
-                       formatter_class=raw, epilog_factory=_study_epilog)
+    t = _command(sub, "study", cmd_study, "run a study beyond the paper (see docs/studies.md)",
+                 epilog_factory=_study_epilog)
     t.add_argument("name", help="the study (listed below), or 'all'")
     t.add_argument("--out", required=True, help="output directory (created)")
     t.add_argument("--quick", action="store_true",
                    help="reduced runs for a smoke test (seconds; not the study's findings)")
     t.add_argument("--quiet", action="store_true", help="no progress bars")
-    t.set_defaults(func=cmd_study)
     return p
 
 
