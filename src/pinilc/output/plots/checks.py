@@ -29,6 +29,20 @@ from pinilc.output.plots.style import (
 __all__ = ["baselines", "control_input", "step_convergence", "theta_history"]
 
 
+def _stacked_per_iteration(trials, name: str, n_axes: int, figsize) -> tuple[Figure, list]:
+    """A figure of ``n_axes`` stacked axes sharing t: column c of each trial's array ``name``
+    against t on axis c, one colour per iteration (over the samples both arrays hold)."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    axes = fig.subplots(n_axes, 1, sharex=True, squeeze=False)[:, 0]
+    for trial, colour in zip(trials, _iteration_colours(len(trials)), strict=True):
+        t = np.asarray(trial.t, dtype=float)
+        y = np.asarray(getattr(trial, name), dtype=float)
+        k = min(len(t), len(y))
+        for c, ax in enumerate(axes):
+            ax.plot(t[:k], y[:k, c], color=colour, lw=1.0, label=_trial_label(trial))
+    return fig, axes
+
+
 def control_input(experiment, *, figsize=(8.0, 7.5)) -> Figure:
     """The control input of eq. (7) per iteration: motor torque T (joint 1), tau_2 and tau_3.
 
@@ -52,15 +66,7 @@ def control_input(experiment, *, figsize=(8.0, 7.5)) -> Figure:
     coordinate = _coordinate(experiment)
     units = joint_units(coordinate, "tau")
     symbols = ("$F$" if coordinate == "direct" else "$T$", "$\\tau_2$", "$\\tau_3$")
-    fig = Figure(figsize=figsize, layout="constrained")
-    axes = fig.subplots(3, 1, sharex=True, squeeze=False)[:, 0]
-    colours = _iteration_colours(len(trials))
-    for trial, colour in zip(trials, colours, strict=True):
-        t = np.asarray(trial.t, dtype=float)
-        u = np.asarray(trial.tau, dtype=float)
-        k = min(len(t), len(u))
-        for j, ax in enumerate(axes):
-            ax.plot(t[:k], u[:k, j], color=colour, lw=1.0, label=_trial_label(trial))
+    fig, axes = _stacked_per_iteration(trials, "tau", 3, figsize)
     for j, ax in enumerate(axes):
         ax.set_ylabel(f"{symbols[j]} [{units[j].split(' of ')[0]}]")
         what = units[0].split(" of ")[1] if j == 0 else "joint torque"
@@ -250,16 +256,8 @@ def theta_history(experiment, *, figsize=(8.0, 9.0)) -> Figure:
         controller = getattr(experiment.scenario, "controller", "?")
         raise InvalidParameterError("experiment", f"controller {controller!r} (no theta)",
                                     "an adaptive_ilc experiment whose trials carry theta")
-    n_theta = np.asarray(trials[0].theta).shape[1]
-    fig = Figure(figsize=figsize, layout="constrained")
-    axes = fig.subplots(n_theta, 1, sharex=True, squeeze=False)[:, 0]
-    colours = _iteration_colours(len(trials))
-    for trial, colour in zip(trials, colours, strict=True):
-        t = np.asarray(trial.t, dtype=float)
-        th = np.asarray(trial.theta, dtype=float)
-        k = min(len(t), len(th))
-        for c, ax in enumerate(axes):
-            ax.plot(t[:k], th[:k, c], color=colour, lw=1.0, label=_trial_label(trial))
+    fig, axes = _stacked_per_iteration(trials, "theta", np.asarray(trials[0].theta).shape[1],
+                                       figsize)
     for c, ax in enumerate(axes):
         ax.set_ylabel(f"$\\hat\\theta_{c + 1}$")
         ax.grid(True, alpha=0.3)
