@@ -481,6 +481,14 @@ def test_integer_keys_are_bounded(text, match):
         Scenario.paper().with_overrides(["control_rate=1000", text])
 
 
+@pytest.mark.parametrize("key, whole", [("iterations", 2), ("screw_joint", 0)],
+                         ids=["int", "optional_int"])
+def test_a_fractional_integer_is_refused_with_a_hint(key, whole):
+    with pytest.raises(ScenarioError, match=rf"`{key}` = 1\.5.*without a decimal point"):
+        Scenario.paper().replace(**{key: 1.5})
+    assert getattr(Scenario.paper().replace(**{key: whole}), key) == whole
+
+
 def test_largest_encoder_is_accepted():
     s = Scenario.paper().replace(control_rate=1000.0, encoder_counts=2**31)
     assert s.encoder_counts == 2**31

@@ -159,7 +159,9 @@ class KeySpec:
             if self.choices and value not in self.choices:
                 raise self.error(value, _suggest(value, self.choices))
             return value
-        if self.kind == "int":
+        if self.kind == "optional_int" and value is None:
+            return None
+        if self.kind in ("int", "optional_int"):
             if not _is_int(value):
                 hint = (" (write an integer without a decimal point)"
                         if _is_number(value) else "")
@@ -174,48 +176,15 @@ class KeySpec:
                     isinstance(x, str) and x for x in value):
                 raise self.error(_show(value))
             return tuple(value)
-        if self.kind == "optional_int":
-            if value is None:
-                return None
-            if not _is_int(value):
-                raise self.error(value)
-            value = int(value)
-            self._check_bounds(value, value)
-            return value
         if self.kind in ("joints", "list"):
             if _is_number(value):
                 value = [value]
-            if isinstance(value, np.ndarray):
-                items = value.tolist() if value.ndim == 1 else None
-            elif isinstance(value, (list, tuple)):
-                items = list(value)
-            else:
-                items = None
             least = 1 if self.kind == "joints" else 0
-            if items is None or not least <= len(items) <= MAX_JOINTS or not all(
-                    _is_number(x) and math.isfinite(float(x)) for x in items):
-                raise self.error(_show(value))
-            out = tuple(float(x) for x in items)
-            for x in out:
-                self._check_bounds(x, _show(value))
-            return out
+            return self._floats(value, lambda count: least <= count <= MAX_JOINTS)
         if self.kind == "vector":
             if self.broadcast and _is_number(value):
                 value = [value] * self.length
-            if isinstance(value, np.ndarray):
-                items = value.tolist() if value.ndim == 1 else None
-            elif isinstance(value, (list, tuple)):
-                items = list(value)
-            else:
-                items = None
-            if items is None or len(items) != self.length:
-                raise self.error(_show(value))
-            if not all(_is_number(x) and math.isfinite(float(x)) for x in items):
-                raise self.error(_show(value))
-            out = tuple(float(x) for x in items)
-            for x in out:
-                self._check_bounds(x, _show(value))
-            return out
+            return self._floats(value, lambda count: count == self.length)
         if self.kind == "optional_float" and value is None:
             return None
         # float or optional_float
@@ -223,6 +192,23 @@ class KeySpec:
             raise self.error(value)
         out = float(value)
         self._check_bounds(out, value)
+        return out
+
+    def _floats(self, value, count_ok) -> tuple[float, ...]:
+        """The entries of a 1-D array, list or tuple as finite floats within the bounds, their
+        count accepted by ``count_ok``; else the key's error showing ``value``."""
+        if isinstance(value, np.ndarray):
+            items = value.tolist() if value.ndim == 1 else None
+        elif isinstance(value, (list, tuple)):
+            items = list(value)
+        else:
+            items = None
+        if items is None or not count_ok(len(items)) or not all(
+                _is_number(x) and math.isfinite(float(x)) for x in items):
+            raise self.error(_show(value))
+        out = tuple(float(x) for x in items)
+        for x in out:
+            self._check_bounds(x, _show(value))
         return out
 
     def _check_bounds(self, x, shown) -> None:
