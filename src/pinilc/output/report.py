@@ -57,8 +57,7 @@ def render(tables: dict, figures: dict, out: Path, check_report=None) -> str:
     if "steps_summary" in tables:
         _steps(L, tables, claims)
     if figures:
-        A("## Figures")
-        A("")
+        _section(L, "Figures")
         for name, paths in figures.items():
             png = [p for p in paths if p.endswith(".png")]
             if png:
@@ -68,12 +67,16 @@ def render(tables: dict, figures: dict, out: Path, check_report=None) -> str:
     return "\n".join(L) + "\n"
 
 
+def _section(L: list, title: str):
+    """Open a section of the report: its heading and a blank line; returns ``L.append``."""
+    L += [f"## {title}", ""]
+    return L.append
+
+
 def _errata(L, check_report, claims):
     from pinilc.model.findings import FINDINGS
 
-    A = L.append
-    A("## Errata and findings in the paper")
-    A("")
+    A = _section(L, "Errata and findings in the paper")
     A("Each numerical erratum has a switch in `pinilc.model.paper.Errata`; the printed and the "
       "corrected forms are both evaluable and tested (`tests/test_paper.py`, "
       "`tests/test_crosscheck.py`).")
@@ -126,9 +129,7 @@ def _errata(L, check_report, claims):
 
 def _main(L, main, claims):
     verdicts = claims.get("main", {})
-    A = L.append
-    A("## §III.B — the paper's experiment (Figs. 3-5)")
-    A("")
+    A = _section(L, "§III.B — the paper's experiment (Figs. 3-5)")
     for c, m in main.items():
         A(f"### `{c}` (joint 1 in {JOINT1_UNIT[c]}, joints 2-3 in rad) — status {m['status']}")
         A("")
@@ -193,9 +194,7 @@ def _main(L, main, claims):
 
 
 def _lambda(L, lam, claims):
-    A = L.append
-    A("## §III.C — the impact of Lambda (Figs. 6-7)")
-    A("")
+    A = _section(L, "§III.C — the impact of Lambda (Figs. 6-7)")
     rows = []
     for label, m in lam.items():
         rows.append([label, _fmt(m["lambda_up"], 4), _fmt(m["lambda_down"], 4), m["status"],
@@ -222,9 +221,7 @@ def _lambda(L, lam, claims):
 
 
 def _screw(L, screw, claims):
-    A = L.append
-    A("## Conclusion — friction and thread angle")
-    A("")
+    A = _section(L, "Conclusion — friction and thread angle")
     rows = [[label, _fmt(m["lambda_up"], 4), _fmt(m["lambda_down"], 4), m["status"],
              _fmt(m["final_max_abs_e"][0]), _fmt(m["final_max_abs_edot"][0])]
             for label, m in screw.items()]
@@ -262,9 +259,7 @@ def _which_lambda(L, w):
 
 
 def _baselines(L, base, claims):
-    A = L.append
-    A("## Baselines named in the paper's introduction")
-    A("")
+    A = _section(L, "Baselines named in the paper's introduction")
     rows = []
     for label, m in base.items():
         first = m["max_abs_e"][0] if m["max_abs_e"] else [math.nan] * 3
@@ -310,9 +305,7 @@ def _baselines(L, base, claims):
 
 
 def _steps(L, tables, claims):
-    A = L.append
-    A("## Step convergence and the choice of dt")
-    A("")
+    A = _section(L, "Step convergence and the choice of dt")
     rule = claims.get("step_rule", {"floor": math.nan, "rel": math.nan, "abs": math.nan})
     STEP_FLOOR, STEP_RULE_REL, STEP_RULE_ABS = rule["floor"], rule["rel"], rule["abs"]
 
