@@ -47,13 +47,11 @@ from pinilc.sim.inclusion import (
     solver_scratch,
     tanh_equation,
 )
+from pinilc.sim.results import ARRAY_FIELDS, METRIC_NAMES
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
 from pinilc.sim.step import SCHEMES, SIGNS
 
-METRICS = ("max_abs_e", "max_abs_edot", "rms_e", "rms_edot")
-ARRAYS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "motor_torque", "nut_force", "lam",
-          "theta", "edot_law", "sigma")
 RTOL_SGN = 1e-10
 RTOL_TANH = 1e-6
 RTOL_DYNAMICS = 1e-12   # generated M, bias, C w, G, Y_b vs Pinocchio
@@ -76,10 +74,10 @@ def assert_agree(ref, comp, rtol, what):
         it = tr.iteration
         assert tc.steps == tr.steps and tc.status == tr.status, f"{what}: trial {it}"
         assert tc.disturbance_amplitude == tr.disturbance_amplitude, f"{what}: d_m {it}"
-        for name in METRICS:
+        for name in METRIC_NAMES:
             np.testing.assert_allclose(getattr(tc, name), getattr(tr, name), rtol=rtol,
                                        atol=1e-300, err_msg=f"{what}: {name} of iteration {it}")
-        for name in ARRAYS:
+        for name in ARRAY_FIELDS:
             a, b = getattr(tr, name), getattr(tc, name)
             if a is None:
                 assert b is None, f"{what}: {name} should be None"

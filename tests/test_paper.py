@@ -240,13 +240,16 @@ def test_psi_into_writes_only_its_entries_and_psi13_is_g_r_lambda():
 
 
 def test_psi_into_compiles_with_numba():
+    """Compiled, psi_into writes the closed form typed here (not psi, which calls it)."""
     numba = pytest.importorskip("numba")
     fast = numba.njit(paper.psi_into)
     out = np.zeros((3, 4))
-    fast(out, 0.7, 1.5, -2.0, 0.5)
-    np.testing.assert_allclose(out, paper.psi([0, 0, 0.7], [1.0, 1.5, -2.0], PARAMS, SCREW,
-                                              "screw_angle", lam=0.5 / (PARAMS.g * SCREW.radius)),
-                               rtol=1e-15, err_msg="numba psi_into")
+    q3, v2, v3, p13 = 0.7, 1.5, -2.0, 0.5
+    fast(out, q3, v2, v3, p13)
+    s3 = math.sin(q3)
+    expected = [[0.0, 0.0, p13, 0.0], [s3 * v3, s3 * (v2 + v3), 0.0, 0.0],
+                [-s3 * v2, 0.0, 0.0, 0.0]]
+    np.testing.assert_allclose(out, expected, rtol=1e-15, atol=0, err_msg="numba psi_into")
 
 
 # ------------------------------------------------------------------- validation

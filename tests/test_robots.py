@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from planar_arm import C1, C2, I1, I2, L1, M1, M2, planar_urdf
 
 from pinilc.errors import InvalidParameterError, ModelError, ScenarioError
 from pinilc.model.plant import Plant
@@ -16,29 +17,6 @@ from pinilc.model.robots import ROBOTS, available_robots, load_robot
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import build_plant, run_experiment
 from pinilc.sim.trajectory import FileTrajectory, SineTrajectory, check_limits, trajectory_of
-
-M1, M2, L1, L2, C1, C2, I1, I2 = 1.3, 0.7, 0.5, 0.4, 0.2, 0.15, 0.03, 0.02
-
-
-def planar_urdf(joint2="revolute", extra="") -> str:
-    """Two links in the x-y plane, joints about z, gravity along -y (the links' x axis)."""
-    lim = '<limit lower="-3" upper="3" effort="100" velocity="10"/>'
-    lim2 = lim if joint2 == "revolute" else ('<limit effort="100" velocity="10"/>'
-                                             if joint2 == "continuous" else lim)
-    return f"""<?xml version="1.0"?>
-<robot name="planar2">
-  <link name="base"/>
-  <link name="l1"><inertial><origin xyz="{C1} 0 0"/><mass value="{M1}"/>
-    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="{I1}" iyz="0" izz="{I1}"/></inertial></link>
-  <link name="l2"><inertial><origin xyz="{C2} 0 0"/><mass value="{M2}"/>
-    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="{I2}" iyz="0" izz="{I2}"/></inertial></link>
-  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
-    <axis xyz="0 0 1"/>{lim}</joint>
-  <joint name="j2" type="{joint2}"><parent link="l1"/><child link="l2"/>
-    <origin xyz="{L1} 0 0"/><axis xyz="0 0 1"/>{lim2}</joint>
-  {extra}
-</robot>
-"""
 
 
 def write(tmp_path, text, name="arm.urdf"):

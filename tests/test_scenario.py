@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pytest
+from planar_arm import planar_urdf
 
 from pinilc.errors import InvalidParameterError, ScenarioError
 from pinilc.model.parameters import PAPER_ARM, ArmParameters
@@ -195,26 +197,22 @@ def test_replace_unknown_key():
 
 
 # ----------------------------------------------------------------------------- files
-def test_file_errors_name_the_file(tmp_path):
+@pytest.mark.parametrize("text, match", [
+    ("[screw]\nfriction = 'high'\n", r"{bad}: `friction` = 'high'.*number"),
+    ("[arm]\nfriction = 0.1\n", r"bad\.toml: `friction`.*\[screw\].*not in \[arm\]"),
+    ("friction = 0.1\n[screw]\nfriction = 0.2\n", r"bad\.toml: `friction`.*given once"),
+    ("[scrw]\nfriction = 0.2\n", r"bad\.toml: `\[scrw\]`.*did you mean 'screw'"),
+    ("[screw]\nfricton = 0.2\n", r"`fricton`.*in table \[screw\].*did you mean"),
+    ("friction = \n", r"`path` = .*bad\.toml.*valid TOML"),
+], ids=["bad value", "wrong table", "given twice", "unknown table", "unknown key", "not TOML"])
+def test_file_errors_name_the_file(tmp_path, text, match):
     bad = tmp_path / "bad.toml"
-    bad.write_text("[screw]\nfriction = 'high'\n")
-    with pytest.raises(ScenarioError, match=rf"{bad}: `friction` = 'high'.*number"):
+    bad.write_text(text)
+    with pytest.raises(ScenarioError, match=match.replace("{bad}", re.escape(str(bad)))):
         Scenario.from_toml(bad)
-    bad.write_text("[arm]\nfriction = 0.1\n")
-    with pytest.raises(ScenarioError, match=r"bad\.toml: `friction`.*\[screw\].*not in \[arm\]"):
-        Scenario.from_toml(bad)
-    bad.write_text("friction = 0.1\n[screw]\nfriction = 0.2\n")
-    with pytest.raises(ScenarioError, match=r"bad\.toml: `friction`.*given once"):
-        Scenario.from_toml(bad)
-    bad.write_text("[scrw]\nfriction = 0.2\n")
-    with pytest.raises(ScenarioError, match=r"bad\.toml: `\[scrw\]`.*did you mean 'screw'"):
-        Scenario.from_toml(bad)
-    bad.write_text("[screw]\nfricton = 0.2\n")
-    with pytest.raises(ScenarioError, match=r"`fricton`.*in table \[screw\].*did you mean"):
-        Scenario.from_toml(bad)
-    bad.write_text("friction = \n")
-    with pytest.raises(ScenarioError, match=r"`path` = .*bad\.toml.*valid TOML"):
-        Scenario.from_toml(bad)
+
+
+def test_missing_file_and_unknown_name_are_named(tmp_path):
     with pytest.raises(ScenarioError, match=r"`path` = .*missing\.toml"):
         Scenario.from_toml(tmp_path / "missing.toml")
     with pytest.raises(ScenarioError, match=r"`scenario` = 'papr'.*did you mean 'paper'"):
@@ -320,20 +318,7 @@ def test_overrides_can_repair_a_file_that_is_invalid_alone(tmp_path):
 
 
 # ----------------------------------------------------------------------------- file paths
-PLANAR_URDF = """<?xml version="1.0"?>
-<robot name="planar2">
-  <link name="base"/>
-  <link name="l1"><inertial><origin xyz="0.2 0 0"/><mass value="1.3"/>
-    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.03"/></inertial></link>
-  <link name="l2"><inertial><origin xyz="0.15 0 0"/><mass value="0.7"/>
-    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial></link>
-  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
-    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
-  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
-    <origin xyz="0.5 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
-</robot>
-"""
+PLANAR_URDF = planar_urdf()
 
 
 def _qd_csv(path: Path) -> Path:
