@@ -17,7 +17,6 @@ from pinilc.control import (
 )
 from pinilc.control.adaptive_ilc import DEADZONE, LEAKAGE, PLAIN, PSI_PAPER, PSI_REGRESSOR
 from pinilc.errors import InvalidParameterError, ScenarioError
-from pinilc.model.paper import psi_entries
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import build_plant, run_experiment
 
@@ -98,12 +97,14 @@ def test_projection_keeps_theta_in_its_box(coordinate):
 
 
 def _phi_T_w(tr, psi13):
-    """phi^T w at the stored samples (phi = [psi, sigma], eq. (7))."""
+    """phi^T w at the stored samples (phi = [psi, sigma], eq. (7)), psi's entries typed here
+    (psi21 = s3 q'3, psi22 = s3 (q'2 + q'3), psi31 = -s3 q'2), not the law's."""
     q, v, w, sig = tr.q, tr.v, tr.edot_law, tr.sigma
     out = np.zeros((len(tr.t), 5))
     for k in range(len(tr.t)):
         p13 = psi13[k]
-        p21, p22, p31 = psi_entries(q[k, 2], v[k, 1], v[k, 2])
+        s3 = math.sin(q[k, 2])
+        p21, p22, p31 = s3 * v[k, 2], s3 * (v[k, 1] + v[k, 2]), -s3 * v[k, 1]
         out[k] = [p21 * w[k, 1] + p31 * w[k, 2], p22 * w[k, 1], p13 * w[k, 0], 0.0,
                   sig[k] @ w[k]]
     return out
@@ -115,10 +116,10 @@ def test_leakage_update_at_the_stored_samples():
     plant = build_plant(sc)
     exp = run_experiment(sc, plant=plant)
     gam = np.array(sc.gamma)
-    ctrl = make_controller(sc, plant)
+    g_r = sc.arm_parameters().g * sc.screw().radius  # psi13 = g r Lambda in screw_angle
     prev = np.zeros_like(exp.trials[0].theta)
     for tr in exp.trials:
-        psi13 = [ctrl.psi13(plant.lam(v1)) for v1 in tr.v[:, 0]]
+        psi13 = [g_r * plant.lam(v1) for v1 in tr.v[:, 0]]
         expected = (1.0 - lk) * prev + gam * _phi_T_w(tr, psi13)
         np.testing.assert_allclose(tr.theta, expected, rtol=1e-12, atol=THETA_TOL,
                                    err_msg=f"leakage update, trial {tr.iteration}")
