@@ -11,7 +11,8 @@ apply, and stores every array of every trial (``Trial`` fields) and every metric
     python benchmarks/numbers_matrix.py --compare before.npz    # on the new code
 
 ``--compare`` prints, per case, the largest relative difference over all arrays (0 means
-bit-identical) and exits 1 if any exceeds ``--rtol`` (default 0: bit for bit).
+bit-identical) and exits 1 if any exceeds ``--rtol`` (default 0: bit for bit). ``--only WORD``
+runs (and compares) only the cases whose name contains WORD, e.g. ``--only regressor_ilc``.
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ def robot_cases() -> dict[str, dict]:
     return out
 
 
-def run_all(quick: bool = False) -> dict[str, np.ndarray]:
+def run_all(quick: bool = False, only: str | None = None) -> dict[str, np.ndarray]:
     from pinilc.sim.scenario import Scenario
     from pinilc.sim.simulate import run_experiment
 
@@ -109,6 +110,8 @@ def run_all(quick: bool = False) -> dict[str, np.ndarray]:
             jobs.append((f"{name}/pinocchio", dict(over, engine="pinocchio")))
     else:
         print("example-robot-data missing: robot cases skipped", file=sys.stderr)
+    if only is not None:
+        jobs = [j for j in jobs if only in j[0].split("/")[0]]
     if quick:
         jobs = jobs[::7]
     t0 = time.perf_counter()
@@ -174,14 +177,16 @@ def main(argv=None) -> int:
     g.add_argument("--compare", metavar="NPZ")
     ap.add_argument("--rtol", type=float, default=0.0)
     ap.add_argument("--quick", action="store_true", help="every 7th case only")
+    ap.add_argument("--only", metavar="WORD", help="only the cases whose name contains WORD")
     a = ap.parse_args(argv)
-    arrays = run_all(a.quick)
+    arrays = run_all(a.quick, a.only)
     if a.write:
         np.savez_compressed(a.write, **arrays)
         print(f"wrote {a.write} ({len(arrays)} arrays)")
         return 0
     with np.load(a.compare) as f:
-        old = {k: f[k] for k in f.files}
+        old = {k: f[k] for k in f.files
+               if a.only is None or a.only in k.split("|")[0].split("/")[0]}
     return compare(old, arrays, a.rtol)
 
 

@@ -9,7 +9,6 @@ import pytest
 from pinilc import status
 from pinilc.control import CONTROLLERS, laws, make_controller
 from pinilc.control.base import Controller, nominal_dtype
-from pinilc.errors import InvalidParameterError
 from pinilc.model.robots import available_robots
 from pinilc.records import Record
 from pinilc.sim import budget, step
@@ -93,13 +92,7 @@ def test_controller_needs_from_scenario():
 @pytest.mark.parametrize("controller", list(CONTROLLERS))
 def test_memory_floats_are_what_begin_experiment_allocates(controller, robot):
     sc = Scenario.paper().replace(controller=controller, robot=robot, **MEMORY_SCENARIO)
-    try:
-        ctrl = make_controller(sc, build_plant(sc))
-    except InvalidParameterError as e:
-        # the regressor ILC still refuses a motion that excites its base parameters too
-        # weakly (so100's default motion: cond(Fbar) = inf); issue 21 makes it well posed
-        assert controller == "regressor_ilc" and "condition number" in str(e), str(e)
-        pytest.skip(f"regressor_ilc refuses {robot}'s default motion (issue 21)")
+    ctrl = make_controller(sc, build_plant(sc))
     ctrl.begin_experiment(sc.n_steps, sc.iterations)
     held = ctrl.mem.size + ctrl.mem_prev.size + ctrl.state.size
     assert CONTROLLERS[controller].memory_floats(sc.n_steps, sc) == held, \

@@ -383,8 +383,16 @@ def test_robust_updates_of_the_generalised_law_on_the_ur5():
     assert proj.status == "ok" and np.max(np.abs(proj.trials[-1].theta)) <= 0.5
 
 
-def test_regressor_ilc_refuses_a_motion_too_short_to_excite_its_parameters():
+def test_regressor_ilc_on_a_motion_too_short_to_excite_its_parameters():
+    """The Panda's 1 s motion (cond(Fbar) ~ 1e10, refused before issue 21): the update drops
+    the directions below FBAR_RCOND and the run says so in its message. At rate 20; at
+    100 1/s this motion diverges in iteration 2 (measured: the 1 s motion ends mid-period, so
+    p_i(T) meets the start of the next trial; reported in docs/studies.md)."""
     s = Scenario.paper().replace(robot="panda", controller="regressor_ilc", duration=1.0,
-                                 dt=1e-3)
-    with pytest.raises(InvalidParameterError, match=r"duration.*condition number is 1.\d+e\+10"):
-        run_experiment(s)
+                                 dt=1e-3, iterations=3, regressor_rate=20.0,
+                                 disturbance_amplitude=0.0)
+    exp = run_experiment(s)
+    assert exp.status == "ok", exp.message
+    assert "not adapted" in exp.message and "cond of the kept part" in exp.message, exp.message
+    first, last = exp.trials[0].max_abs_e, exp.trials[-1].max_abs_e
+    assert np.all(last < first), f"max|e| per joint: first {first}, last {last}"

@@ -36,6 +36,7 @@ from pinilc.errors import (  # noqa: E402
     ScenarioError,
 )
 from pinilc.experiments import sweep  # noqa: E402
+from pinilc.model.robots import available_robots  # noqa: E402
 from pinilc.sim.results import METRIC_NAMES  # noqa: E402
 from pinilc.sim.scenario import Scenario  # noqa: E402
 from pinilc.sim.simulate import run_experiment  # noqa: E402
@@ -87,7 +88,7 @@ def _metrics_of(exp) -> dict:
     out = {}
     for tr in exp.trials:
         for m in METRIC_NAMES:
-            for j in range(3):
+            for j in range(len(tr.max_abs_e)):
                 out[(tr.iteration, f"{m}_{j + 1}")] = float(getattr(tr, m)[j])
     return out
 
@@ -98,7 +99,7 @@ def _check_against_direct(rows: list[dict], scenario: Scenario, pid: str) -> Non
     assert sorted(r["iteration"] for r in mine) == sorted({k[0] for k in direct}), \
         f"iterations of point {pid}"
     for r in mine:
-        for col in sweep.METRIC_COLUMNS:
+        for col in sweep.metric_columns(scenario.n_joints):
             np.testing.assert_allclose(r[col], direct[(r["iteration"], col)], rtol=METRIC_RTOL,
                                        err_msg=f"{col} of point {pid} iteration "
                                                f"{r['iteration']}: sweep vs run_experiment")
@@ -218,6 +219,24 @@ def test_table_layout_counts_and_metrics(small, tmp_path, capsys):
         "a point file carries its scenario"
     loaded = sweep.SweepResult.load(out)
     assert loaded.table.equals(res.table) and loaded.counts == res.counts, "SweepResult.load"
+
+
+@pytest.mark.skipif(not available_robots().get("ur5"), reason="example-robot-data missing")
+def test_a_sweep_on_the_ur5_writes_its_six_joints(tmp_path):
+    base = Scenario.paper().replace(robot="ur5", iterations=2, duration=0.2, dt=2e-3,
+                                    output_rate=100.0)
+    grid = {"plant_mass_scale": [0.8, 1.2]}
+    res = sweep.run_sweep(base, grid, 1, tmp_path / "sweep", workers=1, quiet=True)
+    assert res.counts == {"ok": 2, "diverged": 0, "failed": 0}, res.to_rows()[0]["message"]
+    cols = res.table.column_names
+    assert set(sweep.metric_columns(6)) <= set(cols), f"six joints' columns: {cols}"
+    assert "max_abs_e_7" not in cols
+    points = sweep.plan_sweep(base, grid, 1)
+    _check_against_direct(res.to_rows(), points[1].scenario, points[1].point_id)
+    again = sweep.SweepResult.load(tmp_path / "sweep")
+    assert again.table.equals(res.table), "SweepResult.load of a 6-joint sweep"
+    with pytest.raises(InvalidParameterError, match="`joint` = 7.*<= 6"):
+        sweep.plot_sweep(tmp_path / "sweep", joint=7)
 
 
 #: the explicit scheme with the PD law in nut coordinates is stable at dt = 1 ms with Kd = 10

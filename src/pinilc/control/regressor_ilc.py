@@ -23,12 +23,21 @@ ZZ2R, MX3, MY3, ZZ3, :func:`pinilc.model.regressor.arm_base_parameters_closed_fo
   Learning Control*, 2003, ch. 7; A. Tayebi, Automatica 40, 2004) -- while the switching gain
   keeps the paper's pointwise *difference* law (the sgn(e') column of phi in eq. (7)), so the
   comparison with eq. (7) changes only psi -> Y_b.
-* Gain: Gamma_p = lambda_p Fbar^-1 with Fbar = (1/N) sum_k Y_b^T Kd^-1 Y_b along the desired
-  trajectory (q = q_d, q' = q'_d) and lambda_p = ``regressor_rate`` [1/s]. In the quasi-static
-  loop e' ~ Kd^-1 Y_b p~ this makes the estimation error decay at about lambda_p on average,
+* Gain: Gamma_p = lambda_p Fbar^+ with Fbar = (1/N) sum_k Y_b^T Kd^-1 Y_b along the desired
+  trajectory (q = q_d, q' = q'_d) and lambda_p = ``regressor_rate`` [1/s] (unset: 20 1/s on the
+  paper's arm, 100 1/s on a URDF robot, ``DEFAULT_RATES``). In the quasi-static loop
+  e' ~ Kd^-1 Y_b p~ this makes the estimation error decay at about lambda_p on average,
   whatever the joint-1 coordinate's units (which change the joint-1 row by 3 orders of
   magnitude). The update is explicit in p: p(t_{k+1}) = p(t_k) + h_c Gamma_p Y_b^T w, with w
   the step's velocity error and h_c the control period.
+* Fbar^+ is the truncated inverse (:class:`Conditioning`): the eigen-directions of Fbar below
+  ``FBAR_RCOND`` x its largest eigenvalue are those the motion barely excites; the update does
+  not move the estimate along them (Gamma_p has no component there), so a motion that excites
+  a few parameter combinations only (a constant, one slow sine) learns those and leaves the
+  rest at p_1(0). With every direction kept Fbar^+ = Fbar^-1 (computed as the inverse). The
+  spectrum is :attr:`RegressorILC.conditioning`; a run that drops directions says so in its
+  message (:attr:`RegressorILC.setup_note`). This is computed once, in Python, at setup; the
+  numba law applies Gamma_p only.
 
 The law is affine in w plus the paper's sign terms (s = theta_{s,i-1} >= 0, coupled gain
 gamma_5, K = Kd symmetric), the form the implicit step solves exactly. :func:`law` and
@@ -39,6 +48,8 @@ reference the generated regressor is tested against.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -60,10 +71,78 @@ from pinilc.validation import as_vector, check_positive
 
 #: samples of the desired trajectory used to build the gain normalisation Fbar
 GAIN_SAMPLES = 400
-#: the largest condition number of Fbar accepted. Measured: the paper's arm 5.8e6 at most (4 s,
-#: any coordinate), the UR5 6.1e6 (4 s) and 1.4e8 (1 s), the Panda 3.6e7 (4 s) -- all learn;
-#: the Panda's 1 s motion, 1.3e10, diverges in its first iteration
-FBAR_MAX_CONDITION = 1e9
+#: Fbar's eigen-directions below FBAR_RCOND x its largest eigenvalue are not adapted (the
+#: truncated inverse, :class:`Conditioning`); the kept part's condition number is at most
+#: 1 / FBAR_RCOND. Measured before the truncation existed: the paper's arm 5.8e6 at most (4 s,
+#: any coordinate), the UR5 6.1e6 (4 s), the Panda 3.6e7 (4 s) learnt with every direction;
+#: the Panda's 1 s motion, 1.3e10, diverged in its first iteration.
+FBAR_RCOND = 1e-7
+#: lambda_p when ``regressor_rate`` is unset [1/s]: the paper's arm's tuned value; on a URDF
+#: robot 100, at which the UR5's and the Panda's joints learn in 10 iterations (at 20 the UR5's
+#: shoulder lift falls 1.4x only: docs/studies.md, study ``robots``)
+DEFAULT_RATES = {"paper": 20.0, "robot": 100.0}
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """How well the desired motion excites the base parameters: the spectrum of Fbar.
+
+    Fbar is symmetric positive semi-definite, so its singular values are its eigenvalues.
+    ``kept`` marks the directions the update adapts (eigenvalue > ``rcond`` x the largest);
+    in the others the estimate keeps its initial value.
+    """
+
+    #: eigenvalues of Fbar, ascending (units of Y_b^2 / Kd)
+    singular_values: np.ndarray
+    #: eigenvectors, one column per eigenvalue
+    directions: np.ndarray
+    #: which directions are adapted
+    kept: np.ndarray
+    rcond: float
+
+    @classmethod
+    def of(cls, F: np.ndarray, rcond: float) -> Conditioning:
+        ev, V = np.linalg.eigh(0.5 * (F + F.T))
+        kept = ev > rcond * ev[-1] if ev[-1] > 0.0 else np.zeros(ev.size, bool)
+        return cls(ev, V, kept, float(rcond))
+
+    @property
+    def full_rank(self) -> bool:
+        return bool(self.kept.all())
+
+    @property
+    def n_kept(self) -> int:
+        return int(self.kept.sum())
+
+    @property
+    def cond(self) -> float:
+        """cond(Fbar) (inf when an eigenvalue is <= 0)."""
+        ev = self.singular_values
+        return float(ev[-1] / ev[0]) if ev[0] > 0.0 else float("inf")
+
+    @property
+    def cond_kept(self) -> float:
+        """The condition number of the kept part (1 / rcond at most)."""
+        ev = self.singular_values[self.kept]
+        return float(ev[-1] / ev[0]) if ev.size else float("nan")
+
+    def truncated_inverse(self) -> np.ndarray:
+        """sum over the kept directions of v v^T / sigma (the pseudo-inverse of the kept part)."""
+        V = self.directions[:, self.kept]
+        return (V / self.singular_values[self.kept]) @ V.T
+
+    def text(self) -> str:
+        """One line for a result's message."""
+        ev = self.singular_values
+        dropped = ev[~self.kept]
+        line = (f"regressor_ilc: Fbar keeps {self.n_kept} of {ev.size} directions "
+                f"(cond of the kept part {self.cond_kept:.3g}, singular values "
+                f"{ev[self.kept][0]:.3g} .. {ev[-1]:.3g})")
+        if dropped.size:
+            line += (f"; {dropped.size} not adapted, the motion barely excites them (singular "
+                     f"values {dropped[0]:.3g} .. {dropped[-1]:.3g} < {self.rcond:g} x the "
+                     "largest)")
+        return line
 
 
 @jit
@@ -124,6 +203,13 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
 
 
 
+def default_rate(scenario) -> float:
+    """lambda_p of a scenario [1/s]: ``regressor_rate``, else ``DEFAULT_RATES`` by robot."""
+    if scenario.regressor_rate is not None:
+        return float(scenario.regressor_rate)
+    return DEFAULT_RATES["paper" if scenario.robot == "paper" else "robot"]
+
+
 class RegressorILC(Controller):
     """Adaptive ILC with the full-dynamics base-parameter regressor (module docstring).
 
@@ -151,6 +237,9 @@ class RegressorILC(Controller):
     initial : array_like, optional
         p_1(0), the estimate the first trial starts from (default 0, like theta_1 = 0 in
         eq. (7)); units of the base parameters (kg, kg m^2, kg m).
+    rcond : float, optional
+        Fbar's directions below ``rcond`` x its largest eigenvalue are not adapted (default
+        ``FBAR_RCOND``; in (0, 1)).
     """
 
     name = "regressor_ilc"
@@ -158,7 +247,7 @@ class RegressorILC(Controller):
     needs = NEED_REGRESSOR
 
     def __init__(self, kp, kd, gamma_sign, rate, model, dt, duration, trajectory=None,
-                 base=None, initial=None):
+                 base=None, initial=None, rcond=FBAR_RCOND):
         n = model.n
         self.n = n
         self.kp = [float(x) for x in as_vector("kp", kp, n)]
@@ -174,6 +263,9 @@ class RegressorILC(Controller):
         self.rate = check_positive("regressor_rate", rate, context="regressor_ilc")
         self.h = check_positive("dt", dt, context="regressor_ilc")
         self.duration = check_positive("duration", duration, context="regressor_ilc")
+        self.rcond = float(rcond)
+        if not 0.0 < self.rcond < 1.0:
+            raise InvalidParameterError("rcond", rcond, "a number in (0, 1)", "regressor_ilc")
         self.model = model
         self.trajectory = PaperTrajectory() if trajectory is None else trajectory
         self.base = base_parameters_of(model) if base is None else base
@@ -198,8 +290,14 @@ class RegressorILC(Controller):
         period = scenario.dt if rate is None else 1.0 / rate
         n = model.n
         return cls(scenario.per_joint("kp", n), scenario.per_joint("kd", n), scenario.gamma[-1],
-                   scenario.regressor_rate, model, period, scenario.duration,
+                   default_rate(scenario), model, period, scenario.duration,
                    trajectory=trajectory_of(scenario, model))
+
+    @property
+    def setup_note(self) -> str:
+        """What a result's message says of the setup: the conditioning line when the update
+        leaves directions of Fbar unadapted, else nothing."""
+        return "" if self.conditioning.full_rank else self.conditioning.text()
 
     def regressor(self, q, v, ad, lam) -> np.ndarray:
         """Y_b(q, q', q''_d) in the coordinate's command units, shape (n, n_params).
@@ -217,7 +315,9 @@ class RegressorILC(Controller):
             Yb[m.tj] /= m.force_gain(lam)
         return Yb
 
-    def _gain_matrix(self) -> np.ndarray:
+    def excitation(self) -> np.ndarray:
+        """Fbar = (1/N) sum_k Y_b^T Kd^-1 Y_b along the desired motion (N = ``GAIN_SAMPLES``
+        samples of [0, T), q = q_d, q' = q'_d), shape (n_params, n_params)."""
         tr = self.trajectory
         t = np.linspace(0.0, self.duration, GAIN_SAMPLES, endpoint=False)
         qd, vd, ad = tr.position(t), tr.velocity(t), tr.acceleration(t)
@@ -229,22 +329,17 @@ class RegressorILC(Controller):
             Y = self.regressor(qd[k], vd[k], ad[k], lam)
             F += Y.T @ (w[:, None] * Y)
         F /= t.size
-        ev = np.linalg.eigvalsh(0.5 * (F + F.T))
-        cond = ev[-1] / ev[0] if ev[0] > 0.0 else np.inf
-        if not cond <= FBAR_MAX_CONDITION:
-            raise InvalidParameterError(
-                "duration", self.duration,
-                f"a trial whose desired motion excites every base parameter: Fbar's condition "
-                f"number is {cond:.3g} > {FBAR_MAX_CONDITION:g}, and the gain lambda_p Fbar^-1 "
-                "would make the explicit parameter update explode in the weak directions "
-                "(lengthen the trial or raise the trajectory's frequencies)", "regressor_ilc")
-        try:
+        return F
+
+    def _gain_matrix(self) -> np.ndarray:
+        F = self.excitation()
+        self.conditioning = Conditioning.of(F, self.rcond)
+        if self.conditioning.full_rank:
+            # every direction kept: the plain inverse, as before the truncation existed
             Finv = np.linalg.inv(F)
-        except np.linalg.LinAlgError as e:
-            raise InvalidParameterError("trajectory", "the desired motion",
-                                        "a motion that excites every base parameter (Fbar is "
-                                        "singular)", "regressor_ilc") from e
-        Finv = 0.5 * (Finv + Finv.T)
+            Finv = 0.5 * (Finv + Finv.T)
+        else:
+            Finv = self.conditioning.truncated_inverse()
         return self.rate * Finv
 
     # ------------------------------------------------------------------ interface

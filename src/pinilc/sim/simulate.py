@@ -76,6 +76,8 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
     with callbacks:
         trials, status, message = _run_trials(scenario, setup, ctrl, driver, amps, progress,
                                                on_build)
+    # what the controller's setup reports (the regressor ILC's unadapted directions)
+    message = "; ".join(m for m in (message, getattr(ctrl, "setup_note", "")) if m)
     return Experiment(scenario=scenario, trials=trials, status=status, message=message,
                       seed=scenario.seed, wall_time=time.perf_counter() - t0, engine=engine)
 

@@ -40,11 +40,12 @@ from pinilc.experiments.sweep.store import (
     STATUSES,
     SWEEP_SCHEMA,
     SweepResult,
+    metric_columns,
 )
 from pinilc.experiments.sweep.worker import DRIVER_GONE_EXIT
 
 __all__ = [
     "DRIVER_GONE_EXIT", "IN_FLIGHT_PER_WORKER", "METRIC_COLUMNS", "POINT_SCHEMA", "RANGE_DIGITS",
-    "STATUSES", "SWEEP_SCHEMA", "SweepPoint", "SweepResult", "parse_grid_arg", "plan_sweep",
-    "plot_sweep", "point_id", "run_sweep",
+    "STATUSES", "SWEEP_SCHEMA", "SweepPoint", "SweepResult", "metric_columns", "parse_grid_arg",
+    "plan_sweep", "plot_sweep", "point_id", "run_sweep",
 ]

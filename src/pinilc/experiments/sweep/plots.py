@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from pinilc.errors import InvalidParameterError
-from pinilc.experiments.sweep.store import _JOINTS, SweepResult, _read_info
+from pinilc.experiments.sweep.store import SweepResult, _read_info, table_joints
 from pinilc.sim.results import METRIC_NAMES
 
 
@@ -48,13 +48,17 @@ def plot_sweep(out: Path, metric: str = "max_abs_e", joint: int = 1,
 
     if metric not in METRIC_NAMES:
         raise InvalidParameterError("metric", metric, "one of " + ", ".join(METRIC_NAMES))
-    if isinstance(joint, bool) or joint not in _JOINTS:
-        raise InvalidParameterError("joint", joint, "1 (lift), 2 (shoulder) or 3 (elbow)")
+    if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) or joint < 1:
+        raise InvalidParameterError("joint", joint, "a 1-based joint number")
     if (isinstance(iteration, bool) or not isinstance(iteration, (int, np.integer))
             or (iteration < 1 and iteration != -1)):
         raise InvalidParameterError("iteration", iteration, "a 1-based iteration or -1 (last)")
     out = Path(out)
     result = SweepResult.load(out)
+    n_joints = table_joints(result.table)
+    if joint > n_joints:
+        raise InvalidParameterError("joint", joint, f"a 1-based joint number <= {n_joints} "
+                                    "(the sweep's robot)")
     info = _read_info(out)
     keys = list(result.grid)
     rows = result.to_rows()

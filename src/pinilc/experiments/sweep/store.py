@@ -32,10 +32,11 @@ iteration           int64      1-based trial number; null on the row of a failed
 status              string     the row's trial: "ok", "diverged", or "failed" (no trial ran)
 message             string     the trial's message (divergence reason) or the failure reason
 point_status        string     the experiment's status: "ok", "diverged" or "failed"
-max_abs_e_1..3      double     max |e_j| of the trial (joint j = 1 lift, 2 shoulder, 3 elbow)
-max_abs_edot_1..3   double     max |e'_j|
-rms_e_1..3          double     RMS of e_j
-rms_edot_1..3       double     RMS of e'_j
+max_abs_e_1..n      double     max |e_j| of the trial (n = the robot's joints; the paper's
+                               arm: j = 1 lift, 2 shoulder, 3 elbow)
+max_abs_edot_1..n   double     max |e'_j|
+rms_e_1..n          double     RMS of e_j
+rms_edot_1..n       double     RMS of e'_j
 wall_time           double     [s] the point's run_experiment wall time (null if failed)
 attempts            int64      attempts the point took (> 1 after a worker died)
 engine              string     the engine that ran the point
@@ -67,8 +68,15 @@ SWEEP_SCHEMA = "pinilc.experiments.sweep/1"
 POINT_SCHEMA = "pinilc.experiments.sweep-point/1"
 STATUSES = ("ok", "diverged", "failed")
 
-_JOINTS = (1, 2, 3)
-METRIC_COLUMNS = tuple(f"{m}_{j}" for m in METRIC_NAMES for j in _JOINTS)
+
+
+def metric_columns(n: int) -> tuple[str, ...]:
+    """The per-joint metric columns of an n-joint robot: ``max_abs_e_1`` .. ``rms_edot_n``."""
+    return tuple(f"{m}_{j}" for m in METRIC_NAMES for j in range(1, n + 1))
+
+
+#: the paper's arm's metric columns (3 joints); a sweep on a robot has n per metric
+METRIC_COLUMNS = metric_columns(3)
 #: entries of a sweep directory a sweep writes (besides temporaries)
 _SWEEP_ENTRY = re.compile(r"^(points|results\.parquet|sweep\.json|"
                           r"sweep_(heatmap|convergence)_[A-Za-z0-9_]+\.(png|svg))$")
@@ -87,10 +95,11 @@ def _pyarrow():
 
 
 # --------------------------------------------------------------------------- tables and files
-def _core_schema(pa):
+def _core_schema(pa, n: int = 3):
+    """The columns of every row, with the metric columns of n joints."""
     fields = [("point_id", pa.string()), ("seed", pa.int64()), ("iteration", pa.int64()),
               ("status", pa.string()), ("message", pa.string()), ("point_status", pa.string())]
-    fields += [(c, pa.float64()) for c in METRIC_COLUMNS]
+    fields += [(c, pa.float64()) for c in metric_columns(n)]
     fields += [("wall_time", pa.float64()), ("attempts", pa.int64()), ("engine", pa.string()),
                ("worker", pa.string())]
     return pa.schema(fields)
@@ -108,7 +117,9 @@ def _point_table(point: SweepPoint, payload: dict, attempts: int):
     """The core-column table of one finished point."""
     pa, _ = _pyarrow()
     trials = payload["trials"]
-    cols: dict[str, list] = {name: [] for name in _core_schema(pa).names}
+    n = point.scenario.n_joints
+    schema = _core_schema(pa, n)
+    cols: dict[str, list] = {name: [] for name in schema.names}
     base = {"point_id": point.point_id, "seed": point.seed, "point_status": payload["status"],
             "wall_time": payload["wall_time"], "attempts": attempts,
             "engine": payload["engine"], "worker": payload["worker"]}
@@ -117,7 +128,7 @@ def _point_table(point: SweepPoint, payload: dict, attempts: int):
             row = dict(base, iteration=tr["iteration"], status=tr["status"],
                        message=tr["message"])
             for m in METRIC_NAMES:
-                for j in _JOINTS:
+                for j in range(1, n + 1):
                     row[f"{m}_{j}"] = tr[m][j - 1]
             for name in cols:
                 cols[name].append(row[name])
@@ -129,7 +140,7 @@ def _point_table(point: SweepPoint, payload: dict, attempts: int):
     meta = {"pinilc.schema": POINT_SCHEMA, "pinilc.point_status": payload["status"],
             "pinilc.point_message": payload["message"],
             "pinilc.sim.scenario": json.dumps(point.scenario.to_dict(), sort_keys=True)}
-    return pa.table(cols, schema=_core_schema(pa).with_metadata(meta))
+    return pa.table(cols, schema=schema.with_metadata(meta))
 
 
 def _atomic_parquet(table, path: Path) -> None:
@@ -176,6 +187,10 @@ def _combine(out: Path, points: list[SweepPoint], keys: list[str]):
     """Read every planned point's file and add the swept columns, in plan order."""
     pa, pq = _pyarrow()
     tables, values = [], {k: [] for k in keys}
+    # robots of different n in one sweep (``robot`` swept): the widest, null where a robot
+    # has fewer joints
+    n = max((p.scenario.n_joints for p in points), default=3)
+    schema = _core_schema(pa, n)
     for p in points:
         path = _point_path(out, p.point_id)
         try:
@@ -184,15 +199,29 @@ def _combine(out: Path, points: list[SweepPoint], keys: list[str]):
             raise ResultFormatError(f"{path}: cannot read the point file of point "
                                     f"{p.point_id} ({e})") from e
         t = t.replace_schema_metadata(None)
-        tables.append(t)
+        tables.append(_widened(t, schema, pa))
         for k in keys:
             values[k].extend([p.values[k]] * t.num_rows)
-    table = (pa.concat_tables(tables) if tables else
-             _core_schema(pa).empty_table())
+    table = pa.concat_tables(tables) if tables else schema.empty_table()
     for pos, k in enumerate(keys, start=1):
         table = table.add_column(pos, pa.field(k, _key_type(pa, k)),
                                  pa.array(values[k], type=_key_type(pa, k)))
     return table.replace_schema_metadata({"pinilc.schema": SWEEP_SCHEMA})
+
+
+def _widened(t, schema, pa):
+    """``t`` with the columns of ``schema`` it lacks (a robot's missing joints) as nulls."""
+    cols = [t[f.name] if f.name in t.column_names else pa.nulls(t.num_rows, f.type)
+            for f in schema]
+    return pa.table(cols, schema=schema)
+
+
+def table_joints(table) -> int:
+    """The number of joints whose metric columns ``table`` has (``max_abs_e_1`` ..)."""
+    n = 0
+    while f"{METRIC_NAMES[0]}_{n + 1}" in table.column_names:
+        n += 1
+    return n
 
 
 # --------------------------------------------------------------------------- result object
@@ -269,7 +298,8 @@ class SweepResult:
 def _check_table(path: Path, table, info: dict, pa) -> None:
     import pyarrow.compute as pc
 
-    missing = [c for c in [*_core_schema(pa).names, *info["grid"]] if c not in
+    n = max(1, table_joints(table))
+    missing = [c for c in [*_core_schema(pa, n).names, *info["grid"]] if c not in
                table.column_names]
     if missing:
         raise ResultFormatError(f"{path} lacks the column(s) {missing}")

@@ -92,10 +92,10 @@ class ControllerKeys:
     deadzone: tuple[float, ...] = key(
         (0.0, 0.0, 0.0), "joints", "dead-zone widths of adaptation = 'deadzone' on |e'_j| (joint "
         "1 in the coordinate's units/s, joints 2-3 in rad/s)", unit="coordinate units/s", **NONNEG)
-    regressor_rate: float = key(
-        20.0, "float", "mean decay rate of the base-parameter errors of controller = "
+    regressor_rate: float | None = key(
+        None, "optional_float", "mean decay rate of the base-parameter errors of controller = "
         "'regressor_ilc' (sets its adaptation gain; see pinilc.control.regressor_ilc)", unit="1/s",
-        **POS)
+        none_means="20 on the paper's arm, 100 on a URDF robot", **POS)
     control_rate: float | None = key(
         None, "optional_float", "sampled-data controller: the law evaluated from the measured e, "
         "e' at this rate and held (zero-order hold) in between; none = continuous-time law at "
