@@ -340,6 +340,11 @@ def trajectory_of(scenario, plant):
         traj = SineTrajectory.for_robot(robot, scenario.trajectory_center,
                                         scenario.trajectory_amplitude,
                                         scenario.trajectory_frequency, scenario.trajectory_phase)
+    elif form == "exciting":
+        from pinilc.sim.excitation import exciting_trajectory
+
+        traj = exciting_trajectory(robot, scenario.duration)
+        check_limits(traj, robot, scenario.duration)
     else:
         traj = FileTrajectory(form, robot.n)
         if traj.duration < scenario.duration:

@@ -253,7 +253,7 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
 
     @property
     def trajectory_form(self) -> str:
-        """'paper', 'sine' or a file path (``trajectory = "auto"`` resolved)."""
+        """'paper', 'sine', 'exciting' or a file path (``trajectory = "auto"`` resolved)."""
         if self.trajectory != "auto":
             return self.trajectory
         return "paper" if self.paper_robot else "sine"

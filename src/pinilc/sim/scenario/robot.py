@@ -19,7 +19,7 @@ from pinilc.model.robots import ROBOTS
 from pinilc.sim.scenario.tables import SCENARIO_KEYS
 
 #: The values of ``trajectory`` that are not files.
-TRAJECTORY_WORDS = ("auto", "paper", "sine")
+TRAJECTORY_WORDS = ("auto", "paper", "sine", "exciting")
 #: The parameters of ``trajectory = "sine"``.
 SINE_KEYS = ("trajectory_center", "trajectory_amplitude", "trajectory_frequency",
              "trajectory_phase")
@@ -90,8 +90,8 @@ def check_robot(s) -> None:
             raise ScenarioError("psi", s.psi, "'regressor' or 'auto' for robot "
                                 f"{s.robot!r} (the paper's psi is its arm's)")
         if s.trajectory == "paper":
-            raise ScenarioError("trajectory", s.trajectory, "'sine', 'auto' or a file for "
-                                f"robot {s.robot!r} (the paper's q_d is its arm's)")
+            raise ScenarioError("trajectory", s.trajectory, "'sine', 'exciting', 'auto' or a "
+                                f"file for robot {s.robot!r} (the paper's q_d is its arm's)")
         if s.plant_length_scale != (1.0, 1.0):
             raise ScenarioError("plant_length_scale", list(s.plant_length_scale),
                                 "1 for a robot from a URDF (the lengths are the paper "
@@ -116,9 +116,9 @@ def check_robot(s) -> None:
             raise ScenarioError("gear_ratio", list(s.gear_ratio),
                                 f"0 on joint {j} (prismatic): gears drive revolute joints")
     form = s.trajectory_form
-    if form not in ("paper", "sine") and not Path(form).is_file():
-        raise ScenarioError("trajectory", s.trajectory, "'auto', 'paper', 'sine' or an "
-                            "existing CSV / NPZ file of (t, q_d)")
+    if form not in ("paper", "sine", "exciting") and not Path(form).is_file():
+        raise ScenarioError("trajectory", s.trajectory, "'auto', 'paper', 'sine', 'exciting' "
+                            "or an existing CSV / NPZ file of (t, q_d)")
     for key in SINE_KEYS:
         value = getattr(s, key)
         if value and len(value) not in (1, n):

@@ -271,8 +271,9 @@ class RobotKeys:
         **NONNEG)
     trajectory: str = key(
         "auto", "str", "q_d(t): 'paper' (§III.B's sinusoids, 3 joints), 'sine' (q_i = c_i + a_i "
-        "sin(2 pi f_i t + phi_i) inside the URDF's limits), a CSV/NPZ file of (t, q_d), or "
-        "'auto' (paper on the paper's arm, sine elsewhere)")
+        "sin(2 pi f_i t + phi_i) inside the URDF's limits), 'exciting' (a Fourier series of "
+        "period duration chosen for cond(Fbar) inside the limits, pinilc.sim.excitation), a "
+        "CSV/NPZ file of (t, q_d), or 'auto' (paper on the paper's arm, sine elsewhere)")
     trajectory_center: tuple[float, ...] = key(
         (), "list", "c_i of trajectory = 'sine' (empty: mid-range, or the reference "
         "configuration)", unit="rad or m")
