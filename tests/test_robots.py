@@ -396,3 +396,42 @@ def test_regressor_ilc_on_a_motion_too_short_to_excite_its_parameters():
     assert "not adapted" in exp.message and "cond of the kept part" in exp.message, exp.message
     first, last = exp.trials[0].max_abs_e, exp.trials[-1].max_abs_e
     assert np.all(last < first), f"max|e| per joint: first {first}, last {last}"
+
+
+def test_loading_a_result_whose_robot_is_gone_says_so(tmp_path):
+    from pinilc.sim.results import Experiment
+
+    urdf = tmp_path / "planar2.urdf"
+    urdf.write_text(planar_urdf(), encoding="utf-8")
+    s = Scenario.paper().replace(robot=str(urdf), iterations=1, duration=0.05, dt=1e-3,
+                                 output_rate=100.0)
+    out = run_experiment(s).save(tmp_path / "result")
+    assert Experiment.load(out).iterations == 1
+    urdf.unlink()
+    with pytest.raises(ModelError, match=r"robot '.*planar2.urdf' is not installed or cannot "
+                                         r"be loaded here .*the result files are fine"):
+        Experiment.load(out)
+
+
+@pytest.mark.skipif(not available_robots().get("ur5"), reason="example-robot-data missing")
+def test_length_scale_of_a_urdf_robot_scales_m_by_k2_and_g_by_k():
+    """Every length times k, masses kept, inertias about the centres of mass times k^2:
+    kinetic energy scales by k^2 and potential energy by k, so M(q) -> k^2 M(q) and
+    G(q) -> k G(q) exactly (rel. 1e-12) at seeded configurations."""
+    ur5 = load_robot("ur5")
+    k = 1.2
+    big = ur5.with_length_scale(k)
+    rng = np.random.default_rng(21)
+    for _ in range(3):
+        q = rng.uniform(-2.0, 2.0, ur5.n)
+        np.testing.assert_allclose(big.mass_matrix(q), k * k * ur5.mass_matrix(q), rtol=1e-12,
+                                   atol=1e-12, err_msg="M of the scaled UR5 vs k^2 M")
+        np.testing.assert_allclose(big.gravity(q), k * ur5.gravity(q), rtol=1e-12, atol=1e-12,
+                                   err_msg="G of the scaled UR5 vs k G")
+    s = Scenario.paper().replace(robot="ur5", plant_length_scale=k)
+    plant, nominal = build_plant(s), build_plant(s, nominal=True)
+    q = np.full(ur5.n, 0.3)
+    np.testing.assert_allclose(plant.arm.gravity(q), k * nominal.arm.gravity(q), rtol=1e-12,
+                               atol=1e-12, err_msg="the scenario's plant is the scaled robot")
+    with pytest.raises(ScenarioError, match="one number for a robot"):
+        Scenario.paper().replace(robot="ur5", plant_length_scale=[1.2, 1.1])

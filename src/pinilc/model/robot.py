@@ -407,6 +407,29 @@ class Robot:
         out._visual = None
         return out
 
+    def with_length_scale(self, scale: float) -> Robot:
+        """A copy with every length times ``scale``: the joints' and frames' placements, the
+        bodies' centres of mass, and their rotational inertias about the centre of mass times
+        ``scale``^2 (each body's mass kept, spread over a body scaled uniformly; a
+        model-mismatch plant). Visual and collision geometry are not scaled."""
+        k = float(scale)
+        if not k > 0:
+            raise InvalidParameterError("plant_length_scale", scale, "a number > 0")
+        model = self.model.copy()
+        for j in range(1, model.njoints):
+            M = model.jointPlacements[j]
+            model.jointPlacements[j] = pin.SE3(M.rotation, M.translation * k)
+            I = model.inertias[j]
+            model.inertias[j] = pin.Inertia(I.mass, I.lever * k, I.inertia * k * k)
+        for f in model.frames:
+            f.placement = pin.SE3(f.placement.rotation, f.placement.translation * k)
+        out = type(self).__new__(type(self))
+        out.__dict__.update(self.__dict__)
+        out.model = model
+        out.data = model.createData()
+        out._visual = None
+        return out
+
     def __repr__(self) -> str:
         src = self.urdf_path if self.urdf_path is not None else "generated"
         return f"Robot({self.name!r}, n={self.n}, source={str(src)!r})"

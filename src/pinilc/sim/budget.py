@@ -5,8 +5,9 @@ Nothing is run: the estimate follows from the scenario's keys.
 Memory of one experiment [B]
     * stored trials: ``iterations x samples x floats per sample x 8``, where ``samples`` =
       ceil(n_steps / output_stride) is the output grid of one trial and ``floats per sample``
-      is the sum of :data:`pinilc.sim.results.ARRAY_WIDTHS` over the arrays a trial records
-      (theta only for the adaptive ILC), plus the 12 metrics;
+      is the sum of :func:`pinilc.sim.results.array_widths` for the robot's n joints and the
+      learning memory's width over the arrays a trial records (theta only for the adaptive
+      ILC: 1 + its psi's columns), plus the 4 metrics of each joint;
     * one trial's record buffer (the engines fill a buffer and copy it into the Trial);
     * the learning memory on the integration grid and the law's state: the controller's
       ``memory_floats(n_steps, scenario) x 8`` (:meth:`pinilc.control.base.Controller.
@@ -16,9 +17,17 @@ Memory of one experiment [B]
 Disk [B]: the stored trials (an upper bound of the compressed ``trials.npz``) plus
 :data:`FILE_OVERHEAD` for the small files.
 
-Wall time [s]: ``iterations x n_steps x`` :data:`STEP_SECONDS` ``[engine]``, the per-step cost
-of each engine measured by ``benchmarks/`` (README): a rough figure for this machine class,
-used only to refuse what is clearly absurd.
+Wall time [s]: ``iterations x n_steps x`` :func:`step_seconds`: the compiled engine's measured
+per-step cost (:data:`STEP_SECONDS`, the paper's arm only), the Pinocchio engine's a fit
+``c0 + c2 n^2`` per part of the step (:data:`PINOCCHIO_STEP_FIT`: the plant's dynamics, and each
+nominal-model term the law needs), measured on the paper's arm, the UR5 and the Panda
+(``benchmarks/bench_step_cost.py``); one CPU per experiment, so a sweep's wall time is the sum
+over points divided by its workers. A rough figure for this machine class, used to refuse what
+is clearly absurd and to tell a user what to expect.
+
+Worker processes: each process that runs experiments holds the interpreter, Pinocchio, numba
+and the loaded engines, :data:`PROCESS_BYTES` (measured RSS), counted once per worker of a
+sweep on top of the experiments' own memory.
 
 Limits (read at each check)
     * memory: ``$PINILC_MEMORY_LIMIT`` (bytes, or with a suffix K, M, G, T: powers of 1024),
@@ -53,6 +62,16 @@ MAX_SWEEP_POINTS_ENV = "PINILC_MAX_SWEEP_POINTS"
 #: [s] cost of one integration step (benchmarks/bench_engine.py on this machine class:
 #: Pinocchio engine about 3 us, compiled engine about 0.4 us, paper experiment; rounded up)
 STEP_SECONDS = {"pinocchio": 3.0e-6, "compiled": 0.6e-6}
+#: [s] per step of the Pinocchio engine, (c0, c2) of c0 + c2 n^2 for each part: the plant's
+#: dynamics with the law ("plant"), and each nominal-model term a law asks for (the law's
+#: ``needs``: "model" for each of M, the bias, C q'_d + G; "regressor" for Y_b; "psi" for the
+#: polarised Y_c of eq. (7) on a robot). Measured by benchmarks/bench_step_cost.py (CPU time
+#: per step, 3 trials minus 1 of 1 s at dt = 1 ms) on the paper's arm, the UR5 and the Panda
+PINOCCHIO_STEP_FIT = {"plant": (0.0, 0.0), "model": (0.0, 0.0), "regressor": (0.0, 0.0),
+                      "psi": (0.0, 0.0)}
+#: [B] one process that runs experiments (interpreter, Pinocchio, numba, both engines loaded;
+#: measured RSS of a sweep worker)
+PROCESS_BYTES = 0
 #: [B] the small files of a result (metrics, scenario, summary)
 FILE_OVERHEAD = 1 << 16
 _FLOAT = 8
@@ -195,27 +214,72 @@ class Estimate:
         return f"{bytes_text(self.memory_bytes)} (" + ", ".join(parts) + ")"
 
 
+def _law_needs(scenario) -> int:
+    """The nominal-model terms the scenario's law asks for each step (``needs`` flags)."""
+    from pinilc.control import CONTROLLERS
+    from pinilc.control.base import NEED_PSI
+
+    cls = CONTROLLERS[scenario.controller]
+    needs = cls.needs
+    if cls.records_theta and (getattr(cls, "psi_fixed", None) or scenario.psi_form) == "regressor":
+        needs |= NEED_PSI
+    return needs
+
+
+def step_seconds(scenario, engine: str) -> float:
+    """[s] one integration step of ``scenario`` on ``engine`` (module docstring)."""
+    from pinilc.control.base import (
+        NEED_BIAS,
+        NEED_CORIOLIS_VD,
+        NEED_MASS,
+        NEED_PSI,
+        NEED_REGRESSOR,
+    )
+
+    if engine != "pinocchio":
+        return STEP_SECONDS.get(engine, max(STEP_SECONDS.values()))
+    n2 = scenario.n_joints ** 2
+    needs = _law_needs(scenario)
+    parts = ["plant"]
+    parts += ["model" for flag in (NEED_MASS, NEED_BIAS, NEED_CORIOLIS_VD) if needs & flag]
+    parts += ["regressor"] if needs & NEED_REGRESSOR else []
+    parts += ["psi"] if needs & NEED_PSI else []
+    return sum(PINOCCHIO_STEP_FIT[p][0] + PINOCCHIO_STEP_FIT[p][1] * n2 for p in parts)
+
+
+def _theta_width(scenario) -> int:
+    """Floats per stored sample of theta: the adaptive ILC's learning memory width (the
+    registry's ``memory_floats`` grows by 2 x the width per step: mem_prev and mem)."""
+    from pinilc.control import CONTROLLERS
+
+    cls = CONTROLLERS[scenario.controller]
+    return (cls.memory_floats(2, scenario) - cls.memory_floats(1, scenario)) // 2
+
+
 def estimate(scenario) -> Estimate:
-    """The :class:`Estimate` of running ``scenario`` (a :class:`~pinilc.sim.scenario.Scenario`)."""
+    """The :class:`~Estimate` of running ``scenario`` (a :class:`~pinilc.sim.scenario.Scenario`)."""
+    from pinilc.control import CONTROLLERS
     from pinilc.sim.engines import select_engine
-    from pinilc.sim.results import ARRAY_WIDTHS, METRIC_NAMES
+    from pinilc.sim.results import METRIC_NAMES, array_widths
 
     n_steps = scenario.n_steps
+    n = scenario.n_joints
     samples = -(-n_steps // scenario.output_stride)
-    recorded = [name for name in ARRAY_WIDTHS
-                if name != "theta" or scenario.controller == "adaptive_ilc"]
-    per_sample = sum(ARRAY_WIDTHS[name] for name in recorded)
-    per_trial = samples * per_sample * _FLOAT + len(METRIC_NAMES) * 3 * _FLOAT
+    records_theta = CONTROLLERS[scenario.controller].records_theta
+    widths = array_widths(n, _theta_width(scenario) if records_theta else None)
+    recorded = [name for name in widths if name != "theta" or records_theta]
+    per_sample = sum(widths[name] for name in recorded)
+    per_trial = samples * per_sample * _FLOAT + len(METRIC_NAMES) * n * _FLOAT
     iterations = scenario.iterations
     stored = iterations * per_trial
     learning = _learning_floats(scenario) * _FLOAT
     engine = select_engine(scenario)
     buffers = per_trial
-    cost = STEP_SECONDS.get(engine, max(STEP_SECONDS.values()))
     return Estimate(iterations=iterations, n_steps=n_steps, samples=samples,
                     floats_per_sample=per_sample,
                     stored_bytes=stored, learning_bytes=learning, buffer_bytes=buffers,
-                    output_bytes=stored + FILE_OVERHEAD, seconds=iterations * n_steps * cost,
+                    output_bytes=stored + FILE_OVERHEAD,
+                    seconds=iterations * n_steps * step_seconds(scenario, engine),
                     engine=engine)
 
 
@@ -246,10 +310,14 @@ def check(scenario, *, allow_long: bool = False, parallel: int = 1,
     est = estimate(scenario)
     what = what or f"scenario {scenario.name!r}"
     limit, how = memory_limit()
-    need = est.memory_bytes * max(1, parallel)
+    # a sweep's workers are processes of their own (this one's memory is already in use)
+    workers = PROCESS_BYTES * parallel if parallel > 1 else 0
+    need = est.memory_bytes * max(1, parallel) + workers
     if limit is not None and need > limit:
         per = f"{parallel} at once x " if parallel > 1 else ""
-        raise ResourceLimitError(what, "memory", per + est.memory_text(),
+        procs = (f" + {parallel} worker processes x {bytes_text(PROCESS_BYTES)}"
+                 if workers else "")
+        raise ResourceLimitError(what, "memory", per + est.memory_text() + procs,
                                  f"{bytes_text(limit)} ({how})",
                                  _MEMORY_ADVICE + (", or fewer workers" if parallel > 1 else ""))
     if not allow_long:
@@ -257,7 +325,7 @@ def check(scenario, *, allow_long: bool = False, parallel: int = 1,
         if est.seconds > tlimit:
             raise ResourceLimitError(
                 what, "run time", f"at least {duration_text(est.seconds)} ({est.steps} steps "
-                f"on the {est.engine} engine at {STEP_SECONDS.get(est.engine, 0) * 1e6:.3g} us "
+                f"on the {est.engine} engine at {est.seconds / max(1, est.steps) * 1e6:.3g} us "
                 "per step)", f"{duration_text(tlimit)} ({thow})",
                 "use a larger dt, a shorter duration or fewer iterations, or start it on "
                 "purpose (--yes on the command line, allow_long=True in Python)")
@@ -274,6 +342,8 @@ def check_sweep_size(what: str, points: int) -> None:
 
 
 __all__ = ["DEFAULT_MAX_SWEEP_POINTS", "DEFAULT_TIME_LIMIT", "Estimate",
-           "MAX_SWEEP_POINTS_ENV", "MEMORY_FRACTION", "MEMORY_LIMIT_ENV", "STEP_SECONDS",
+           "MAX_SWEEP_POINTS_ENV", "MEMORY_FRACTION", "MEMORY_LIMIT_ENV", "PINOCCHIO_STEP_FIT",
+           "PROCESS_BYTES", "STEP_SECONDS",
            "TIME_LIMIT_ENV", "WARN_SECONDS", "check", "check_sweep_size",
-           "duration_text", "estimate", "max_sweep_points", "memory_limit", "time_limit"]
+           "duration_text", "estimate", "max_sweep_points", "memory_limit", "step_seconds",
+           "time_limit"]

@@ -15,7 +15,8 @@ def build_plant(scenario, params: ArmParameters | None = None, screw=None, *,
     ``plant_friction_scale``, all 1 by default) the simulated plant is perturbed;
     ``nominal=True`` builds the unperturbed model the controller believes in. The paper's arm
     is built from the [arm] keys (or ``params``); another robot from its URDF
-    (``robot``), its body masses and inertias scaled by ``plant_mass_scale``.
+    (``robot``), its body masses and inertias scaled by ``plant_mass_scale`` and its lengths by
+    ``plant_length_scale`` (:meth:`~pinilc.model.robot.Robot.with_length_scale`).
     """
     mismatched = scenario.mismatched and not nominal
     if scenario.paper_robot:
@@ -26,6 +27,8 @@ def build_plant(scenario, params: ArmParameters | None = None, screw=None, *,
         arm = scenario.load_robot()
         if mismatched:
             arm = arm.with_inertia_scale(scenario.per_joint("plant_mass_scale", arm.n))
+            if scenario.plant_length_scale[0] != 1.0:  # one number on a robot (robot.py)
+                arm = arm.with_length_scale(scenario.plant_length_scale[0])
     tj = scenario.screw_index
     if tj >= 0 and screw is None:
         screw = scenario.plant_screw() if mismatched else scenario.screw()

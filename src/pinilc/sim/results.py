@@ -43,7 +43,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pinilc.errors import InvalidParameterError, OutputError, PinilcError, ResultFormatError
+from pinilc.errors import (
+    InvalidParameterError,
+    ModelError,
+    OptionalDependencyError,
+    OutputError,
+    PinilcError,
+    ResultFormatError,
+    ScenarioError,
+)
 from pinilc.files import (
     atomic_open,
     check_output_dir,
@@ -288,6 +296,13 @@ class Experiment:
         summary = _read_summary(d / "summary.json")
         try:
             scenario = Scenario.from_toml(d / "scenario.toml")
+        except ScenarioError as e:
+            if e.name == "robot" and isinstance(e.__cause__, (ModelError, OptionalDependencyError)):
+                raise ModelError(str(d), f"the result's robot {e.value!r} is not installed or "
+                                 f"cannot be loaded here ({e.__cause__}); the result files are "
+                                 "fine: install the robot (or restore its URDF) to load them"
+                                 ) from e
+            raise ResultFormatError(f"{d / 'scenario.toml'} is not a valid scenario: {e}") from e
         except PinilcError as e:
             raise ResultFormatError(f"{d / 'scenario.toml'} is not a valid scenario: {e}") from e
         _check_counts(d / "summary.json", summary, scenario)

@@ -30,8 +30,8 @@ KEEP = (-1,)
 ROBOTS = ("ur5", "panda")
 CONTROLLERS = {
     "eq. (7) generalised": dict(controller="adaptive_ilc"),
-    "regressor ILC": dict(controller="regressor_ilc"),
-    "regressor ILC, rate 100": dict(controller="regressor_ilc", regressor_rate=100.0),
+    "regressor ILC": dict(controller="regressor_ilc"),  # its default rate on a robot: 100 1/s
+    "regressor ILC, rate 20": dict(controller="regressor_ilc", regressor_rate=20.0),
     "PD+": dict(controller="pd_plus"),
     "computed torque": dict(controller="computed_torque"),
 }
@@ -87,7 +87,7 @@ def measure(runs: dict, quick: bool = False) -> dict:
                                                   | (last <= FLOOR_FACTOR * floor)))}
     claims = {}
     for r in ROBOTS:
-        for cl in ("regressor ILC", "regressor ILC, rate 100", "eq. (7) generalised"):
+        for cl in ("regressor ILC", "regressor ILC, rate 20", "eq. (7) generalised"):
             key = f"{r} | d=0 | nominal | {cl}"
             claims[f"{r}: {cl}, every joint falls >= {TARGET_RATIO:g}x"] = \
                 table_[key]["meets_target"]
@@ -110,8 +110,8 @@ def render(tables: dict) -> tuple[list[str], list]:
          "example-robot-data; the Panda's fingers locked). q_d: one sinusoid per joint inside "
          "the URDF's position and velocity limits (amplitude <= 0.5 rad, frequency <= 0.5 Hz, "
          "peak acceleration <= 10 rad/s^2). Gains: the paper's Kp = Kd = 10 and Gamma = 15 "
-         "for every controller; the regressor ILC's rate 20 1/s (the paper arm's default) and "
-         "100 1/s. The plants 'masses +-20 %' "
+         "for every controller; the regressor ILC at its default rate on a robot, 100 1/s, and "
+         "at 20 1/s (the paper arm's default). The plants 'masses +-20 %' "
          "scale every link's mass and inertia; the controllers keep the nominal model.", ""]
     L += [engines_line(tables["engines"]), ""]
     L += ["The integration floor (dt/2 times the spread of q'_d, the error the semi-implicit "

@@ -92,10 +92,16 @@ def check_robot(s) -> None:
         if s.trajectory == "paper":
             raise ScenarioError("trajectory", s.trajectory, "'sine', 'exciting', 'auto' or a "
                                 f"file for robot {s.robot!r} (the paper's q_d is its arm's)")
-        if s.plant_length_scale != (1.0, 1.0):
-            raise ScenarioError("plant_length_scale", list(s.plant_length_scale),
-                                "1 for a robot from a URDF (the lengths are the paper "
-                                "arm's); use plant_mass_scale")
+        ls = s.plant_length_scale
+        if ls[0] != ls[1]:
+            raise ScenarioError("plant_length_scale", list(ls), "one number for a robot from a "
+                                "URDF (every length of the robot is scaled by it; the two "
+                                "entries are the paper arm's l1, l2)")
+        if ls[0] != 1.0 and s.plant == "mujoco":
+            raise ScenarioError("plant_length_scale", list(ls), "1 with plant = 'mujoco' on a "
+                                "robot from a URDF (MuJoCo reads the URDF file itself, whose "
+                                "geometry pinilc does not rewrite); the built-in plant scales "
+                                "it")
     for spec in SCENARIO_KEYS.values():
         if spec.kind == "joints":
             s.per_joint(spec.name, n)

@@ -170,7 +170,8 @@ class PlantKeys:
         "and inertia of the body each joint moves", **POS)
     plant_length_scale: tuple[float, ...] = key(
         (1.0, 1.0), "vector", "model mismatch: the simulated plant's l1, l2 are these times the "
-        "arm's", length=2, broadcast=True, **POS)
+        "arm's; for another robot one number: every link length (inertias follow, masses "
+        "kept)", length=2, broadcast=True, **POS)
     plant_friction_scale: float = key(
         1.0, "float", "model mismatch: the simulated screw's friction f is this times the "
         "scenario's (Lambda of eq. (4) follows; the controller keeps the nominal one)",
