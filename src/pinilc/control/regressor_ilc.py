@@ -73,9 +73,10 @@ from pinilc.validation import as_vector, check_positive
 GAIN_SAMPLES = 400
 #: Fbar's eigen-directions below FBAR_RCOND x its largest eigenvalue are not adapted (the
 #: truncated inverse, :class:`Conditioning`); the kept part's condition number is at most
-#: 1 / FBAR_RCOND. Measured before the truncation existed: the paper's arm 5.8e6 at most (4 s,
-#: any coordinate), the UR5 6.1e6 (4 s), the Panda 3.6e7 (4 s) learnt with every direction;
-#: the Panda's 1 s motion, 1.3e10, diverged in its first iteration.
+#: 1 / FBAR_RCOND. Measured: cond(Fbar) of the paper's arm 5.8e6 at most (4 s, any coordinate:
+#: every direction kept, the gain bit for bit the inverse), the UR5 6.1e6 (4 s, all kept), the
+#: Panda 3.6e7 (4 s, 42 of 43 kept), so100 inf. The Panda's 1 s motion (1.3e10, 39 of 43 kept)
+#: learns at 20 1/s and still diverges in iteration 2 at 100 1/s (it needs 1e-6 there).
 FBAR_RCOND = 1e-7
 #: lambda_p when ``regressor_rate`` is unset [1/s]: the paper's arm's tuned value; on a URDF
 #: robot 100, at which the UR5's and the Panda's joints learn in 10 iterations (at 20 the UR5's
