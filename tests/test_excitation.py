@@ -47,7 +47,8 @@ def test_it_excites_better_than_the_default_sine(robot):
     conds = {}
     for form in ("sine", "exciting"):
         s = Scenario.paper().replace(robot=robot, controller="regressor_ilc", trajectory=form,
-                                     duration=4.0, dt=1e-2, iterations=1)
+                                     duration=4.0, dt=1e-2, iterations=1,
+                                     output_rate=100.0)
         ctrl = make_controller(s, build_plant(s))
         conds[form] = ctrl.conditioning.cond
         if form == "exciting":
@@ -57,7 +58,7 @@ def test_it_excites_better_than_the_default_sine(robot):
 
 def test_the_scenario_runs_it(ur5):
     s = Scenario.paper().replace(robot="ur5", trajectory="exciting", duration=2.0, dt=1e-2,
-                                 iterations=1)
+                                 iterations=1, output_rate=100.0)
     traj = trajectory_of(s, build_plant(s))
     assert excitation_condition(ur5, traj, 2.0) < excitation_condition(
         ur5, SineTrajectory.for_robot(ur5), 2.0)
