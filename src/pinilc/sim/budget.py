@@ -220,7 +220,8 @@ def _law_needs(scenario) -> int:
     from pinilc.control.base import NEED_PSI
 
     cls = CONTROLLERS[scenario.controller]
-    needs = cls.needs
+    # eq. (7)'s needs are its instance's (a property: they follow its psi)
+    needs = cls.needs if isinstance(cls.needs, int) else 0
     if cls.records_theta and (getattr(cls, "psi_fixed", None) or scenario.psi_form) == "regressor":
         needs |= NEED_PSI
     return needs
