@@ -11,7 +11,8 @@ apply, and stores every array of every trial (``Trial`` fields) and every metric
     python benchmarks/numbers_matrix.py --compare before.npz    # on the new code
 
 ``--compare`` prints, per case, the largest relative difference over all arrays (0 means
-bit-identical) and exits 1 if any exceeds ``--rtol`` (default 0: bit for bit).
+bit-identical) and exits 1 if any exceeds ``--rtol`` (default 0: bit for bit). ``--only WORD``
+runs (and compares) only the cases whose name contains WORD, e.g. ``--only regressor_ilc``.
 """
 
 from __future__ import annotations
@@ -110,6 +111,8 @@ def run_all(quick: bool = False, only: str | None = None) -> dict[str, np.ndarra
             jobs.append((f"{name}/pinocchio", dict(over, engine="pinocchio")))
     else:
         print("example-robot-data missing: robot cases skipped", file=sys.stderr)
+    if only is not None:
+        jobs = [j for j in jobs if only in j[0].split("/")[0]]
     if quick:
         jobs = jobs[::7]
     if only:

@@ -50,7 +50,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pinilc.errors import InvalidParameterError, OutputError, PinilcError, ResultFormatError
+from pinilc.errors import (
+    InvalidParameterError,
+    ModelError,
+    OptionalDependencyError,
+    OutputError,
+    PinilcError,
+    ResultFormatError,
+    ScenarioError,
+)
 from pinilc.files import (
     atomic_open,
     check_output_dir,
@@ -556,6 +564,13 @@ def _read_scenario(d: Path, version: int):
                            f"{' / '.join(rf.INPUT_TRAJECTORIES)})")
     try:
         return Scenario.from_dict(flat, context=str(path), folder=d)
+    except ScenarioError as e:
+        if e.name == "robot" and isinstance(e.__cause__, (ModelError, OptionalDependencyError)):
+            raise ModelError(str(d), f"the result's robot {e.value!r} is not installed or "
+                             f"cannot be loaded here ({e.__cause__}); the result files are "
+                             "fine: install the robot (or restore its URDF) to load them"
+                             ) from e
+        raise ResultFormatError(f"{path} is not a valid scenario: {e}") from e
     except PinilcError as e:
         raise ResultFormatError(f"{path} is not a valid scenario: {e}") from e
 

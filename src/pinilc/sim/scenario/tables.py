@@ -92,10 +92,10 @@ class ControllerKeys:
     deadzone: tuple[float, ...] = key(
         (0.0, 0.0, 0.0), "joints", "dead-zone widths of adaptation = 'deadzone' on |e'_j| (joint "
         "1 in the coordinate's units/s, joints 2-3 in rad/s)", unit="coordinate units/s", **NONNEG)
-    regressor_rate: float = key(
-        20.0, "float", "mean decay rate of the base-parameter errors of controller = "
+    regressor_rate: float | None = key(
+        None, "optional_float", "mean decay rate of the base-parameter errors of controller = "
         "'regressor_ilc' (sets its adaptation gain; see pinilc.control.regressor_ilc)", unit="1/s",
-        **POS)
+        none_means="20 on the paper's arm, 100 on a URDF robot", **POS)
     control_rate: float | None = key(
         None, "optional_float", "sampled-data controller: the law evaluated from the measured e, "
         "e' at this rate and held (zero-order hold) in between; none = continuous-time law at "
@@ -170,7 +170,8 @@ class PlantKeys:
         "and inertia of the body each joint moves", **POS)
     plant_length_scale: tuple[float, ...] = key(
         (1.0, 1.0), "vector", "model mismatch: the simulated plant's l1, l2 are these times the "
-        "arm's", length=2, broadcast=True, **POS)
+        "arm's; for another robot one number: every link length (inertias follow, masses "
+        "kept)", length=2, broadcast=True, **POS)
     plant_friction_scale: float = key(
         1.0, "float", "model mismatch: the simulated screw's friction f is this times the "
         "scenario's (Lambda of eq. (4) follows; the controller keeps the nominal one)",
@@ -271,8 +272,9 @@ class RobotKeys:
         **NONNEG)
     trajectory: str = key(
         "auto", "str", "q_d(t): 'paper' (§III.B's sinusoids, 3 joints), 'sine' (q_i = c_i + a_i "
-        "sin(2 pi f_i t + phi_i) inside the URDF's limits), a CSV/NPZ file of (t, q_d), or "
-        "'auto' (paper on the paper's arm, sine elsewhere)")
+        "sin(2 pi f_i t + phi_i) inside the URDF's limits), 'exciting' (a Fourier series of "
+        "period duration chosen for cond(Fbar) inside the limits, pinilc.sim.excitation), a "
+        "CSV/NPZ file of (t, q_d), or 'auto' (paper on the paper's arm, sine elsewhere)")
     trajectory_center: tuple[float, ...] = key(
         (), "list", "c_i of trajectory = 'sine' (empty: mid-range, or the reference "
         "configuration)", unit="rad or m")
