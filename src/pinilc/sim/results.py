@@ -39,8 +39,6 @@ import contextlib
 import csv
 import io
 import json
-import math
-import numbers
 import os
 import re
 import shutil
@@ -52,12 +50,8 @@ import numpy as np
 
 from pinilc.errors import (
     InvalidParameterError,
-    ModelError,
-    OptionalDependencyError,
     OutputError,
-    PinilcError,
     ResultFormatError,
-    ScenarioError,
 )
 from pinilc.files import (
     atomic_open,
@@ -71,47 +65,30 @@ from pinilc.files import atomic_write as _atomic_write
 from pinilc.files import output_lock
 from pinilc.model.plant import joint1_units
 from pinilc.sim import resultfiles as rf
-
-METRIC_NAMES = ("max_abs_e", "max_abs_edot", "rms_e", "rms_edot")
-ARRAY_FIELDS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "motor_torque", "nut_force", "lam",
-                "theta", "edot_law", "sigma")
-OPTIONAL_FIELDS = ("theta", "edot_law", "sigma")
-#: finite in every trial that ran to its end (motor_torque, nut_force and lam are NaN without
-#: a screw, the optional fields may hold NaN where a law has no such number)
-FINITE_FIELDS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "max_abs_e", "max_abs_edot",
-                 "rms_e", "rms_edot")
-#: floats per stored sample of each array of :data:`ARRAY_FIELDS` (1: shape (n,), else (n, w));
-#: the shapes :meth:`Experiment.load` checks and the sizes :mod:`pinilc.sim.budget` estimates
-def array_widths(n: int = 3, theta: int | None = 5) -> dict:
-    """Floats per stored sample of each array for an n-joint robot (``theta``: the learning
-    memory's width, None = any)."""
-    w = {name: n for name in ("q", "v", "qd", "vd", "e", "edot", "tau", "edot_law", "sigma")}
-    w.update(t=1, motor_torque=1, nut_force=1, lam=1, theta=theta)
-    return {name: w[name] for name in ARRAY_FIELDS}
-
-
-#: the paper's arm (3 joints, theta of eq. (7) with 5 entries)
-ARRAY_WIDTHS = array_widths(3, 5)
-#: statuses of a trial or an experiment
-STATUSES = ("ok", "diverged", "failed")
-#: the files of a result directory
-RESULT_FILES = ("trials.npz", "metrics.csv", "metrics.json", "scenario.toml", "summary.json",
-                rf.MANIFEST, rf.INPUT_ROBOT, *rf.INPUT_TRAJECTORIES)
-METRICS_SCHEMA = "pinilc.metrics/1"
-SUMMARY_SCHEMA = "pinilc.experiment/2"
-#: the format before manifests (read when it names no file outside the result)
-SUMMARY_SCHEMA_1 = "pinilc.experiment/1"
-#: a trial is declared diverged when |q_j| or |q'_j| exceeds these (coordinate units), or when
-#: anything becomes non-finite (the step's bounds, :mod:`pinilc.sim.trial`); a trial with
-#: status "ok" stored no state outside them
-Q_LIMIT = 1.0e4
-V_LIMIT = 1.0e6
-#: the engines a result can name (a run_loop plant of the user's is saved as external_plant)
-KNOWN_ENGINES = ("compiled", "pinocchio", "mujoco")
-_PLANT_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]{0,63}$")
-#: the widest learning memory a stored theta may have (eq. (7) with p + 1 base parameters)
-MAX_THETA_WIDTH = 4096
-_KEY = re.compile(r"^it(\d+)_(" + "|".join(ARRAY_FIELDS + METRIC_NAMES) + r")$")
+from pinilc.sim.resultload import (  # the loading checks and the layout's names
+    ARRAY_FIELDS,
+    ARRAY_WIDTHS,
+    FINITE_FIELDS,
+    KNOWN_ENGINES,
+    METRICS_SCHEMA,
+    METRIC_NAMES,
+    OPTIONAL_FIELDS,
+    Q_LIMIT,
+    RESULT_FILES,
+    STATUSES,
+    SUMMARY_SCHEMA,
+    SUMMARY_SCHEMA_1,
+    V_LIMIT,
+    array_widths,
+    _Expect,
+    _bad,
+    _check_counts,
+    _check_values,
+    _read_scenario,
+    _read_summary,
+    _summary_version,
+    _trial_arrays,
+)
 
 
 @dataclass
@@ -473,60 +450,6 @@ def _move_files_into(tmp: Path, d: Path) -> None:
 
 
 # --------------------------------------------------------------------------- load checks
-def _bad(path, problem: str) -> ResultFormatError:
-    return ResultFormatError(f"{path}: {problem}")
-
-
-def _summary_version(path: Path) -> int:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise ResultFormatError(f"{path} cannot be read: {e}") from e
-    if not isinstance(doc, dict):
-        raise _bad(path, f"holds a JSON {type(doc).__name__}, expected an object with "
-                   f"schema {SUMMARY_SCHEMA!r}")
-    schema = doc.get("schema")
-    if schema == SUMMARY_SCHEMA:
-        return 2
-    if schema == SUMMARY_SCHEMA_1:
-        return 1
-    raise ResultFormatError(f"{path} has schema {schema!r}, expected {SUMMARY_SCHEMA!r} (or "
-                            f"the older {SUMMARY_SCHEMA_1!r})")
-
-
-def _read_summary(path: Path, version: int = 2) -> dict:
-    summary = json.loads(path.read_text(encoding="utf-8"))
-    spec = {"status": "status", "message": str, "seed": "int", "wall_time": "number",
-            "engine": str, "iterations": "int", "trial_meta": list}
-    if version == 2:
-        spec.update(run_id=str, external_plant=bool)
-    _check_keys(path, summary, spec, "")
-    if summary["wall_time"] < 0:
-        raise _bad(path, f"wall_time is {summary['wall_time']!r}, expected a time >= 0 [s]")
-    engine = summary["engine"]
-    if engine not in KNOWN_ENGINES and not (summary.get("external_plant")
-                                            and _PLANT_NAME.match(engine)):
-        raise _bad(path, f"engine is {engine!r}, expected one of "
-                   + ", ".join(map(repr, KNOWN_ENGINES))
-                   + " (or a plant's name with external_plant = true)")
-    if version == 2 and summary["external_plant"] == (engine in KNOWN_ENGINES):
-        raise _bad(path, f"external_plant is {summary['external_plant']} for engine {engine!r}")
-    for k, meta in enumerate(summary["trial_meta"]):
-        where = f"trial_meta[{k}]"
-        if not isinstance(meta, dict):
-            raise _bad(path, f"{where} is {meta!r}, expected an object")
-        _check_keys(path, meta, {"iteration": "int", "status": "status", "message": str,
-                                 "steps": "int", "disturbance_amplitude": "number"}, where + ".")
-    numbers_ = [m["iteration"] for m in summary["trial_meta"]]
-    n = len(numbers_)
-    if numbers_ != list(range(1, n + 1)):
-        raise _bad(path, f"trial_meta lists iterations {numbers_[:10]}, expected 1..{n} in order")
-    if summary["iterations"] != n:
-        raise _bad(path, f"'iterations' is {summary['iterations']} but trial_meta lists {n} "
-                   "trial(s)")
-    return summary
-
-
 def _with_copies(text: str, changes: dict) -> str:
     """The scenario's TOML text with the file keys naming the copies in the result."""
     from pinilc.sim.scenario.toml import toml_value
@@ -537,212 +460,6 @@ def _with_copies(text: str, changes: dict) -> str:
     return text
 
 
-def _read_scenario(d: Path, version: int):
-    """The saved scenario, its files taken from the result's folder only."""
-    from pinilc.sim.scenario import Scenario
-    from pinilc.sim.scenario.toml import flatten, read_toml
-
-    path = d / "scenario.toml"
-    try:
-        flat = flatten(read_toml(path.read_bytes().decode("utf-8"), str(path)))
-    except (OSError, UnicodeDecodeError, PinilcError) as e:
-        raise ResultFormatError(f"{path} is not a valid scenario: {e}") from e
-    if version == 1:
-        outside = rf.external_inputs(flat)
-        if outside:
-            raise ResultFormatError(
-                f"{d} was saved in format {SUMMARY_SCHEMA_1!r}, which names files outside the "
-                f"result ({', '.join(outside)}); this pinilc reads such results only in format "
-                f"{SUMMARY_SCHEMA!r} (the files copied in): run the scenario again to save it")
-    else:
-        for key, value in flat.items():
-            if key in ("robot", "trajectory") and isinstance(value, str) and \
-                    rf.external_inputs({key: value}) and \
-                    value not in (rf.INPUT_ROBOT, *rf.INPUT_TRAJECTORIES):
-                raise _bad(path, f"{key} = {value!r} names a file outside the result (a saved "
-                           f"scenario names only its copies, {rf.INPUT_ROBOT} or "
-                           f"{' / '.join(rf.INPUT_TRAJECTORIES)})")
-    try:
-        return Scenario.from_dict(flat, context=str(path), folder=d)
-    except ScenarioError as e:
-        if e.name == "robot" and isinstance(e.__cause__, (ModelError, OptionalDependencyError)):
-            raise ModelError(str(d), f"the result's robot {e.value!r} is not installed or "
-                             f"cannot be loaded here ({e.__cause__}); the result files are "
-                             "fine: install the robot (or restore its URDF) to load them"
-                             ) from e
-        raise ResultFormatError(f"{path} is not a valid scenario: {e}") from e
-    except PinilcError as e:
-        raise ResultFormatError(f"{path} is not a valid scenario: {e}") from e
-
-
-def _check_keys(path, doc: dict, spec: dict, prefix: str) -> None:
-    for key, kind in spec.items():
-        if key not in doc:
-            raise _bad(path, f"lacks the key {prefix}{key!r}")
-        v = doc[key]
-        if kind == "int":
-            ok = isinstance(v, int) and not isinstance(v, bool) and v >= 0
-            text = "an integer >= 0"
-        elif kind == "number":
-            ok = (isinstance(v, numbers.Real) and not isinstance(v, bool)
-                  and math.isfinite(float(v)))
-            text = "a finite number"
-        elif kind == "status":
-            ok = v in STATUSES
-            text = "one of " + ", ".join(map(repr, STATUSES))
-        else:
-            ok = isinstance(v, kind)
-            text = {str: "a string", list: "a list", bool: "true or false"}[kind]
-        if not ok:
-            raise _bad(path, f"{prefix}{key} is {v!r}, expected {text}")
-
-
-def _check_counts(path: Path, summary: dict, scenario) -> None:
-    """The trials listed agree with the scenario and the experiment's status."""
-    metas = summary["trial_meta"]
-    n = len(metas)
-    if n > scenario.iterations:
-        raise _bad(path, f"lists {n} trials but scenario.toml has iterations = "
-                   f"{scenario.iterations}")
-    if summary["status"] == "ok" and n != scenario.iterations:
-        raise _bad(path, f"status 'ok' with {n} of {scenario.iterations} trials: the result is "
-                   "incomplete")
-    for meta in metas[:-1]:
-        if meta["status"] != "ok":
-            raise _bad(path, f"trial {meta['iteration']} has status {meta['status']!r} but later "
-                       "trials follow (an experiment stops at its first trial that is not ok)")
-    if metas and summary["status"] == "ok" and metas[-1]["status"] != "ok":
-        raise _bad(path, f"status 'ok' but trial {n} has status {metas[-1]['status']!r}")
-    if metas and summary["status"] != "ok" and metas[-1]["status"] == "ok" \
-            and n == scenario.iterations:
-        raise _bad(path, f"status {summary['status']!r} but every trial has status 'ok'")
-    want = scenario.n_steps
-    # a loop around a ServoController (plant = "mujoco", run_loop) counts controller samples
-    hold = _hold(scenario)
-    counts = (want,) if hold == 1 else (want, want // hold)
-    for meta in metas:
-        steps = meta["steps"]
-        if meta["status"] == "ok" and steps not in counts:
-            raise _bad(path, f"trial {meta['iteration']} (status 'ok') ran {steps} steps, the "
-                       f"scenario's trial has {' or '.join(map(str, counts))}")
-        if steps > want:
-            raise _bad(path, f"trial {meta['iteration']} ran {steps} steps, more than the "
-                       f"scenario's {want}")
-
-
-def _hold(scenario) -> int:
-    """Plant steps per controller sample (1 without a sampled controller)."""
-    rate = getattr(scenario, "control_rate", None)
-    return max(1, int(round(1.0 / (rate * scenario.dt)))) if rate else 1
-
-
-class _Expect:
-    """What each array's header may say: shape and dtype from the summary and the scenario."""
-
-    def __init__(self, path, summary, scenario, n_out, version):
-        self.path = path
-        self.n = scenario.n_joints
-        self.stride = scenario.output_stride
-        self.hold = _hold(scenario)
-        self.n_out = n_out
-        self.version = version
-        self.metas = {m["iteration"]: m for m in summary["trial_meta"]}
-        self.samples: dict = {}
-        self.theta: int | None = None
-        widths = array_widths(self.n, None)
-        self.widths = widths
-
-    def __call__(self, key, shape, dtype):
-        if key == "run_id" and self.version == 2:
-            return None if (dtype.kind == "U" and shape == () and dtype.itemsize <= 256) \
-                else f"has shape {shape} and dtype {dtype}, expected a run id string"
-        m = _KEY.match(key)
-        if m is None:
-            return "is not an array of a result (expected it<i>_<field>)"
-        i, name = int(m[1]), m[2]
-        if i not in self.metas:
-            return (f"belongs to iteration {i}, which summary.json's trial_meta does not list "
-                    f"(it lists {len(self.metas)}): the files do not belong together")
-        if dtype.kind not in "fiu" or dtype.itemsize > 8 or dtype.hasobject:
-            return f"has dtype {dtype}, expected real numbers"
-        if name in METRIC_NAMES:
-            return None if shape == (self.n,) else \
-                f"has shape {shape}, expected ({self.n},)"
-        width = self.widths[name]
-        if width == 1:
-            if len(shape) != 1:
-                return f"has shape {shape}, expected (n,)"
-        elif len(shape) != 2 or (width is not None and shape[1] != width):
-            return f"has shape {shape}, expected (n, {width if width is not None else 'w'})"
-        if name == "theta":
-            if not 1 <= shape[1] <= MAX_THETA_WIDTH:
-                return f"has {shape[1]} columns, expected 1..{MAX_THETA_WIDTH}"
-            if self.theta is not None and shape[1] != self.theta:
-                return f"has {shape[1]} columns, another trial's theta {self.theta}"
-            self.theta = shape[1]
-        meta = self.metas[i]
-        most = self.n_out if meta["status"] == "ok" else \
-            min(self.n_out, meta["steps"] * self.hold // self.stride + 1)
-        if shape[0] > most:
-            return (f"has {shape[0]} samples; trial {i} ({meta['steps']} steps, status "
-                    f"{meta['status']!r}) stores at most {most}")
-        first, count = self.samples.setdefault(i, (key, shape[0]))
-        if count != shape[0]:
-            return f"has {shape[0]} samples, {first} has {count}"
-        return None
-
-
-def _trial_arrays(path: Path, data: dict, i: int, status: str, n_out: int,
-                  n_joints: int = 3) -> dict:
-    """The arrays of trial ``i`` (their headers checked by :class:`_Expect`): every field
-    there (the optional ones may be absent), and a trial that ran to its end on the whole
-    output grid."""
-    kw: dict = {}
-    for name in ARRAY_FIELDS + METRIC_NAMES:
-        key = f"it{i}_{name}"
-        if key not in data:
-            if name in OPTIONAL_FIELDS:
-                kw[name] = None
-                continue
-            raise ResultFormatError(f"{path} lacks array {key!r}")
-        kw[name] = data[key]
-    n = kw["t"].shape[0]
-    if status == "ok" and n != n_out:
-        raise _bad(path, f"trial {i} (status 'ok') holds {n} samples, the scenario's output "
-                   f"grid has {n_out}")
-    return kw
-
-
-def _check_values(path: Path, i: int, status: str, kw: dict, scenario) -> None:
-    """The numbers of trial ``i`` are what a simulation writes (see :meth:`Experiment.load`)."""
-    t = kw["t"]
-    if t.size:
-        grid = np.arange(t.size) * (scenario.output_stride * scenario.dt)
-        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0) or \
-                not np.allclose(t, grid, rtol=1e-9, atol=1e-12 * scenario.duration):
-            raise _bad(path, f"it{i}_t is not the scenario's output grid (0, "
-                       f"{scenario.output_stride * scenario.dt:g}, ... s, increasing): "
-                       f"{t[:3].tolist()} ...")
-    if status != "ok":
-        return
-    for name in FINITE_FIELDS:
-        a = kw[name]
-        if not np.all(np.isfinite(a)):
-            raise _bad(path, f"array 'it{i}_{name}' of trial {i} (status 'ok') is not finite")
-    if np.any(np.abs(kw["q"]) >= Q_LIMIT) or np.any(np.abs(kw["v"]) >= V_LIMIT):
-        raise _bad(path, f"trial {i} (status 'ok') holds a state outside the simulator's "
-                   f"bounds |q| < {Q_LIMIT:g}, |q'| < {V_LIMIT:g}")
-    for err, want, have in (("e", "qd", "q"), ("edot", "vd", "v")):
-        scale = 1.0 + np.abs(kw[want]) + np.abs(kw[have])
-        if np.any(np.abs(kw[err] - (kw[want] - kw[have])) > 1e-9 * scale):
-            raise _bad(path, f"it{i}_{err} of trial {i} is not it{i}_{want} - it{i}_{have}")
-    for err, metric in (("e", "max_abs_e"), ("edot", "max_abs_edot")):
-        stored = np.max(np.abs(kw[err]), axis=0) if kw[err].size else 0.0
-        if np.any(stored > kw[metric] * (1 + 1e-9) + 1e-300):
-            raise _bad(path, f"trial {i}'s stored |{err}| exceeds its full-rate {metric} "
-                       f"{kw[metric].tolist()}: the arrays and metrics disagree")
-
-
 def _rows_to_csv(rows: list[dict]) -> str:
     out = io.StringIO()
     if rows:
@@ -751,3 +468,11 @@ def _rows_to_csv(rows: list[dict]) -> str:
         for r in rows:
             w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
     return out.getvalue()
+
+
+#: the public names (the layout's constants live in :mod:`pinilc.sim.resultload` with the
+#: checks that use them, and are re-exported here)
+__all__ = ["ARRAY_FIELDS", "ARRAY_WIDTHS", "Experiment", "FINITE_FIELDS", "KNOWN_ENGINES",
+           "METRIC_NAMES", "OPTIONAL_FIELDS", "Q_LIMIT", "STATUSES", "SUMMARY_SCHEMA",
+           "SUMMARY_SCHEMA_1", "Trial", "V_LIMIT", "array_widths", "check_result_dir",
+           "result_dir_state"]
