@@ -342,3 +342,24 @@ def test_robots_lists_z1_with_the_joints_it_drives():
     if available_robots().get("z1") is None:
         pytest.skip("example-robot-data is not installed")
     assert load_robot("z1").n == 7
+
+
+def test_sweep_exit_codes_tell_a_refusal_from_a_failure_after_the_checks(tmp_path, monkeypatch):
+    """Exit 2 means "refused before any work"; a sweep that passed its checks and then could
+    not write its directory exits 3 ("ran, but could not save"), as simulate does."""
+    from pinilc import cli
+    from pinilc.errors import OutputError
+    from pinilc.experiments.sweep import run as sweep_run
+
+    args = ["sweep", "paper", "--set", "iterations=1", "--set", "duration=0.01",
+            "--grid", "friction=0.1,0.2", "--seeds", "1", "--quiet"]
+    assert cli.main(args + ["--grid", "friction=0.3", "--out", str(tmp_path / "a")]) == 2
+    calls = []
+
+    def broken(path):
+        calls.append(path)
+        raise OutputError(path, "disk full (simulated)")
+
+    monkeypatch.setattr(sweep_run, "remove_stale", broken)
+    assert cli.main(args + ["--out", str(tmp_path / "b")]) == 3
+    assert calls, "the failure was not after the checks"

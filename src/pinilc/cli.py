@@ -337,7 +337,8 @@ def cmd_sweep(args) -> int:
         raise ScenarioError("--seeds", args.seeds, "a count (10) or a comma list (0,3,7)") from e
     res = run_sweep(base, grid, seeds, out, workers=args.workers, scheduler=args.scheduler,
                     quiet=not _progress_enabled(args), retries=args.retries,
-                    overwrite=args.overwrite, allow_long=args.yes)
+                    overwrite=args.overwrite, allow_long=args.yes,
+                    on_start=lambda: _started(args))
     print(f"wrote {out}: " + ", ".join(f"{k} {v}" for k, v in res.counts.items()))
     if args.plot:
         for p in plot_sweep(out):

@@ -91,7 +91,7 @@ def _distributed():
 def run_sweep(base: Scenario, grid: dict[str, list], seeds: int | list[int], out: Path,
               workers: int = 1, scheduler=None, quiet: bool = False,
               retries: int = 1, *, experiment=None, overwrite: bool = False,
-              allow_long: bool = False) -> SweepResult:
+              allow_long: bool = False, on_start=None) -> SweepResult:
     """Run every combination of ``grid`` values and ``seeds``; resumable (module docstring).
 
     Parameters
@@ -122,6 +122,10 @@ def run_sweep(base: Scenario, grid: dict[str, list], seeds: int | list[int], out
         Also run into a directory holding files a sweep does not write (they are kept).
     allow_long : bool
         Lift the run-time limit of :func:`pinilc.sim.budget.check`.
+    on_start : callable, optional
+        Called with no argument once every check has passed, before the directory is touched
+        and the first point runs (the command line marks there where its exit code 2,
+        "refused before any work", stops applying).
 
     Returns
     -------
@@ -145,11 +149,12 @@ def run_sweep(base: Scenario, grid: dict[str, list], seeds: int | list[int], out
     out = check_output_dir(out, name="out")
     with output_lock(out, name="out"):  # one sweep per directory at a time
         return _run_sweep(base, grid, seeds, out, workers, scheduler, quiet, retries,
-                          experiment=experiment, overwrite=overwrite, allow_long=allow_long)
+                          experiment=experiment, overwrite=overwrite, allow_long=allow_long,
+                          on_start=on_start)
 
 
 def _run_sweep(base, grid, seeds, out: Path, workers, scheduler, quiet, retries, *, experiment,
-               overwrite, allow_long) -> SweepResult:
+               overwrite, allow_long, on_start=None) -> SweepResult:
     t0 = time.perf_counter()
     _pyarrow()
     base = load_scenario(base)
@@ -170,6 +175,8 @@ def _run_sweep(base, grid, seeds, out: Path, workers, scheduler, quiet, retries,
     grid_values = {k: _check_values(k, grid[k], f"grid {k}") for k in keys}
     _check_budget(points, int(workers) if scheduler is None else 1, allow_long)
     _check_sweep_dir(out, overwrite)
+    if on_start is not None:
+        on_start()
     created = [d for d in (out, out / "points") if not d.exists()]
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
