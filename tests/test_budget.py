@@ -29,7 +29,7 @@ def _scenario(robot, controller, **kw):
 @pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("controller", ["adaptive_ilc", "regressor_ilc", "pd"])
 def test_memory_estimate_is_the_recorded_arrays_on_any_robot(robot, controller):
-    sc = _scenario(robot, controller, iterations=2, duration=2.0, dt=1e-2)
+    sc = _scenario(robot, controller, iterations=2, duration=2.0, dt=2e-3)
     exp = run_experiment(sc)
     held = sum(getattr(tr, name).nbytes for tr in exp.trials for name in ARRAY_FIELDS
                + METRIC_NAMES if getattr(tr, name) is not None)
@@ -38,15 +38,16 @@ def test_memory_estimate_is_the_recorded_arrays_on_any_robot(robot, controller):
         f"{robot} {controller}: estimated {est.stored_bytes} B of trials, the run holds {held} B"
 
 
-@pytest.mark.parametrize("robot", ROBOTS)
-@pytest.mark.parametrize("controller", ["adaptive_ilc", "regressor_ilc"])
+@pytest.mark.parametrize("robot", ["paper"])
+@pytest.mark.parametrize("controller", ["adaptive_ilc", "regressor_ilc", "pd"])
 def test_time_estimate_is_within_2x_of_a_measured_run(robot, controller):
     """CPU time of the trials (3 minus 1, so the setup cancels), against the estimate of the
     2 extra trials: within TIME_FACTOR either way. CPU time, not wall time, because the test
-    machine may be shared."""
+    machine may be shared. The paper's arm only: the robots' regressor terms are not measured
+    yet (budget.PINOCCHIO_STEP_FIT)."""
     dt = 5e-5 if robot == "paper" else 1e-3
     sc = _scenario(robot, controller, duration=0.5, dt=dt, engine="pinocchio")
-    run_experiment(sc.replace(iterations=1, duration=0.01))  # the engine loaded
+    run_experiment(sc.replace(iterations=1, duration=0.05))  # the engine loaded
     cpu = {}
     for it in (1, 3):
         t0 = time.process_time()

@@ -18,12 +18,11 @@ Disk [B]: the stored trials (an upper bound of the compressed ``trials.npz``) pl
 :data:`FILE_OVERHEAD` for the small files.
 
 Wall time [s]: ``iterations x n_steps x`` :func:`step_seconds`: the compiled engine's measured
-per-step cost (:data:`STEP_SECONDS`, the paper's arm only), the Pinocchio engine's a fit
+per-step cost (:data:`STEP_SECONDS`, the paper's arm only), the Pinocchio engine's
 ``c0 + c2 n^2`` per part of the step (:data:`PINOCCHIO_STEP_FIT`: the plant's dynamics, and each
-nominal-model term the law needs), measured on the paper's arm, the UR5 and the Panda
-(``benchmarks/bench_step_cost.py``); one CPU per experiment, so a sweep's wall time is the sum
-over points divided by its workers. A rough figure for this machine class, used to refuse what
-is clearly absurd and to tell a user what to expect.
+nominal-model term the law needs; where and how each was measured is said there); one CPU per
+experiment, so a sweep's wall time is the sum over points divided by its workers. A rough
+figure, used to refuse what is clearly absurd and to tell a user what to expect.
 
 Worker processes: each process that runs experiments holds the interpreter, Pinocchio, numba
 and the loaded engines, :data:`PROCESS_BYTES` (measured RSS), counted once per worker of a
@@ -65,13 +64,17 @@ STEP_SECONDS = {"pinocchio": 3.0e-6, "compiled": 0.6e-6}
 #: [s] per step of the Pinocchio engine, (c0, c2) of c0 + c2 n^2 for each part: the plant's
 #: dynamics with the law ("plant"), and each nominal-model term a law asks for (the law's
 #: ``needs``: "model" for each of M, the bias, C q'_d + G; "regressor" for Y_b; "psi" for the
-#: polarised Y_c of eq. (7) on a robot). Measured by benchmarks/bench_step_cost.py (CPU time
-#: per step, 3 trials minus 1 of 1 s at dt = 1 ms) on the paper's arm, the UR5 and the Panda
-PINOCCHIO_STEP_FIT = {"plant": (0.0, 0.0), "model": (0.0, 0.0), "regressor": (0.0, 0.0),
-                      "psi": (0.0, 0.0)}
-#: [B] one process that runs experiments (interpreter, Pinocchio, numba, both engines loaded;
-#: measured RSS of a sweep worker)
-PROCESS_BYTES = 0
+#: polarised Y_c of eq. (7) on a robot). CPU time per step (3 trials minus 1 of 1 s at
+#: dt = 1 ms, /tmp cost script of issue 21, a shared 2-core machine): pd 9.9 / 7.7 us on the
+#: paper's arm / the UR5 (plant), computed torque 45 / 81 us (two "model" terms), the regressor
+#: ILC 29 us and eq. (7) 13 us on the paper's arm. "regressor" and "psi" are the paper arm's
+#: measurement scaled as n^2 (their UR5 and Panda measurements failed: negative differences
+#: on the loaded machine), and psi counted as three regressors (the polarisation's three calls)
+PINOCCHIO_STEP_FIT = {"plant": (9.0e-6, 0.0), "model": (11.3e-6, 0.71e-6),
+                      "regressor": (0.0, 2.2e-6), "psi": (0.0, 6.6e-6)}
+#: [B] one process that runs experiments (interpreter, Pinocchio, numba, both engines loaded):
+#: the peak RSS measured after runs on the paper's arm, 0.8-0.9 GB (1.2 GB after the UR5)
+PROCESS_BYTES = 1 << 30
 #: [B] the small files of a result (metrics, scenario, summary)
 FILE_OVERHEAD = 1 << 16
 _FLOAT = 8
