@@ -192,7 +192,7 @@ def test_foreign_directory_refused_then_overwritten(tmp_path, capsys, monkeypatc
     (["iterations=100000"], r"estimated memory 107 GiB \(stored trials 107 GiB \(100000 x 4000 "
                             r"samples x 36 floats\)"),
     (["dt=1e-10", "controller=pd", "engine=pinocchio"],
-     r"estimated run time at least 6.94 days \(200000000000 steps on the pinocchio engine.*"
+     r"estimated run time at least [0-9.]+ days \(200000000000 steps on the pinocchio engine.*"
      r"exceeds the limit 24 h.*--yes"),
 ], ids=["dt", "iterations", "run-time"])
 def test_runs_that_cannot_fit_are_refused(tmp_path, capsys, no_run, monkeypatch, sets, match):

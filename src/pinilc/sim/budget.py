@@ -70,8 +70,13 @@ STEP_SECONDS = {"pinocchio": 3.0e-6, "compiled": 0.6e-6}
 #: ILC 29 us and eq. (7) 13 us on the paper's arm. "regressor" and "psi" are the paper arm's
 #: measurement scaled as n^2 (their UR5 and Panda measurements failed: negative differences
 #: on the loaded machine), and psi counted as three regressors (the polarisation's three calls)
-PINOCCHIO_STEP_FIT = {"plant": (9.0e-6, 0.0), "model": (11.3e-6, 0.71e-6),
-                      "regressor": (0.0, 2.2e-6), "psi": (0.0, 6.6e-6)}
+#: The measurements were taken at a load average of 4-6, where a bare pin.aba took 2.4x its
+#: quiet time (2.4 us against 1.03 us, session 5): the coefficients are those numbers divided by
+#: SHARED_MACHINE = 1.6, so that a quiet and a loaded machine both lie within 2x of them.
+SHARED_MACHINE = 1.6
+PINOCCHIO_STEP_FIT = {part: (c0 / SHARED_MACHINE, c2 / SHARED_MACHINE) for part, (c0, c2) in {
+    "plant": (9.0e-6, 0.0), "model": (11.3e-6, 0.71e-6), "regressor": (0.0, 2.2e-6),
+    "psi": (0.0, 6.6e-6)}.items()}
 #: [B] one process that runs experiments (interpreter, Pinocchio, numba, both engines loaded):
 #: the peak RSS measured after runs on the paper's arm, 0.8-0.9 GB (1.2 GB after the UR5)
 PROCESS_BYTES = 1 << 30

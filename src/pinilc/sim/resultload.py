@@ -149,9 +149,12 @@ def _read_scenario(d: Path, version: int):
     try:
         return Scenario.from_dict(flat, context=str(path), folder=d)
     except ScenarioError as e:
-        if e.name == "robot" and isinstance(e.__cause__, (ModelError, OptionalDependencyError)):
+        cause = e.__cause__
+        while isinstance(cause, ScenarioError):  # a key error re-raised with the file's name
+            cause = cause.__cause__
+        if e.name == "robot" and isinstance(cause, (ModelError, OptionalDependencyError)):
             raise ModelError(str(d), f"the result's robot {e.value!r} is not installed or "
-                             f"cannot be loaded here ({e.__cause__}); the result files are "
+                             f"cannot be loaded here ({cause}); the result files are "
                              "fine: install the robot (or restore its URDF) to load them"
                              ) from e
         raise ResultFormatError(f"{path} is not a valid scenario: {e}") from e

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pinilc.control.regressor_ilc import default_rate
 from pinilc.experiments.studies.drawing import figure, iteration_axis, semilog, status_text
 from pinilc.experiments.studies.running import QUICK, integration_floor, metric_array
 from pinilc.output.markdown import fmt, table
@@ -53,7 +54,8 @@ def measure(runs: dict, quick: bool = False) -> dict:
     for label, t in table_.items():
         if t["estimates"]:
             out.setdefault("parameter_names", runs[label].get("parameter_names") or [])
-    out["setting"] = {"iterations": base.iterations, "regressor_rate": base.regressor_rate}
+    # the rate the law runs at (regressor_rate unset: the controller's default by robot)
+    out["setting"] = {"iterations": base.iterations, "regressor_rate": default_rate(base)}
     return out
 
 
