@@ -256,7 +256,10 @@ def test_ur5_regressor_ilc_learns():
     exp = run_experiment(s)
     assert exp.status == "ok" and exp.engine == "pinocchio"
     first, last = exp.trials[0].max_abs_e, exp.trials[-1].max_abs_e
-    assert np.all(last < first)
+    # at the robot default rate (100 1/s, issue 21) the largest error falls 3.5x in 4 trials
+    # of this 2 s motion; wrist 3 stays where it was (measured 4.59e-3 -> 4.63e-3 rad: the
+    # wrists do not learn in a few trials of 2 s, docs/studies.md finding 10)
+    assert last.max() < first.max() / 3.0 and np.all(last < 1.05 * first), (first, last)
 
 
 def test_generalised_eq7_update_is_gamma_yc_transpose_w_from_pinocchio():
