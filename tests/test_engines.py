@@ -41,9 +41,9 @@ from pinilc.model.plant import COORDINATES
 from pinilc.model.regressor import arm_base_parameters
 from pinilc.sim.engines import ENGINES, codegen, compiled_refusal, select_engine
 from pinilc.sim.inclusion import (
-    sign_inclusion,
     decoupled_solve,
     linear_solve,
+    sign_inclusion,
     solve_linear,
     tanh_equation,
 )

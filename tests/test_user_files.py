@@ -15,14 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_result_integrity import TINY, fake  # noqa: E402
 
 from pinilc import cli, files
 from pinilc.errors import InvalidParameterError, OutputError
 from pinilc.output import export
-from pinilc.sim.results import Experiment
 from pinilc.sim.scenario import Scenario
-
-from test_result_integrity import TINY, fake  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ["simulate", "paper", "--set", "iterations=1", "--set", "duration=0.05", "--set",

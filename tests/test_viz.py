@@ -7,9 +7,9 @@ import dataclasses
 import importlib.util
 import math
 import os
-import stat
 import signal
 import socket
+import stat
 import subprocess
 import sys
 import threading

@@ -32,7 +32,6 @@ import os
 import re
 import secrets
 import shutil
-import stat
 import tempfile
 from pathlib import Path
 
@@ -344,9 +343,11 @@ def check_path_usable(p: Path, *, temp: bool = True) -> None:
     for part in p.parts:
         if len(os.fsencode(part)) + (extra if part == p.name else 0) > limit:
             allowed = limit - (extra if part == p.name else 0)
+            note = (', less the temporary name pinilc writes first' if part == p.name and extra
+                    else '')
             raise OutputError(p, f"the name {part[:40]!r}... is {len(os.fsencode(part))} bytes "
                               f"long; this file system allows {allowed} here (its limit is "
-                              f"{limit}{', less the temporary name pinilc writes first' if part == p.name and extra else ''})")
+                              f"{limit}{note})")
 
 
 def check_new_file(path, *, overwrite: bool = False, name: str = "path") -> Path:
@@ -369,7 +370,7 @@ def check_new_file(path, *, overwrite: bool = False, name: str = "path") -> Path
         raise OutputError(p, f"is a directory; give a file name for {name}")
     check_output_dir(p.parent if str(p.parent) else Path("."), name=name)
     if (p.exists() or p.is_symlink()) and not overwrite:
-        raise OutputError(p, f"exists; pinilc does not replace it unless told to (--overwrite)")
+        raise OutputError(p, "exists; pinilc does not replace it unless told to (--overwrite)")
     return p
 
 

@@ -46,8 +46,8 @@ import abc
 import numpy as np
 
 from pinilc import status
-from pinilc.jit import jit, jit_inline
 from pinilc.errors import ModelError
+from pinilc.jit import jit, jit_inline
 from pinilc.records import Fields, Record, width
 from pinilc.validation import as_vector
 

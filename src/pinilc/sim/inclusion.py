@@ -67,7 +67,8 @@ numba passes by pointer: a call that passed the dozen arrays of a system cost ab
 measured (issue 19). Both engines run them (:mod:`pinilc.sim.implicit`); from Python,
 :func:`sign_inclusion`, :func:`tanh_equation`, :func:`linear_solve`, :func:`decoupled_solve`
 take NumPy arrays (:func:`system_record` fills a record). Systems of n <= 3 are solved with the
-closed-form (Cramer) formulas, larger ones by Gaussian elimination with partial pivoting. Nothing here raises: every solver returns a status code
+closed-form (Cramer) formulas, larger ones by Gaussian elimination with partial pivoting.
+Nothing here raises: every solver returns a status code
 (``SOLVED``, ``NO_SOLUTION``, ``SINGULAR``).
 """
 

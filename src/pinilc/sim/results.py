@@ -57,12 +57,12 @@ from pinilc.files import (
     atomic_open,
     check_output_dir,
     is_temp_name,
+    output_lock,
     remove_stale,
     replace_dir,
     temp_dir_beside,
 )
 from pinilc.files import atomic_write as _atomic_write
-from pinilc.files import output_lock
 from pinilc.model.plant import joint1_units
 from pinilc.sim import resultfiles as rf
 from pinilc.sim.resultload import (  # the loading checks and the layout's names
@@ -70,8 +70,8 @@ from pinilc.sim.resultload import (  # the loading checks and the layout's names
     ARRAY_WIDTHS,
     FINITE_FIELDS,
     KNOWN_ENGINES,
-    METRICS_SCHEMA,
     METRIC_NAMES,
+    METRICS_SCHEMA,
     OPTIONAL_FIELDS,
     Q_LIMIT,
     RESULT_FILES,
@@ -79,15 +79,15 @@ from pinilc.sim.resultload import (  # the loading checks and the layout's names
     SUMMARY_SCHEMA,
     SUMMARY_SCHEMA_1,
     V_LIMIT,
-    array_widths,
-    _Expect,
     _bad,
     _check_counts,
     _check_values,
+    _Expect,
     _read_scenario,
     _read_summary,
     _summary_version,
     _trial_arrays,
+    array_widths,
 )
 
 
@@ -291,7 +291,8 @@ class Experiment:
         :data:`KNOWN_ENGINES` or a plant name marked ``external_plant``), ``trial_meta``
         numbered 1..n with n = ``iterations`` (all of the scenario's iterations when the status
         is "ok", the last trial's status equal to the experiment's), ``steps`` = the scenario's
-        (or its controller samples) for a trial that ran to its end and at most that otherwise; ``scenario.toml`` is a valid
+        (or its controller samples) for a trial that ran to its end and at most that
+        otherwise; ``scenario.toml`` is a valid
         scenario whose files are the copies in the result. Then ``trials.npz``: each array's
         header first (shape and dtype against the summary and the scenario: the output grid's
         samples for a trial that ran to its end, at most the samples of its ``steps`` otherwise, the

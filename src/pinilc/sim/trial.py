@@ -21,7 +21,6 @@ from pinilc.sim.results import Q_LIMIT, V_LIMIT, Trial  # noqa: F401 (the step's
 from pinilc.sim.trajectory import trajectory_of
 
 
-
 def _rod_parameters(arm) -> np.ndarray:
     """(m1, m2, m3, l1, l2, g) of the paper's arm for the generated dynamics (zeros for another
     robot: the compiled engine does not run it, :func:`pinilc.sim.engines.compiled_refusal`)."""

@@ -229,7 +229,8 @@ def run_study(name: str, out, quick: bool = False, progress: bool = False,
     return report
 
 
-__all__ = ["MISMATCH_CASES", "STUDY_ENTRIES", "check_study_dir", "MISMATCH_CONTROLLERS", "RECOMMENDED", "ROBUST_SETTINGS",
+__all__ = ["MISMATCH_CASES", "STUDY_ENTRIES", "check_study_dir", "MISMATCH_CONTROLLERS",
+           "RECOMMENDED", "ROBUST_SETTINGS",
            "STUDIES", "StudyResult", "actuator", "default_workers", "long_run", "mismatch",
            "monte_carlo", "regressor", "robots", "robust", "run", "run_many", "run_study",
            "sampled_gain_bound", "servo_rate", "summarise", "torque_need", "with_engine"]

@@ -64,7 +64,6 @@ MAX_FRAMES = 200_000
 
 def check_fps(fps) -> float:
     """``fps`` in (0, :data:`MAX_FPS`] frames/s, else an InvalidParameterError naming it."""
-    from pinilc.errors import InvalidParameterError
 
     fps = check_positive("fps", fps, unit="[1/s]")
     if fps > MAX_FPS:

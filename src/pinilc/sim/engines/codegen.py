@@ -454,15 +454,7 @@ def _load_engine(engine: str) -> ModuleType:
     if engine == "compiled":
         _import_file(cache_dir() / f"{dynamics_module_name()}.py", cached_dynamics_source())
     path = write_engine(engine)
-    name = path.stem
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    try:
-        spec.loader.exec_module(module)
-    except BaseException:
-        sys.modules.pop(name, None)
-        raise
+    module = _exec_file(path)
     if getattr(module, "ENGINE", None) != engine:  # pragma: no cover - driver broken
         raise ModelError(str(path), f"its dynamics are not the {engine} engine's")
     return module
@@ -476,6 +468,13 @@ def _import_file(path: Path, text: str) -> ModuleType:
         return sys.modules[name]
     if not _holds_same_code(path, text):
         atomic_write(path, text)
+    return _exec_file(path)
+
+
+def _exec_file(path: Path) -> ModuleType:
+    """Import the module file ``path`` under its file's name (in ``sys.modules``; removed
+    again if it fails)."""
+    name = path.stem
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module

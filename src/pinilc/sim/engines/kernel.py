@@ -3,7 +3,8 @@ from differs.
 
 :mod:`pinilc.sim.engines.codegen` writes this file's text with the line marked
 ``# engine: dynamics`` replaced by the engine's import of ``dynamics(W, nom, par, npar, needs)``
-(and its name ``ENGINE``), the only engine-specific line: the SymPy-generated M(q) and bias evaluated inside the loop
+(and its name ``ENGINE``), the only engine-specific line: the SymPy-generated M(q) and bias
+evaluated inside the loop
 (``compiled``, a generated module of its own), or the call back into Pinocchio (``pinocchio``,
 :func:`pinilc.sim.engines.pinocchio.dynamics`). It caches the module under a key of its text and
 of every source it compiles. The driver is the same for both engines: everything a step does is
@@ -16,7 +17,7 @@ from __future__ import annotations
 from numba import njit
 
 from pinilc.sim import servo, step
-from pinilc.sim.engines.pinocchio import ENGINE, dynamics  # engine: dynamics
+from pinilc.sim.engines.pinocchio import ENGINE, dynamics  # noqa: F401  # engine: dynamics
 
 #: the driver is compiled once per machine and loaded from numba's cache after
 cached = njit(cache=True, nogil=True, error_model="numpy")
