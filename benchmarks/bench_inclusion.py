@@ -34,8 +34,8 @@ from pinilc.sim.inclusion import (
     SOLVED,
     active_set_sign_inclusion,
     enumerate_sign_patterns,
-    system_record,
 )
+from pinilc.sim.solvers import system_record
 
 #: the step size of the synthetic integration [s]
 H = 1e-3

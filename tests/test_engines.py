@@ -40,16 +40,11 @@ from pinilc.model.arm import Arm
 from pinilc.model.plant import COORDINATES
 from pinilc.model.regressor import arm_base_parameters
 from pinilc.sim.engines import ENGINES, codegen, compiled_refusal, select_engine
-from pinilc.sim.inclusion import (
-    decoupled_solve,
-    linear_solve,
-    sign_inclusion,
-    solve_linear,
-    tanh_equation,
-)
+from pinilc.sim.inclusion import solve_linear
 from pinilc.sim.results import ARRAY_FIELDS, METRIC_NAMES
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
+from pinilc.sim.solvers import decoupled_solve, linear_solve, sign_inclusion, tanh_equation
 from pinilc.sim.step import SCHEMES, SIGNS
 
 RTOL_SGN = 1e-10

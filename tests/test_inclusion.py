@@ -34,10 +34,9 @@ from pinilc.sim.inclusion import (
     active_set_max_solves,
     active_set_sign_inclusion,
     enumerate_sign_patterns,
-    sign_inclusion,
     solve_sign_inclusion,
-    system_record,
 )
+from pinilc.sim.solvers import sign_inclusion, system_record
 
 RTOL_W = 1e-10
 ATOL_SIGMA = 1e-10

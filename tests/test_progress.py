@@ -72,8 +72,8 @@ def attached(kind: str):
 @pytest.fixture
 def build_due(monkeypatch):
     """The engine looks unbuilt (the run itself loads it as usual); no time is recorded."""
-    monkeypatch.setattr(build, "is_cached", lambda driver, args: False)
-    monkeypatch.setattr(build, "cached_signatures", lambda path: [])
+    monkeypatch.setattr(build, "is_cached", lambda driver, args, entry="run_trial": False)
+    monkeypatch.setattr(build, "cached_signatures", lambda path, entry="run_trial": [])
     monkeypatch.setattr(build, "record_build", lambda engine, seconds: None)
 
 

@@ -9,7 +9,7 @@ open-loop Arimoto law (which cannot hold joint 1 against gravity in the first tr
 
 from __future__ import annotations
 
-from pinilc.control.base import LAW_OK, Controller, allocated_floats, diagonal_gain
+from pinilc.control.base import LAW_OK, FeedforwardILC, diagonal_gain
 from pinilc.jit import jit
 from pinilc.validation import as_vector
 
@@ -38,20 +38,10 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
         u[j] = tau0[j] + P.kd[j] * w[j]
 
 
-class ArimotoILC(Controller):
+class ArimotoILC(FeedforwardILC):
     """PD feedback + D-type (optionally PD-type) learned feed-forward."""
 
     name = "arimoto_ilc"
-
-    @classmethod
-    def memory_floats(cls, n_steps, scenario):
-        """v_{i-1}(t) and v_i(t) on the grid, one per joint."""
-        return allocated_floats(n_steps, scenario.n_joints, cls.state_size)
-
-    @property
-    def memory_width(self):
-        """One learned feed-forward per joint."""
-        return self.n
 
     def __init__(self, kp, kd, learning_gain, position_gain=None):
         self._set_pd_gains(kp, kd)

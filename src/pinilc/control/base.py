@@ -167,6 +167,16 @@ def diagonal_gain(kd, n, K):
             K[i, j] = kd[i] if i == j else 0.0
 
 
+@jit_inline
+def pd_feedback(P, W, n):
+    """The PD part of a law, added to the feed-forward already in W.tau0: tau0 += Kp e,
+    K = Kd, no switching terms (s = 0). The one definition PD and PD+ share."""
+    for i in range(n):
+        W.tau0[i] += P.kp[i] * W.e[i]
+        W.s[i] = 0.0
+    diagonal_gain(P.kd, n, W.K)
+
+
 def allocated_floats(n_steps: int, width: int, state: int) -> int:
     """Floats :meth:`Controller.begin_experiment` allocates for a memory ``width`` per step and
     a ``state`` of that many floats (one float stands in for an empty array)."""
@@ -316,6 +326,21 @@ class GainController(Controller):
                    model if cls.needs else None)
 
 
+class FeedforwardILC(Controller):
+    """A learning controller whose memory is one learned feed-forward per joint on the
+    integration grid (the ILC laws that learn a command, not parameters)."""
+
+    @classmethod
+    def memory_floats(cls, n_steps, scenario):
+        """The previous and the current trial's feed-forward on the grid, one per joint."""
+        return allocated_floats(n_steps, scenario.n_joints, cls.state_size)
+
+    @property
+    def memory_width(self):
+        """One learned feed-forward per joint."""
+        return self.n
+
+
 @jit_inline
 def mass_in_command_units(Mx, n, tj, gain, scale, My):
     """M in the coordinate's command units, M_y = D_g^-1 M_x D_s^-1: row tj divided by the
@@ -346,8 +371,9 @@ def force_to_command_units(P, lam, fx, n, fy):
 
 
 __all__ = ["LAW_FAILED", "LAW_OK", "NEED_BIAS", "NEED_CORIOLIS_VD", "NEED_MASS", "NEED_PSI",
-           "NEED_REGRESSOR", "Controller", "GainController", "affine_commit",
+           "NEED_REGRESSOR", "Controller", "FeedforwardILC", "GainController", "affine_commit",
            "allocated_floats", "base_parameter_count", "base_parameters_of", "command_gain",
            "commit_memoryless", "diagonal_gain", "fill_record", "force_to_command_units",
            "law_params_dtype", "mass_in_command_units", "mass_to_command_units", "nominal_dtype",
+           "pd_feedback",
            "param_capacity"]

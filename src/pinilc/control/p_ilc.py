@@ -17,7 +17,7 @@ This module is the worked example of "Adding a law" in ``docs/architecture.md``:
 
 from __future__ import annotations
 
-from pinilc.control.base import LAW_OK, Controller, allocated_floats, diagonal_gain
+from pinilc.control.base import LAW_OK, FeedforwardILC, diagonal_gain
 from pinilc.jit import jit
 from pinilc.validation import as_vector
 
@@ -42,7 +42,7 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
         W.u[j] = W.tau0[j] + P.kd[j] * W.w[j]
 
 
-class PILC(Controller):
+class PILC(FeedforwardILC):
     """PD feedback plus a P-type learned feed-forward (module docstring).
 
     Parameters
@@ -65,16 +65,6 @@ class PILC(Controller):
         n = model.n
         return cls(scenario.per_joint("kp", n), scenario.per_joint("kd", n),
                    scenario.per_joint("ilc_position_gain", n))
-
-    @classmethod
-    def memory_floats(cls, n_steps, scenario):
-        """v_i(t) and v_{i+1}(t) on the grid, one per joint."""
-        return allocated_floats(n_steps, scenario.n_joints, cls.state_size)
-
-    @property
-    def memory_width(self):
-        """One learned feed-forward per joint."""
-        return self.n
 
     def _fill(self, fields, plant):
         super()._fill(fields, plant)

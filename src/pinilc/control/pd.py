@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-from pinilc.control.base import LAW_OK, GainController, commit_memoryless, diagonal_gain
+from pinilc.control.base import LAW_OK, GainController, commit_memoryless, pd_feedback
 from pinilc.jit import jit
 
 
 @jit
 def law(P, k, W, up, lam, mem_prev, mem, state, nom):
-    """tau0 = Kp e, K = Kd, no switching."""
-    e, tau0, K, s = W.e, W.tau0, W.K, W.s
-    n = P.n
-    for i in range(n):
-        tau0[i] = P.kp[i] * e[i]
-        s[i] = 0.0
-    diagonal_gain(P.kd, n, K)
+    """tau0 = Kp e, K = Kd, no switching: :func:`~pinilc.control.base.pd_feedback` on no
+    feed-forward."""
+    for i in range(P.n):
+        W.tau0[i] = 0.0
+    pd_feedback(P, W, P.n)
     return 0.0, LAW_OK, 0.0
 
 

@@ -9,7 +9,7 @@ from pinilc.control.base import (
     GainController,
     command_gain,
     commit_memoryless,
-    diagonal_gain,
+    pd_feedback,
 )
 from pinilc.jit import jit
 
@@ -21,10 +21,8 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
     In nut coordinates M_y q''_d = D_g^-1 M_x q''_{d,x} (q''_{d,x} = q''_d / scale for the
     screw-driven joint), and the same row scaling for C q'_d + G (``nom.c``).
     """
-    n_ = P.n
-    e, tau0, K, s = W.e, W.tau0, W.K, W.s
-    ad = W.d[2 * n_:3 * n_]
     n = P.n
+    ad = W.d[2 * n:3 * n]
     g = command_gain(P, lam)
     for i in range(n):
         acc = 0.0
@@ -34,9 +32,8 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
         ff = acc + nom.c[i]
         if i == P.tj:
             ff = ff / g
-        tau0[i] = ff + P.kp[i] * e[i]
-        s[i] = 0.0
-    diagonal_gain(P.kd, n, K)
+        W.tau0[i] = ff
+    pd_feedback(P, W, n)  # + Kp e, K = Kd
     return 0.0, LAW_OK, 0.0
 
 

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pinilc.sim.grid import sampled_table
+
 #: the exciting motion's harmonics of the base frequency 1 / T, the share of the half-range
 #: and the amplitude caps [rad or m] of its excursion, its random candidates, the steps of the
 #: local search after them, the samples of its objective and its seed
@@ -73,15 +75,7 @@ class FourierTrajectory:
         return self.position(0.0), self.velocity(0.0)
 
     def table(self, n_steps: int, h: float) -> np.ndarray:
-        k = np.arange(n_steps + 1)
-        t = np.where(k == 0, 0.0, (k - 1) * h + h)
-        n = self.n
-        table = np.empty((n_steps + 1, 3 * n + 1))
-        table[:, :n] = self.position(t)
-        table[:, n:2 * n] = self.velocity(t)
-        table[:, 2 * n:3 * n] = self.acceleration(t)
-        table[:, 3 * n] = np.sin(k * h)
-        return table
+        return sampled_table(self, n_steps, h)
 
 
 def excitation_condition(robot, traj, duration: float, columns=None,

@@ -179,14 +179,20 @@ def stick(S, W, Mx, bx, scale, v, h, dist, cmd):
 
 
 @jit_inline
+def directions(S):
+    """How many directions the step's direction search tries: the current one, then the other
+    where a transmission's Lambda depends on it (the search of :func:`explicit_step` and
+    :func:`solve_directional`)."""
+    return 2 if S.transmission else 1
+
+
+@jit_inline
 def explicit_step(S, W, Mx, bx, scale, v, h, dist, up, cmd):
     """W.vnew after a step of length h from v under the constant command ``cmd`` (Lambda over
     the step: the direction ``up`` first, then the other, else the nut sticks). Returns
     (status, force, lam)."""
     n = S.n
-    for attempt in range(2):
-        if attempt == 1 and not S.transmission:
-            break
+    for attempt in range(directions(S)):
         is_up = up if attempt == 0 else not up
         g = gain(S, is_up)
         if not acceleration(S, W, Mx, bx, scale, g, cmd, dist):
@@ -253,9 +259,7 @@ def solve_directional(S, W, up, gamma, Mx, bx, scale, v, h, cmd, dist):
     Y = W.sys
     has = W.flags[0] != 0
     is_up = up
-    for attempt in range(2):
-        if attempt == 1 and not S.transmission:
-            break
+    for attempt in range(directions(S)):
         is_up = up if attempt == 0 else not up
         g = gain(S, is_up)
         if not acceleration(S, W, Mx, bx, scale, g, cmd, dist):
@@ -349,7 +353,7 @@ def nominal_directional(S, X, nom, up, gamma, T):
     return solve_directional(S, X, up, gamma, nom.M, nom.b, S.nscale, X.sv_vp, T, X.cmdx, 0.0)
 
 
-__all__ = ["acceleration", "clip", "drop_joint", "explicit_step", "failure_code",
+__all__ = ["acceleration", "clip", "directions", "drop_joint", "explicit_step", "failure_code",
            "free_acceleration", "gain", "implicit_system", "lam", "law_lam", "mass_in_coordinate",
            "nominal_directional", "nominal_explicit_step", "plant_directional",
            "plant_explicit_step", "sign",

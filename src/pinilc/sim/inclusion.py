@@ -65,8 +65,7 @@ The one definition of these solvers: numba functions on a *system record* (:func
 the problem A, beta, s, the hint and Newton's start, the solution and the scratch, any n), which
 numba passes by pointer: a call that passed the dozen arrays of a system cost about 100 ns,
 measured (issue 19). Both engines run them (:mod:`pinilc.sim.implicit`); from Python,
-:func:`sign_inclusion`, :func:`tanh_equation`, :func:`linear_solve`, :func:`decoupled_solve`
-take NumPy arrays (:func:`system_record` fills a record). Systems of n <= 3 are solved with the
+:mod:`pinilc.sim.solvers` wraps them for NumPy arrays. Systems of n <= 3 are solved with the
 closed-form (Cramer) formulas, larger ones by Gaussian elimination with partial pivoting.
 Nothing here raises: every solver returns a status code
 (``SOLVED``, ``NO_SOLUTION``, ``SINGULAR``).
@@ -271,6 +270,15 @@ def _face_solve(Y, p, n, gamma):
 
 
 @jit_inline
+def _row_residual(A, beta, w, j, n):
+    """beta_j - (A w)_j: the residual of row j, off the support where w_j = 0."""
+    acc = 0.0
+    for m in range(n):
+        acc += A[j, m] * w[m]
+    return beta[j] - acc
+
+
+@jit_inline
 def _accept(Y, p, n, gamma, tol, nf):
     """Check the face solution of :func:`_face_solve` against the inclusion.
 
@@ -296,10 +304,7 @@ def _accept(Y, p, n, gamma, tol, nf):
     for j in range(n):
         if p[j] != 0:
             continue
-        acc = 0.0
-        for m in range(n):
-            acc += A[j, m] * w[m]
-        r = beta[j] - acc
+        r = _row_residual(A, beta, w, j, n)
         cap = s[j] + gamma * l1
         if abs(r) > cap + tol * (1.0 + abs(beta[j])):
             return NO_SOLUTION
@@ -416,10 +421,7 @@ def active_set_sign_inclusion(Y, n, gamma, has_hint, tol):
             for j in range(n):
                 if pattern[j] != 0:
                     continue
-                acc = 0.0
-                for m in range(n):
-                    acc += A[j, m] * w[m]
-                r = beta[j] - acc
+                r = _row_residual(A, beta, w, j, n)
                 excess = abs(r) - (s[j] + gamma * l1 + tol * (1.0 + abs(beta[j])))
                 if excess > big:
                     big = excess
@@ -616,77 +618,8 @@ def solve_step(S, Y, n, gamma, has_hint):
     return solve_sign_inclusion(Y, n, gamma, has_hint, S.sign_tol)
 
 
-def system_record(A, beta=None, s=None, hint=None, w0=None):
-    """A system record (:func:`system_dtype`) filled from NumPy arrays, for calls from Python:
-    returns the one-element buffer (pass ``buf[0]`` to a solver)."""
-    A = np.ascontiguousarray(A, dtype=float)
-    n = A.shape[0]
-    buf = np.zeros(1, dtype=system_dtype(n))
-    Y = buf[0]
-    Y["A"][:n, :n] = A
-    for name, value in (("beta", beta), ("s", s), ("w0", w0)):
-        if value is not None:
-            Y[name][:n] = np.asarray(value, dtype=float)
-    if hint is not None:
-        Y["hint"][:n] = np.asarray(hint, dtype=np.int64)
-    return buf
-
-
-# --------------------------------------------------------------------------- from Python
-class InclusionError(ArithmeticError):
-    """The step's algebraic problem has no solution the solver can find."""
-
-
-def sign_inclusion(A, beta, s, gamma, hint=None, tol=SIGN_TOL):
-    """:func:`solve_sign_inclusion` from Python: returns ``(w, sigma, pattern)`` as arrays, or
-    raises :class:`InclusionError` (no pattern fits) or ``ZeroDivisionError`` (singular)."""
-    n = np.shape(A)[0]
-    buf = system_record(A, beta, s, hint)
-    code = solve_sign_inclusion(buf[0], n, float(gamma), hint is not None, tol)
-    if code == NO_SOLUTION:
-        raise InclusionError("no sign pattern satisfies the implicit step's inclusion")
-    if code == SINGULAR:
-        raise ZeroDivisionError("a singular system in the sign inclusion")
-    Y = buf[0]
-    return Y["w"][:n].copy(), Y["sigma"][:n].copy(), Y["pattern"][:n].copy()
-
-
-def tanh_equation(A, beta, s, gamma, eps, w0=None):
-    """:func:`solve_tanh_equation` from Python: returns ``(w, sigma)`` or raises."""
-    n = np.shape(A)[0]
-    buf = system_record(A, beta, s, w0=np.zeros(n) if w0 is None else w0)
-    code = solve_tanh_equation(buf[0], n, float(gamma), float(eps), TANH_TOL, TANH_MAX_ITER,
-                               SIGN_TOL)
-    if code == NO_SOLUTION:
-        raise InclusionError(f"Newton's method did not converge (eps={eps})")
-    if code == SINGULAR:
-        raise ZeroDivisionError("a singular Jacobian in the tanh equation")
-    Y = buf[0]
-    return Y["w"][:n].copy(), Y["sigma"][:n].copy()
-
-
-def linear_solve(A, b):
-    """:func:`solve_linear` from Python: x with A x = b, or ``ZeroDivisionError``."""
-    A = np.ascontiguousarray(A, dtype=float)
-    n = A.shape[0]
-    x = np.zeros(n)
-    if not solve_linear(A, np.ascontiguousarray(b, dtype=float), n, x, np.zeros((n, n + 1))):
-        raise ZeroDivisionError("a singular matrix")
-    return x
-
-
-def decoupled_solve(M, r):
-    """:func:`solve_decoupled` from Python: x with M x = r, or ``ZeroDivisionError``."""
-    n = np.shape(M)[0]
-    buf = system_record(M, r)
-    if not solve_decoupled(buf[0], n):
-        raise ZeroDivisionError("a singular block")
-    return buf[0]["w"][:n].copy()
-
-
-__all__ = ["ENUMERATION_MAX_N", "InclusionError", "NO_SOLUTION", "SIGN_TOL", "SINGULAR", "SOLVED",
-           "SYSTEM_INTS", "SYSTEM_VECTORS", "TANH_MAX_ITER", "TANH_TOL", "active_set_max_solves",
-           "active_set_sign_inclusion", "decoupled_solve", "enumerate_sign_patterns",
-           "linear_solve", "sign_inclusion", "solve_decoupled", "solve_linear",
-           "solve_sign_inclusion", "solve_step", "solve_tanh_equation", "solve_unconstrained",
-           "system_dtype", "system_record", "tanh_equation"]
+__all__ = ["ENUMERATION_MAX_N", "NO_SOLUTION", "SIGN_TOL", "SINGULAR", "SOLVED", "SYSTEM_INTS",
+           "SYSTEM_VECTORS", "TANH_MAX_ITER", "TANH_TOL", "active_set_max_solves",
+           "active_set_sign_inclusion", "enumerate_sign_patterns", "solve_decoupled",
+           "solve_linear", "solve_sign_inclusion", "solve_step", "solve_tanh_equation",
+           "solve_unconstrained", "system_dtype"]

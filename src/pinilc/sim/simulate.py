@@ -103,6 +103,9 @@ def _run_on_mujoco(scenario, plant, nominal, controller, progress) -> Experiment
 def _run_trials(scenario, setup, ctrl, driver, amps, progress, on_build):
     trials = []
     status, message = "ok", ""
+    # the sampled regime is an entry of its own: a continuous run never compiles it
+    entry = "run_sampled" if setup.hold > 0 else "run_trial"
+    run = getattr(driver, entry)
     for i in range(1, scenario.iterations + 1):
         ctrl.begin_trial(i)
         if progress is not None:
@@ -114,8 +117,8 @@ def _run_trials(scenario, setup, ctrl, driver, amps, progress, on_build):
                 ctrl.mem_prev, ctrl.mem, ctrl.state, setup.table, rec, theta, setup.par,
                 setup.npar, dm, setup.records_theta)
         if i == 1:
-            build.ensure_built(driver, args, on_build)
-        result = driver.run_trial(*args)
+            build.ensure_built(driver, args, on_build, entry)
+        result = run(*args)
         tr = setup.trial(i, dm, result, rec, theta)
         trials.append(tr)
         if progress is not None:

@@ -1,9 +1,10 @@
 """The one-time build of an engine: whether it is due, one build per machine, and saying so.
 
-numba compiles an engine's driver (``run_trial``, ``cache=True``) for each new signature of its
-arguments (the records carry the robot's size n and the law's parameter count) and stores the
-machine code beside the engine module that :func:`pinilc.sim.engines.codegen.load_engine`
-writes: ``<cache>/__pycache__/<module>.run_trial-<line>.py<XY>.nbi`` is the index (numba's
+numba compiles an engine's entry points (``run_trial`` for continuous control, ``run_sampled``
+for the sampled regime: :data:`ENTRY_POINTS`, each ``cache=True`` and compiled only when a run
+uses it) for each new signature of their arguments and stores the machine code beside the
+engine module that :func:`pinilc.sim.engines.codegen.load_engine` writes:
+``<cache>/__pycache__/<module>.<entry>-<line>.py<XY>.nbi`` is the index (numba's
 version, then a pickle of the module file's SHA-256 stamp and ``{(signature, target, code
 hashes): data file}``), with one ``.nbc`` data file per signature.
 
@@ -40,19 +41,24 @@ except ImportError:  # pragma: no cover - Windows: no lock, parallel builds may 
 DEFAULT_SECONDS = {"compiled": 30.0, "pinocchio": 17.0}
 #: the measured build times, in the cache directory
 RECORD_NAME = "build_seconds.json"
-#: the cached entry point of an engine module (:mod:`pinilc.sim.engines.kernel`)
-ENTRY_POINT = "run_trial"
+#: the cached entry points of an engine module (:mod:`pinilc.sim.engines.kernel`): continuous
+#: control, and the sampled regime (``control_rate``); a run compiles the one it calls
+ENTRY_POINTS = ("run_trial", "run_sampled")
+#: the default entry point (continuous control)
+ENTRY_POINT = ENTRY_POINTS[0]
 
 
-def index_files(module_path) -> list[Path]:
-    """numba's index files of the driver in the engine module ``module_path`` (this Python)."""
+def index_files(module_path, entry: str = ENTRY_POINT) -> list[Path]:
+    """numba's index files of the entry point ``entry`` in the engine module ``module_path``
+    (this Python)."""
     path = Path(module_path)
     tag = f"py{sys.version_info[0]}{sys.version_info[1]}{getattr(sys, 'abiflags', '')}"
-    return sorted((path.parent / "__pycache__").glob(f"{path.stem}.{ENTRY_POINT}-*.{tag}.nbi"))
+    return sorted((path.parent / "__pycache__").glob(f"{path.stem}.{entry}-*.{tag}.nbi"))
 
 
-def cached_signatures(module_path) -> list[tuple]:
-    """The argument signatures of the driver numba's cache holds for ``module_path``.
+def cached_signatures(module_path, entry: str = ENTRY_POINT) -> list[tuple]:
+    """The argument signatures of the entry point ``entry`` numba's cache holds for
+    ``module_path``.
 
     Only a fresh index counts: this numba's version and the module file's stamp (numba ignores
     any other).
@@ -67,7 +73,7 @@ def cached_signatures(module_path) -> list[tuple]:
         return []
     stamps = (hashlib.sha256(text).digest(), (st.st_mtime, st.st_size))
     found = []
-    for index in index_files(source):
+    for index in index_files(source, entry):
         try:
             with open(index, "rb") as f:
                 if pickle.load(f) != numba.__version__:
@@ -80,23 +86,23 @@ def cached_signatures(module_path) -> list[tuple]:
     return found
 
 
-def signature(driver, args) -> tuple:
-    """numba's signature of ``driver.run_trial(*args)`` (the types it compiles for)."""
-    dispatcher = getattr(driver, ENTRY_POINT)
+def signature(driver, args, entry: str = ENTRY_POINT) -> tuple:
+    """numba's signature of ``driver.<entry>(*args)`` (the types it compiles for)."""
+    dispatcher = getattr(driver, entry)
     return tuple(dispatcher.typeof_pyval(a) for a in args)
 
 
-def is_cached(driver, args) -> bool:
-    """Whether ``driver.run_trial(*args)`` runs without compiling (in memory or on disk)."""
-    sig = signature(driver, args)
-    return (sig in getattr(driver, ENTRY_POINT).overloads
-            or sig in cached_signatures(driver.__file__))
+def is_cached(driver, args, entry: str = ENTRY_POINT) -> bool:
+    """Whether ``driver.<entry>(*args)`` runs without compiling (in memory or on disk)."""
+    sig = signature(driver, args, entry)
+    return (sig in getattr(driver, entry).overloads
+            or sig in cached_signatures(driver.__file__, entry))
 
 
-def is_built(engine: str) -> bool:
-    """Whether numba's cache holds any compiled driver of ``engine`` (a first call of a new
+def is_built(engine: str, entry: str = ENTRY_POINT) -> bool:
+    """Whether numba's cache holds any compiled ``entry`` of ``engine`` (a first call of a new
     signature may still compile; :func:`is_cached` tells for given arguments)."""
-    return bool(cached_signatures(codegen.engine_path(engine)))
+    return bool(cached_signatures(codegen.engine_path(engine), entry))
 
 
 @contextlib.contextmanager
@@ -115,18 +121,20 @@ def _module_lock(module_path: Path):
             fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
 
-def ensure_built(driver, args, on_build=None) -> float | None:
-    """Compile ``driver.run_trial`` for ``args`` unless numba's cache holds it.
+def ensure_built(driver, args, on_build=None, entry: str = ENTRY_POINT) -> float | None:
+    """Compile ``driver.<entry>`` for ``args`` unless numba's cache holds it.
 
     Parameters
     ----------
     driver : module
         An engine module (:func:`pinilc.sim.engines.codegen.load_engine`).
     args : tuple
-        The arguments of a ``run_trial`` call.
+        The arguments of a ``run_trial`` (or ``run_sampled``) call.
     on_build : callable, optional
         ``on_build(engine)``, called before a build starts (not when another process has just
         built it).
+    entry : str
+        The entry point, one of :data:`ENTRY_POINTS`.
 
     Returns
     -------
@@ -134,12 +142,14 @@ def ensure_built(driver, args, on_build=None) -> float | None:
         The build's duration [s] (also kept for :func:`expected_seconds`), None if nothing was
         built here.
     """
-    if is_cached(driver, args):
+    if entry not in ENTRY_POINTS:
+        raise ValueError(f"entry must be one of {ENTRY_POINTS}, got {entry!r}")
+    if is_cached(driver, args, entry):
         return None
-    dispatcher = getattr(driver, ENTRY_POINT)
-    sig = signature(driver, args)
+    dispatcher = getattr(driver, entry)
+    sig = signature(driver, args, entry)
     with _module_lock(Path(driver.__file__)):
-        if sig in cached_signatures(driver.__file__):  # built by another process meanwhile
+        if sig in cached_signatures(driver.__file__, entry):  # built by another process meanwhile
             dispatcher.compile(sig)  # loads it from the cache
             return None
         if on_build is not None:
@@ -147,8 +157,14 @@ def ensure_built(driver, args, on_build=None) -> float | None:
         t0 = time.perf_counter()
         dispatcher.compile(sig)  # numba saves it in the cache, still under the lock
         seconds = time.perf_counter() - t0
-    record_build(driver.ENGINE, seconds)
+    record_build(build_key(driver.ENGINE, entry), seconds)
     return seconds
+
+
+def build_key(engine: str, entry: str = ENTRY_POINT) -> str:
+    """The name a build's time is kept under: the engine, or ``engine:entry`` for an entry
+    other than the continuous driver."""
+    return engine if entry == ENTRY_POINT else f"{engine}:{entry}"
 
 
 def _records() -> dict[str, float]:
@@ -162,11 +178,12 @@ def _records() -> dict[str, float]:
 
 
 def expected_seconds(engine: str) -> tuple[float, str]:
-    """How long a build of ``engine`` takes [s], and where the figure comes from."""
+    """How long a build of ``engine`` (a :func:`build_key`) takes [s], and where the figure
+    comes from."""
     measured = _records().get(engine)
     if measured is not None:
         return measured, "its last build on this machine"
-    return DEFAULT_SECONDS[engine], "measured on a 2-core machine"
+    return DEFAULT_SECONDS[engine.split(":")[0]], "measured on a 2-core machine"
 
 
 def record_build(engine: str, seconds: float) -> None:
@@ -191,6 +208,7 @@ def print_note(engine: str, stream=None) -> None:
     tqdm.write(build_note(engine), file=sys.stderr if stream is None else stream)
 
 
-__all__ = ["DEFAULT_SECONDS", "ENTRY_POINT", "RECORD_NAME", "build_note", "cached_signatures",
+__all__ = ["DEFAULT_SECONDS", "ENTRY_POINT", "ENTRY_POINTS", "RECORD_NAME", "build_key",
+           "build_note", "cached_signatures",
            "ensure_built", "expected_seconds", "index_files", "is_built", "is_cached",
            "print_note", "record_build", "signature"]

@@ -85,9 +85,10 @@ def plant_advance(S, W, nom, table, par, k0, steps, dm, rec, theta, mem, k_out, 
 @cached
 def run_trial(S, Sc, P, W, X, nom, mem_prev, mem, state, table, rec, theta, par, npar, dm,
               records_theta):
-    """One trial of ``S.n_steps`` steps (see :mod:`pinilc.sim.step`): continuous control, or
-    with ``S.hold`` > 0 the sampled controller (settings ``Sc``, record ``X``) every hold
-    steps and the plant under its held command in between.
+    """One trial of ``S.n_steps`` steps under continuous control (see :mod:`pinilc.sim.step`).
+    The sampled regime (``S.hold`` > 0) is :func:`run_sampled`, an entry of its own with the
+    same arguments, so that a continuous run never compiles the sampled controller
+    (``Sc`` and ``X`` are unused here).
 
     Returns
     -------
@@ -96,31 +97,7 @@ def run_trial(S, Sc, P, W, X, nom, mem_prev, mem, state, table, rec, theta, par,
         stopped (-1) and the joint (0-based) that left the bounds (-1).
     """
     step.start(S, W, table)
-    status = step.OK
-    k_done = 0
-    k_out = 0
-    k_fail = -1
-    bad = -1
-    if S.hold > 0:
-        servo.start(Sc, X)
-        for k in range(0, S.n_steps, S.hold):
-            status = control_sample(Sc, P, X, nom, mem_prev, mem, state, table, npar, k, W.q,
-                                    W.v)
-            if status != step.OK:
-                step.sample_failed(W, X)
-                k_fail = k
-                break
-            step.take_hold(S, W, X, k)
-            steps = min(S.hold, S.n_steps - k)
-            status, done, k_out, bad = plant_advance(S, W, nom, table, par, k, steps, dm, rec,
-                                                     theta, mem, k_out, records_theta)
-            k_done = k + done
-            if status != step.OK:
-                # the held step failed at k_done, or the update after step k_done - 1
-                k_fail = k_done - 1 if bad >= 0 else k_done
-                break
-        step.finish(S, W, status, k_done)
-        return status, k_done, k_out, k_fail, bad
+    status, k_done, k_out, k_fail, bad = step.OK, 0, 0, -1, -1
     countdown = 1
     for k in range(S.n_steps):
         sin_t = step.begin(S, W, table, k)
@@ -138,6 +115,34 @@ def run_trial(S, Sc, P, W, X, nom, mem_prev, mem, state, table, rec, theta, par,
         k_done = k + 1
         if status != step.OK:
             k_fail = k
+            break
+    step.finish(S, W, status, k_done)
+    return status, k_done, k_out, k_fail, bad
+
+
+@cached
+def run_sampled(S, Sc, P, W, X, nom, mem_prev, mem, state, table, rec, theta, par, npar, dm,
+                records_theta):
+    """One trial of ``S.n_steps`` steps with the sampled controller (settings ``Sc``, record
+    ``X``) every ``S.hold`` steps and the plant under its held command in between; the
+    arguments and the result are :func:`run_trial`'s."""
+    step.start(S, W, table)
+    status, k_done, k_out, k_fail, bad = step.OK, 0, 0, -1, -1
+    servo.start(Sc, X)
+    for k in range(0, S.n_steps, S.hold):
+        status = control_sample(Sc, P, X, nom, mem_prev, mem, state, table, npar, k, W.q, W.v)
+        if status != step.OK:
+            step.sample_failed(W, X)
+            k_fail = k
+            break
+        step.take_hold(S, W, X, k)
+        steps = min(S.hold, S.n_steps - k)
+        status, done, k_out, bad = plant_advance(S, W, nom, table, par, k, steps, dm, rec,
+                                                 theta, mem, k_out, records_theta)
+        k_done = k + done
+        if status != step.OK:
+            # the held step failed at k_done, or the update after step k_done - 1
+            k_fail = k_done - 1 if bad >= 0 else k_done
             break
     step.finish(S, W, status, k_done)
     return status, k_done, k_out, k_fail, bad
