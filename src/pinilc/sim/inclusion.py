@@ -242,7 +242,7 @@ def _pattern_digit(d):
     return 1 if d == 0 else (-1 if d == 1 else 0)
 
 
-@jit_inline
+@jit
 def _face_solve(Y, p, n, gamma):
     """The minimiser of the inclusion's quadratic on the face of the pattern ``p`` (Y.hint or
     Y.pattern).
@@ -269,7 +269,7 @@ def _face_solve(Y, p, n, gamma):
     return nf
 
 
-@jit_inline
+@jit
 def _row_residual(A, beta, w, j, n):
     """beta_j - (A w)_j: the residual of row j, off the support where w_j = 0."""
     acc = 0.0
@@ -278,7 +278,7 @@ def _row_residual(A, beta, w, j, n):
     return beta[j] - acc
 
 
-@jit_inline
+@jit
 def _accept(Y, p, n, gamma, tol, nf):
     """Check the face solution of :func:`_face_solve` against the inclusion.
 
@@ -478,7 +478,15 @@ def solve_sign_inclusion(Y, n, gamma, has_hint, tol):
     if code != NO_SOLUTION:
         return code
     # the hint was rejected by the first face solve: not again
-    return enumerate_sign_patterns(Y, n, gamma, False, tol)
+    return enumerate_sign_patterns(Y, n, gamma, _no(n), tol)
+
+
+@jit
+def _no(n):
+    """False, as a run-time value: a solver called with the constant False is compiled again
+    for that literal (numba types a constant argument as a literal), here for the one copy of
+    the sign inclusion that its run-time calls already compile (issue 19, the build time)."""
+    return n < 0
 
 
 @jit
@@ -490,7 +498,7 @@ def _max_abs(x, n):
     return big
 
 
-@jit_inline
+@jit
 def _tanh_residual(Y, n, gamma, eps, w, F, sg):
     """F(w) = A w - beta + s o tanh(w/eps) + gamma tanh(w/eps) (tanh(w/eps)' w); returns
     sig'w (F and sg = tanh(w/eps) written; w, F, sg fields of the record ``Y``)."""
@@ -538,7 +546,7 @@ def solve_tanh_equation(Y, n, gamma, eps, tol, max_iter, sign_tol):
             for j in range(n):
                 w[j] = Y.w0[j]
         else:
-            code = solve_sign_inclusion(Y, n, gamma, False, sign_tol)
+            code = solve_sign_inclusion(Y, n, gamma, _no(n), sign_tol)
             if code == SINGULAR:
                 return SINGULAR
             if code == NO_SOLUTION:
