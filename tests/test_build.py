@@ -75,14 +75,17 @@ def test_a_build_is_due_until_numba_cached_the_signature(cache):
 
 def test_the_note_gives_the_measured_build_time_once_there_is_one(cache):
     note = build.build_note("compiled")
-    assert note.startswith("building the compiled engine once for this machine, about 30 s "
+    assert note.startswith("building the compiled engine once for this machine, about 75 s "
                            "(measured on a 2-core machine)"), note
     build.record_build("compiled", 12.34)
     assert build.expected_seconds("compiled") == (12.3, "its last build on this machine")
     assert "about 12 s (its last build on this machine)" in build.build_note("compiled")
-    assert build.expected_seconds("pinocchio") == (17.0, "measured on a 2-core machine")
+    assert build.expected_seconds("pinocchio") == (70.0, "measured on a 2-core machine")
+    # the sampled entry's build is kept under its own name, estimated by the engine's default
+    assert build.build_key("compiled", "run_sampled") == "compiled:run_sampled"
+    assert build.expected_seconds("compiled:run_sampled")[0] == 75.0
     (cache / build.RECORD_NAME).write_text("not json")
-    assert build.expected_seconds("compiled")[0] == 30.0
+    assert build.expected_seconds("compiled")[0] == 75.0
 
 
 def test_parallel_processes_build_a_signature_once(cache):

@@ -285,6 +285,29 @@ def test_cache_works_across_processes():
     assert hits >= 1 and misses == 0, f"second process: {hits} cache hits, {misses} misses"
 
 
+def test_a_continuous_run_calls_only_its_entry_point_and_a_sampled_run_the_other():
+    """The sampled regime is an entry point of its own (issue 19's "compile only what a run
+    uses"): in a fresh process a continuous run leaves ``run_sampled`` and the servo's
+    ``control_sample`` without a compiled or loaded signature, and a sampled run then uses
+    ``run_sampled``."""
+    script = (
+        "from pinilc.sim.engines import codegen\n"
+        "from pinilc.sim.scenario import Scenario\n"
+        "from pinilc.sim.simulate import run_experiment\n"
+        "s = Scenario.paper().replace(duration=0.01, iterations=1, engine='compiled')\n"
+        "run_experiment(s)\n"
+        "m = codegen.load_engine('compiled')\n"
+        "print(len(m.run_trial.overloads), len(m.run_sampled.overloads),\n"
+        "      len(m.control_sample.overloads))\n"
+        "run_experiment(s.replace(control_rate=2000.0))\n"
+        "print(len(m.run_trial.overloads), len(m.run_sampled.overloads))\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         env=dict(os.environ), timeout=900, check=True)
+    first, second = out.stdout.strip().splitlines()[-2:]
+    assert first.split() == ["1", "0", "0"], out.stdout
+    assert second.split() == ["1", "1"], out.stdout
+
+
 # ------------------------------------------------------------------ the engine policy
 def test_auto_picks_the_compiled_engine_for_every_scenario_key():
     assert ENGINES == ("auto", "pinocchio", "compiled")

@@ -36,9 +36,10 @@ try:
 except ImportError:  # pragma: no cover - Windows: no lock, parallel builds may repeat
     fcntl = None
 
-#: build time [s] of each engine when none was measured on this machine: issue 19's figures
-#: for main on a 2-core machine (30 s for the compiled engine, 17 s for Pinocchio's)
-DEFAULT_SECONDS = {"compiled": 30.0, "pinocchio": 17.0}
+#: build time [s] of each engine when none was measured on this machine: a fresh build of the
+#: continuous driver in its own process on a quiet 2-core machine (session 6, numba's compile
+#: events: compiled 72-76 s, Pinocchio 69 s)
+DEFAULT_SECONDS = {"compiled": 75.0, "pinocchio": 70.0}
 #: the measured build times, in the cache directory
 RECORD_NAME = "build_seconds.json"
 #: the cached entry points of an engine module (:mod:`pinilc.sim.engines.kernel`): continuous
