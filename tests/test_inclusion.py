@@ -56,7 +56,7 @@ def call(solver, A, beta, s, gamma, hint=None):
     buf = system_record(A, beta, s, hint if has else np.zeros(n, dtype=np.int64))
     out = solver(buf[0], n, float(gamma), has, SIGN_TOL)
     Y = buf[0]
-    w, sigma, pattern = Y["w"].copy(), Y["sigma"].copy(), Y["pattern"].copy()
+    w, sigma, pattern = Y["w"][:n].copy(), Y["sigma"][:n].copy(), Y["pattern"][:n].copy()
     if isinstance(out, tuple):
         return out[0], w, sigma, pattern, out[1]
     return out, w, sigma, pattern
@@ -221,11 +221,11 @@ def test_the_hint_is_left_as_it_was(n):
         hint = rng.integers(-1, 2, n).astype(np.int64)
         buf = system_record(A, beta, s, hint)
         code = solve_sign_inclusion(buf[0], n, float(gamma), True, SIGN_TOL)
-        np.testing.assert_array_equal(buf[0]["hint"], hint, err_msg=f"n={n}, system {k}")
+        np.testing.assert_array_equal(buf[0]["hint"][:n], hint, err_msg=f"n={n}, system {k}")
         ref = call(solve_sign_inclusion, A, beta, s, gamma, hint)
         assert code == ref[0] == SOLVED, f"n={n}, system {k}: status {code}"
         for a, name in zip(ref[1:], ("w", "sigma", "pattern"), strict=True):
-            np.testing.assert_array_equal(buf[0][name], a, err_msg=f"n={n}, system {k}: {name}")
+            np.testing.assert_array_equal(buf[0][name][:n], a, err_msg=f"n={n}, system {k}: {name}")
 
 
 # --------------------------------------------------------------------------- n = 6, 7, 9

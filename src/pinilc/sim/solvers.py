@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pinilc.records import WIDTH
 from pinilc.sim.inclusion import (
     NO_SOLUTION,
     SIGN_TOL,
@@ -22,12 +23,22 @@ from pinilc.sim.inclusion import (
 )
 
 
+def record_width(n: int) -> int:
+    """The width of the system record of an n x n problem: the engines' width
+    (:data:`pinilc.records.WIDTH`, 8) up to 8, else the next power of two. The width is part of
+    numba's type, so every problem up to 8 (and each band 9-16, 17-32, ...) runs on one
+    compiled copy of the solvers instead of one per n (each is 10-20 s of compiling)."""
+    n = max(1, int(n))
+    return max(WIDTH, 1 << (n - 1).bit_length())
+
+
 def system_record(A, beta=None, s=None, hint=None, w0=None):
-    """A system record (:func:`system_dtype`) filled from NumPy arrays, for calls from Python:
-    returns the one-element buffer (pass ``buf[0]`` to a solver)."""
+    """A system record (:func:`system_dtype`, :func:`record_width` wide) filled from NumPy
+    arrays, for calls from Python: returns the one-element buffer (pass ``buf[0]`` to a
+    solver, with the problem's n)."""
     A = np.ascontiguousarray(A, dtype=float)
     n = A.shape[0]
-    buf = np.zeros(1, dtype=system_dtype(n))
+    buf = np.zeros(1, dtype=system_dtype(record_width(n)))
     Y = buf[0]
     Y["A"][:n, :n] = A
     for name, value in (("beta", beta), ("s", s), ("w0", w0)):
@@ -89,5 +100,5 @@ def decoupled_solve(M, r):
     return buf[0]["w"][:n].copy()
 
 
-__all__ = ["InclusionError", "decoupled_solve", "linear_solve", "sign_inclusion", "system_record",
-           "tanh_equation"]
+__all__ = ["InclusionError", "decoupled_solve", "linear_solve", "record_width", "sign_inclusion",
+           "system_record", "tanh_equation"]
