@@ -7,10 +7,11 @@ for ``--seconds``, then writes ``/tmp/perf-<pid>.map``: the address and size of 
 of the engine's libraries, which ``perf report`` reads to name them. Run it under perf::
 
     perf record -F 4000 -g -o perf.data -- python benchmarks/profile_engine.py --seconds 10
-    perf report -i perf.data --no-children --sort sym
+    perf report -i perf.data --no-children --sort sym --percentage relative \
+        --dsos "[JIT] tid <pid>"
 
-The first minute is the build (not of interest); the rest is the loop. In session 6 the
-profile was: the driver's inlined step 13 %, ``plant_directional`` 13 %, eq. (7)'s law 12.5 %
+with the pid the script prints: the filter keeps the compiled code and drops the build (about
+a minute of numba and LLVM) and Python's share of the loop. In session 6 the profile was: the driver's inlined step 13 %, ``plant_directional`` 13 %, eq. (7)'s law 12.5 %
 and commit 8 %, ``_try_pattern`` 8 %, ``solve_decoupled`` 7.6 %, NRT reference counts 7.3 %,
 libm sin / sincos 6.5 %, memmove 3 %.
 """
@@ -71,7 +72,8 @@ def main(argv=None) -> int:
         for i, (address, name) in enumerate(lines):
             size = lines[i + 1][0] - address if i + 1 < len(lines) else 4096
             f.write(f"{address:x} {size:x} {name}\n")
-    print(f"{runs} experiments; {len(lines)} functions named in {path}", file=sys.stderr)
+    print(f"pid {os.getpid()}: {runs} experiments; {len(lines)} functions named in {path}",
+          file=sys.stderr)
     return 0
 
 
