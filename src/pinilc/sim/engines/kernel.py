@@ -14,6 +14,8 @@ Pinocchio's ``dynamics``), valid Python with no placeholder.
 
 from __future__ import annotations
 
+import math
+
 from numba import njit
 
 from pinilc.sim import servo, step
@@ -80,6 +82,54 @@ def plant_advance(S, W, nom, table, par, k0, steps, dm, rec, theta, mem, k_out, 
         if code != step.OK:
             return code, i + 1, k_out, bad
     return step.OK, steps, k_out, bad
+
+
+# ------------------------------------------------------------------ called from Python
+# The run-time controller and the built-in plant call the entries above once per control
+# period. numba unboxes a record argument (a NumPy ``void`` scalar) in about 24 us, a
+# one-element array in 0.6 us, so these take each record as its one-element structured array
+# (pinilc.records.Record.buffer) and pass element 0 (a view, by reference) on. They are cached
+# with the engine, so a new process loads them instead of compiling them (about 9 s).
+
+
+@cached
+def control_sample_array(Sa, Pa, Xa, na, mem_prev, mem, state, table, npar, k, q, v):
+    """:func:`control_sample` on one-element arrays: its status, and whether the command
+    X.u_hold is finite."""
+    code = control_sample(Sa[0], Pa[0], Xa[0], na[0], mem_prev, mem, state, table, npar, k, q,
+                          v)
+    u = Xa[0].u_hold
+    finite = True
+    for j in range(u.shape[0]):
+        if not math.isfinite(u[j]):
+            finite = False
+    return code, finite
+
+
+@cached
+def servo_start_array(Sa, Xa):
+    """:func:`servo_start` on one-element arrays."""
+    servo.start(Sa[0], Xa[0])
+
+
+@cached
+def plant_start_array(Sa, Wa, table):
+    """:func:`plant_start` on one-element arrays."""
+    step.start(Sa[0], Wa[0], table)
+
+
+@cached
+def plant_advance_array(Sa, Wa, na, table, par, k0, steps, dm, rec, theta, mem, k_out,
+                        records_theta):
+    """:func:`plant_advance` on one-element arrays."""
+    return plant_advance(Sa[0], Wa[0], na[0], table, par, k0, steps, dm, rec, theta, mem, k_out,
+                         records_theta)
+
+
+@cached
+def plant_finish_array(Sa, Wa, status, k_done):
+    """:func:`plant_finish` on one-element arrays."""
+    step.finish(Sa[0], Wa[0], status, k_done)
 
 
 @cached
