@@ -469,3 +469,33 @@ def test_every_status_has_one_message():
     assert "no law has kind 99" in texts[status.UNKNOWN_LAW]
     assert set(texts) == set(status.NAMES)
     assert len(set(texts.values())) == len(texts)  # one message each, none shared
+
+
+def test_a_new_process_loads_the_array_entries_from_the_cache():
+    """The run-time controller's and the built-in plant's array wrappers are cached with the
+    engine: a second process loads every one it calls (cache hits, no misses), so a
+    ServoController's first step does not wait for numba."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import numpy as np\n"
+        "from pinilc.sim.engines import codegen\n"
+        "from pinilc.sim.loop import BuiltinPlant, run_loop\n"
+        "from pinilc.sim.runtime import ServoController\n"
+        "from pinilc.sim.scenario import Scenario\n"
+        "sc = Scenario.paper().replace(duration=0.01, iterations=1, control_rate=1000.0,\n"
+        "                              engine='compiled')\n"
+        "run_loop(ServoController.from_scenario(sc), BuiltinPlant.from_scenario(sc))\n"
+        "m = codegen.load_engine('compiled')\n"
+        "for name in ('control_sample', 'servo_start', 'plant_start', 'plant_advance',\n"
+        "             'plant_finish'):\n"
+        "    st = getattr(m, name + '_array').stats\n"
+        "    print(name, sum(st.cache_hits.values()), sum(st.cache_misses.values()))\n")
+    runs = [subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                           env=dict(os.environ), timeout=900, check=True) for _ in range(2)]
+    lines = runs[1].stdout.strip().splitlines()[-5:]
+    for line in lines:
+        name, hits, misses = line.split()
+        assert int(hits) >= 1 and int(misses) == 0, f"second process: {line}"
