@@ -268,20 +268,30 @@ def test_every_module_with_numba_functions_is_in_the_cache_key():
     assert not missing, f"numba modules missing from codegen.KERNEL_SOURCES: {missing}"
 
 
+#: a new process's script up to one short paper experiment on the compiled engine
+NEW_PROCESS_RUN = (
+    "from pinilc.sim.engines import codegen\n"
+    "from pinilc.sim.scenario import Scenario\n"
+    "from pinilc.sim.simulate import run_experiment\n"
+    "s = Scenario.paper().replace(duration=0.01, iterations=1, engine='compiled')\n"
+    "run_experiment(s)\n"
+)
+
+
+def in_a_new_process(script):
+    """The standard output of ``script`` run by a new Python process."""
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env=dict(os.environ), timeout=900, check=True).stdout
+
+
 def test_cache_works_across_processes():
     """A second process loads the driver from numba's on-disk cache (no compilation)."""
     run_experiment(short(duration=0.01, iterations=1, engine="compiled"))
     script = (
-        "from pinilc.sim.engines import codegen\n"
-        "from pinilc.sim.scenario import Scenario\n"
-        "from pinilc.sim.simulate import run_experiment\n"
-        "s = Scenario.paper().replace(duration=0.01, iterations=1, engine='compiled')\n"
-        "run_experiment(s)\n"
+        NEW_PROCESS_RUN +
         "st = codegen.load_engine('compiled').run_trial.stats\n"
         "print(sum(st.cache_hits.values()), sum(st.cache_misses.values()))\n")
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                         env=dict(os.environ), timeout=600, check=True)
-    hits, misses = (int(x) for x in out.stdout.split()[-2:])
+    hits, misses = (int(x) for x in in_a_new_process(script).split()[-2:])
     assert hits >= 1 and misses == 0, f"second process: {hits} cache hits, {misses} misses"
 
 
@@ -291,21 +301,16 @@ def test_a_continuous_run_calls_only_its_entry_point_and_a_sampled_run_the_other
     ``control_sample`` without a compiled or loaded signature, and a sampled run then uses
     ``run_sampled``."""
     script = (
-        "from pinilc.sim.engines import codegen\n"
-        "from pinilc.sim.scenario import Scenario\n"
-        "from pinilc.sim.simulate import run_experiment\n"
-        "s = Scenario.paper().replace(duration=0.01, iterations=1, engine='compiled')\n"
-        "run_experiment(s)\n"
+        NEW_PROCESS_RUN +
         "m = codegen.load_engine('compiled')\n"
         "print(len(m.run_trial.overloads), len(m.run_sampled.overloads),\n"
         "      len(m.control_sample.overloads))\n"
         "run_experiment(s.replace(control_rate=2000.0))\n"
         "print(len(m.run_trial.overloads), len(m.run_sampled.overloads))\n")
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                         env=dict(os.environ), timeout=900, check=True)
-    first, second = out.stdout.strip().splitlines()[-2:]
-    assert first.split() == ["1", "0", "0"], out.stdout
-    assert second.split() == ["1", "1"], out.stdout
+    out = in_a_new_process(script)
+    first, second = out.strip().splitlines()[-2:]
+    assert first.split() == ["1", "0", "0"], out
+    assert second.split() == ["1", "1"], out
 
 
 # ------------------------------------------------------------------ the engine policy
