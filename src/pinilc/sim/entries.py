@@ -37,9 +37,10 @@ def measurement(q, v, lower, upper, q_out, v_out):
 
 
 def array_entries(module):
-    """The entry points of ``module`` (an engine) that take the records as one-element arrays:
-    ``control_sample``, ``servo_start``, ``plant_start``, ``plant_advance``, ``plant_finish``
-    (the engine's ``*_array`` functions, cached with it), and :func:`measurement`."""
+    """The entry points of ``module`` (an engine) that take the records as one-element arrays,
+    by the names the callers use: ``control_sample``, ``servo_start``, ``plant_start``,
+    ``plant_advance``, ``plant_finish`` (the engine's ``*_array`` functions, cached with it),
+    and :func:`measurement`."""
     return dict(measurement=measurement, control_sample=module.control_sample_array,
                 servo_start=module.servo_start_array, plant_start=module.plant_start_array,
                 plant_advance=module.plant_advance_array,

@@ -26,12 +26,6 @@ cached = njit(cache=True, nogil=True, error_model="numpy")
 
 
 @cached
-def servo_start(S, X):
-    """Reset the sampled controller's record for a trial (:func:`pinilc.sim.servo.start`)."""
-    servo.start(S, X)
-
-
-@cached
 def control_sample(S, P, X, nom, mem_prev, mem, state, table, npar, k, q, v):
     """The sampled controller at step k (a multiple of ``S.hold``), on its own record ``X``:
     measure (q, v), the nominal model's terms at the measured state, the law's command into
@@ -42,18 +36,6 @@ def control_sample(S, P, X, nom, mem_prev, mem, state, table, npar, k, q, v):
     if S.needs != 0:
         dynamics(X, nom, npar, npar, S.needs)
     return servo.sample(S, P, X, k, table, mem_prev, mem, state, nom)
-
-
-@cached
-def plant_start(S, W, table):
-    """Reset the plant's record for a trial (the initial state = the desired state at t = 0)."""
-    step.start(S, W, table)
-
-
-@cached
-def plant_finish(S, W, status, k_done):
-    """The plant's metrics of a finished trial (:func:`pinilc.sim.step.finish`)."""
-    step.finish(S, W, status, k_done)
 
 
 @cached
@@ -108,13 +90,13 @@ def control_sample_array(Sa, Pa, Xa, na, mem_prev, mem, state, table, npar, k, q
 
 @cached
 def servo_start_array(Sa, Xa):
-    """:func:`servo_start` on one-element arrays."""
+    """Reset the sampled controller's record for a trial (:func:`pinilc.sim.servo.start`)."""
     servo.start(Sa[0], Xa[0])
 
 
 @cached
 def plant_start_array(Sa, Wa, table):
-    """:func:`plant_start` on one-element arrays."""
+    """Reset the plant's record for a trial (the initial state = the desired state at t = 0)."""
     step.start(Sa[0], Wa[0], table)
 
 
@@ -128,7 +110,7 @@ def plant_advance_array(Sa, Wa, na, table, par, k0, steps, dm, rec, theta, mem, 
 
 @cached
 def plant_finish_array(Sa, Wa, status, k_done):
-    """:func:`plant_finish` on one-element arrays."""
+    """The plant's metrics of a finished trial (:func:`pinilc.sim.step.finish`)."""
     step.finish(Sa[0], Wa[0], status, k_done)
 
 
