@@ -11,9 +11,10 @@ of the engine's libraries, which ``perf report`` reads to name them. Run it unde
         --dsos "[JIT] tid <pid>"
 
 with the pid the script prints: the filter keeps the compiled code and drops the build (about
-a minute of numba and LLVM) and Python's share of the loop. In session 6 the profile was: the driver's inlined step 13 %, ``plant_directional`` 13 %, eq. (7)'s law 12.5 %
-and commit 8 %, ``_try_pattern`` 8 %, ``solve_decoupled`` 7.6 %, NRT reference counts 7.3 %,
-libm sin / sincos 6.5 %, memmove 3 %.
+a minute of numba and LLVM) and Python's share of the loop. In session 6 the profile was: the
+driver's inlined step 13 %, ``plant_directional`` 13 %, eq. (7)'s law 12.5 % and commit 8 %,
+``_try_pattern`` 8 %, ``solve_decoupled`` 7.6 %, NRT reference counts 7.3 %, libm sin / sincos
+6.5 %, memmove 3 %.
 """
 
 from __future__ import annotations

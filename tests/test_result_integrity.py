@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from planar_arm import planar_urdf
 
 from pinilc import cli
 from pinilc.errors import ResultFormatError
@@ -27,20 +28,7 @@ TINY = dict(duration=0.05, dt=1e-3, output_rate=100.0, iterations=2)
 N_OUT = 5
 PAPER_URDF = Path(__file__).resolve().parents[1] / "src" / "pinilc" / "data" / "pinilc_arm.urdf"
 #: a different robot also called arm.urdf: two revolute joints
-PLANAR_URDF = """<?xml version="1.0"?>
-<robot name="planar">
-  <link name="base"/>
-  <link name="l1"><inertial><mass value="1"/><origin xyz="0.25 0 0"/>
-    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial></link>
-  <link name="l2"><inertial><mass value="1"/><origin xyz="0.25 0 0"/>
-    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial></link>
-  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
-    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
-  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
-    <origin xyz="0.5 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
-</robot>
-"""
+PLANAR_URDF = planar_urdf()
 
 
 def fake(sc: Scenario, seed: int = 0) -> Experiment:

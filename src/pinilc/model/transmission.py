@@ -305,16 +305,8 @@ class ScrewNut:
         return np.asarray(force, dtype=float) * self.radius * lam
 
     def nut_force(self, torque, velocity, signed: bool = False):
-        """Axial force on the nut F = T / (r Lambda) [N], the inverse of eq. (3).
-
-        Parameters
-        ----------
-        torque : float or array_like
-            Motor torque T [N m].
-        velocity : float or array_like
-            Nut velocity [m/s], selects Lambda_u / Lambda_d (see :meth:`lambda_for`).
-        signed : bool
-            Lambda_d convention, see :meth:`lambda_for`.
+        """Axial force on the nut F = T / (r Lambda) [N] from the motor torque T [N m]: the
+        inverse of eq. (3), :meth:`motor_torque` (``velocity`` and ``signed`` as there).
 
         Returns
         -------

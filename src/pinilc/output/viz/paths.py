@@ -284,28 +284,12 @@ def _trial_times(trial, rate: float):
 
 def actual_tool_path(experiment, iteration: int, arm: Robot | None = None,
                      lift_scale: float = 1.0, *, tool_frame: str | None = None) -> np.ndarray:
-    """Tool-tip path of the joint positions q_k(t) of iteration k.
+    """Tool-tip path of the joint positions q_k(t) of iteration k (1-based, negative counts
+    from the end), as :func:`desired_tool_path` draws q_d (the other arguments and the result
+    as there).
 
     Sampled at :data:`PATH_RATE` per second of trial time over the trial's finite samples
     (a diverged trial ends at its last finite sample).
-
-    Parameters
-    ----------
-    experiment : pinilc.sim.results.Experiment
-        The result.
-    iteration : int
-        1-based iteration (negative counts from the end).
-    arm : Robot, optional
-        The robot (default: :func:`experiment_robot`).
-    lift_scale : float, optional
-        Factor on the screw joint's drawn travel [-].
-    tool_frame : str, optional
-        See :func:`tool_frame_name`.
-
-    Returns
-    -------
-    numpy.ndarray, shape (N, 3)
-        Tool-tip positions [m] (nut travel multiplied by ``lift_scale``).
     """
     experiment = _check_experiment(experiment)
     lift_scale = check_positive("lift_scale", lift_scale)
