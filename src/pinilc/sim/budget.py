@@ -64,19 +64,16 @@ STEP_SECONDS = {"pinocchio": 3.0e-6, "compiled": 0.6e-6}
 #: [s] per step of the Pinocchio engine, (c0, c2) of c0 + c2 n^2 for each part: the plant's
 #: dynamics with the law ("plant"), and each nominal-model term a law asks for (the law's
 #: ``needs``: "model" for each of M, the bias, C q'_d + G; "regressor" for Y_b; "psi" for the
-#: polarised Y_c of eq. (7) on a robot). CPU time per step (3 trials minus 1 of 1 s at
-#: dt = 1 ms, /tmp cost script of issue 21, a shared 2-core machine): pd 9.9 / 7.7 us on the
-#: paper's arm / the UR5 (plant), computed torque 45 / 81 us (two "model" terms), the regressor
-#: ILC 29 us and eq. (7) 13 us on the paper's arm. "regressor" and "psi" are the paper arm's
-#: measurement scaled as n^2 (their UR5 and Panda measurements failed: negative differences
-#: on the loaded machine), and psi counted as three regressors (the polarisation's three calls)
-#: The measurements were taken at a load average of 4-6, where a bare pin.aba took 2.4x its
-#: quiet time (2.4 us against 1.03 us, session 5): the coefficients are those numbers divided by
-#: SHARED_MACHINE = 1.6, so that a quiet and a loaded machine both lie within 2x of them.
-SHARED_MACHINE = 1.6
-PINOCCHIO_STEP_FIT = {part: (c0 / SHARED_MACHINE, c2 / SHARED_MACHINE) for part, (c0, c2) in {
-    "plant": (9.0e-6, 0.0), "model": (11.3e-6, 0.71e-6), "regressor": (0.0, 2.2e-6),
-    "psi": (0.0, 6.6e-6)}.items()}
+#: polarised Y_c of eq. (7) on a robot). Fitted to CPU time per step measured by
+#: ``python benchmarks/budget_fit.py`` (3 trials minus 1; session 7, a quiet 2-core machine,
+#: two runs): pd 5.9-11.4 / 9.9-12.5 / 8.7 us on the paper's arm / the UR5 / the Panda (plant),
+#: computed torque 27-39 us on the UR5 and 34 us on the Panda (two "model" terms; 61-70 us on the
+#: paper's arm), the regressor ILC 17-24 / 6-50 / 71 us, eq. (7) with the regressor psi
+#: 19-29 / 21-39 / 59 us. Two runs of one case differ by up to 8x (the UR5's regressor ILC), so
+#: the estimate is a rough figure: the benchmark prints measured / estimated, 0.25-2.2 in those
+#: runs. No test times it (a timed test on a shared machine is a flaky test).
+PINOCCHIO_STEP_FIT = {"plant": (9.0e-6, 0.0), "model": (12.0e-6, 0.0),
+                      "regressor": (0.0, 1.2e-6), "psi": (0.0, 1.0e-6)}
 #: [B] one process that runs experiments (interpreter, Pinocchio, numba, both engines loaded):
 #: the peak RSS measured after runs on the paper's arm, 0.8-0.9 GB (1.2 GB after the UR5)
 PROCESS_BYTES = 1 << 30
