@@ -25,7 +25,9 @@ every command is the joint's generalised force and ``tj = -1``.
 A geared joint's command is the motor torque referred to the joint, N T [N m]; the gear adds
 the rotor's inertia N^2 J_m to M's diagonal (Pinocchio's ``model.armature``) and, on the joint
 side, the friction torque Fc sgn(q') + b q' (:meth:`Plant.friction`; the simulator evaluates it
-at the step's measured velocity).
+at the step's measured velocity), and its efficiency by the direction of power: the joint
+receives :meth:`Plant.gear_gain` x u (eta_f u driven, u / eta_b back-driven; the simulator
+evaluates it at the step's measured velocity and the command of the step before).
 """
 
 from __future__ import annotations
@@ -140,6 +142,13 @@ class Plant:
             coulomb[j], viscous[j] = gear.coulomb, gear.viscous
         self.coulomb, self.viscous = coulomb, viscous
         self.has_friction = bool(np.any(coulomb > 0) or np.any(viscous > 0))
+        # the gears' efficiency, alpha and beta of Gear (0 on joints without a lossy gear)
+        self.efficiency_coulomb = np.zeros(self.n)
+        self.efficiency_linear = np.zeros(self.n)
+        for j, gear in self.gears.items():
+            self.efficiency_coulomb[j] = gear.efficiency_coulomb
+            self.efficiency_linear[j] = gear.efficiency_linear
+        self.has_efficiency = not all(gear.lossless for gear in self.gears.values())
         self.total_mass = float(sum(model.inertias[j].mass for j in range(1, model.njoints)))
         self.g = float(-model.gravity.linear[2])
 
@@ -229,6 +238,15 @@ class Plant:
         v = np.asarray(v, dtype=float)
         return self.coulomb * np.sign(v) + self.viscous * v
 
+    def gear_gain(self, x, v) -> np.ndarray:
+        """The gears' command-to-joint gain (n,) for the command (or joint torque) ``x`` at the
+        joint velocities ``v`` (:func:`~pinilc.model.transmission.efficiency_gain`; 1 on joints
+        without a lossy gear)."""
+        from pinilc.model.transmission import efficiency_gain
+
+        return efficiency_gain(x, np.asarray(v, dtype=float), self.efficiency_coulomb,
+                               self.efficiency_linear)
+
     def _pin(self, q, v=None):
         qn, vn = self.to_nut(self._vec("q", q),
                              np.zeros(self.n) if v is None else self._vec("v", v))
@@ -276,6 +294,8 @@ class Plant:
         if self.tj >= 0:
             an[self.tj] /= self.scale
         tau = pin.rnea(self.model, self.data, x, vn, an).copy() + self.friction(vn)
+        if self.has_efficiency:
+            tau /= self.gear_gain(tau, vn)
         return self._to_command(tau, lam)
 
     def forward_dynamics(self, q, v, u, lam=None) -> np.ndarray:
@@ -283,6 +303,8 @@ class Plant:
         lam = self._lam_arg(self._vec("v", v), lam)
         x, vn = self._pin(q, v)
         tau = self._vec("u", u).copy()
+        if self.has_efficiency:
+            tau *= self.gear_gain(tau, vn)
         if self.tj >= 0:
             tau[self.tj] = tau[self.tj] * self.force_gain(lam)
         tau -= self.friction(vn)

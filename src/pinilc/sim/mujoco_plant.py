@@ -21,10 +21,15 @@ pinilc's plant enforces neither (Pinocchio's ABA ignores them), so here the limi
 ``gear_rotor_inertia`` N^2 J_m as ``dof_armature``, ``gear_coulomb`` as ``dof_frictionloss``
 (a true stick at q' = 0, where pinilc's explicit Fc sgn(q') is 0), ``gear_viscous`` as
 ``dof_damping`` (integrated implicitly by ``implicitfast``, explicitly by pinilc's step: an
-O(h) difference). Gravity is (0, 0, -g). ``plant_mass_scale`` multiplies the mass and the inertia
-of every MuJoCo body moved by joint j (the bodies fused into joint j's Pinocchio body) by the
-j-th scale, which is :meth:`pinilc.model.robot.Robot.with_inertia_scale` (centres of mass
-kept); the paper's arm takes the scaled masses and lengths into its URDF instead, as
+O(h) difference), and the gears' efficiency (``gear_efficiency_forward`` / ``_backward``) split
+as the screw's Lambda is below: the command times 1 - beta in ``qfrc_applied`` and a Coulomb
+friction alpha |u| added to ``dof_frictionloss``
+(:class:`~pinilc.model.transmission.Gear`), with the command of the same step (pinilc's step
+takes the command of the step before). Gravity is (0, 0, -g). ``plant_mass_scale`` multiplies
+the mass and the inertia of every MuJoCo body moved by joint j (the bodies fused into joint
+j's Pinocchio body) by the j-th scale, which is
+:meth:`pinilc.model.robot.Robot.with_inertia_scale` (centres of mass kept); the paper's arm
+takes the scaled masses and lengths into its URDF instead, as
 :func:`pinilc.sim.plants.build_plant` does. The integrator is MuJoCo's (``implicitfast`` by
 default; without damping and actuators it is the semi-implicit Euler step of
 :mod:`pinilc.sim.step`: free motion agrees with ``pin.aba`` so integrated to 1e-9, tested), the
@@ -288,6 +293,15 @@ class MujocoPlant:
             model.dof_armature[dof] = gear.reflected_inertia
             model.dof_frictionloss[dof] = gear.coulomb
             model.dof_damping[dof] = gear.viscous
+        # the gears' efficiency as the screw's split: the gain (1 - beta) on the command and a
+        # Coulomb friction alpha |u| added to Fc (set at each advance, from its command)
+        lossy = sorted(j for j, gear in dict(gears or {}).items() if not gear.lossless)
+        gears = dict(gears or {})
+        self._eff_joints = np.array(lossy, dtype=np.int64)
+        self._eff_dofs = self._dadr[self._eff_joints]
+        self._eff_gain = np.array([1.0 - gears[j].efficiency_linear for j in lossy])
+        self._eff_alpha = np.array([gears[j].efficiency_coulomb for j in lossy])
+        self._eff_fc = np.array([gears[j].coulomb for j in lossy])
         if mass_scale is not None:
             self._scale_bodies(model, as_vector("plant_mass_scale", mass_scale, n))
         self.limits = (np.zeros(n) if torque_limit is None
@@ -471,6 +485,10 @@ class MujocoPlant:
         if self._any_limit:
             lim = self.limits[self._limited]
             u[self._limited] = np.clip(u[self._limited], -lim, lim)
+        if self._eff_joints.size:
+            ue = u[self._eff_joints]
+            self._friction[self._eff_dofs] = self._eff_fc + self._eff_alpha * np.abs(ue)
+            u[self._eff_joints] = self._eff_gain * ue
         step, m, d = self._mj.mj_step, self.model, self.data
         applied, qvel, friction = self._applied, self._qvel, self._friction
         tdof, dadr, identity, dm = self._tdof, self._dadr, self._identity, self._dm

@@ -5,7 +5,8 @@ where the compiled engine evaluates its generated M(q) and bias, this engine's :
 (a numba function the engine module imports) leaves
 numba for one Python call per step (``numba.objmode``), :func:`call`, which runs the callback
 of the current trial (:class:`Dynamics`): ``pin.crba`` (upper triangle, mirrored) and
-``pin.nonLinearEffects`` of the plant at the state the step wrote into its work arrays, and the
+``pin.nonLinearEffects`` of the plant at the state the step wrote into its work arrays (plus
+the gears' friction and efficiency losses, :meth:`pinilc.model.plant.Plant.gear_gain`), and the
 nominal model's ``crba`` / ``nonLinearEffects`` / ``computeCoriolisMatrix`` +
 ``computeGeneralizedGravity`` / ``computeJointTorqueRegressor`` as the law needs. The callback
 reads and writes the same NumPy arrays the driver works in, so nothing is passed across the
@@ -27,6 +28,7 @@ from numba.core.errors import NumbaWarning
 from pinilc.control.base import NEED_BIAS, NEED_CORIOLIS_VD, NEED_MASS, NEED_PSI, NEED_REGRESSOR
 from pinilc.jit import jit
 from pinilc.model.polarisation import polarised
+from pinilc.model.transmission import efficiency_gain
 
 # the driver is nogil for the compiled engine; the Pinocchio block holds the GIL by design
 warnings.filterwarnings("ignore", message=".*Code running in object mode won't allow parallel",
@@ -86,6 +88,10 @@ class Dynamics:
         width = 10 * (nmodel.njoints - 1)
         ya, yb = np.empty((nv, width)), np.empty((nv, width))
         friction = plant.has_friction
+        # the gears' efficiency at the step's start: the measured velocity and W.u, the command
+        # of the step before (the held one under sampled control), as the friction above
+        efficiency, uw = plant.has_efficiency, W.u
+        alpha, beta = plant.efficiency_coulomb, plant.efficiency_linear
 
         def plant_only():
             x = qx if pconf is None else pconf(qx)
@@ -93,6 +99,8 @@ class Dynamics:
             bx[:] = nle(model, data, x, vx)
             if friction:
                 bx[:] += coulomb * np.sign(vx) + viscous * vx
+            if efficiency:
+                bx[:] += (1.0 - efficiency_gain(uw, vx, alpha, beta)) * uw
 
         def with_nominal(needs):
             plant_only()

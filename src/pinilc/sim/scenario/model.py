@@ -293,9 +293,10 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
         ratio = self.per_joint("gear_ratio", n)
         if not any(r > 0 for r in ratio):
             return {}
-        inertia, coulomb, viscous = (self.per_joint(k, n) for k in (
-            "gear_rotor_inertia", "gear_coulomb", "gear_viscous"))
-        return {j: Gear(ratio[j], inertia[j], coulomb[j], viscous[j])
+        inertia, coulomb, viscous, eta_f, eta_b = (self.per_joint(k, n) for k in (
+            "gear_rotor_inertia", "gear_coulomb", "gear_viscous", "gear_efficiency_forward",
+            "gear_efficiency_backward"))
+        return {j: Gear(ratio[j], inertia[j], coulomb[j], viscous[j], eta_f[j], eta_b[j])
                 for j in range(n) if ratio[j] > 0}
 
     def plant_arm_parameters(self) -> ArmParameters:

@@ -121,6 +121,12 @@ def check_robot(s) -> None:
         if r > 0 and kinds[j] == "prismatic":
             raise ScenarioError("gear_ratio", list(s.gear_ratio),
                                 f"0 on joint {j} (prismatic): gears drive revolute joints")
+    for name in ("gear_efficiency_forward", "gear_efficiency_backward"):
+        for j, eta in enumerate(s.per_joint(name, n)):
+            if eta != 1.0 and not ratio[j] > 0:
+                raise ScenarioError(name, list(getattr(s, name)),
+                                    f"1 on joint {j}, which has no gear (gear_ratio = 0): an "
+                                    "efficiency is a gear's")
     form = s.trajectory_form
     if form not in ("paper", "sine", "exciting") and not Path(form).is_file():
         raise ScenarioError("trajectory", s.trajectory, "'auto', 'paper', 'sine', 'exciting' "

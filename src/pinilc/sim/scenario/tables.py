@@ -270,6 +270,14 @@ class RobotKeys:
     gear_viscous: tuple[float, ...] = key(
         (0.0,), "joints", "viscous friction b q' per geared joint (joint side)", unit="N m s/rad",
         **NONNEG)
+    gear_efficiency_forward: tuple[float, ...] = key(
+        (1.0,), "joints", "efficiency eta_f per geared joint while the motor drives the load "
+        "(u q' > 0: the joint receives eta_f u); 1 = lossless", low=0.0, high=1.0,
+        low_open=True)
+    gear_efficiency_backward: tuple[float, ...] = key(
+        (1.0,), "joints", "efficiency eta_b per geared joint while the load drives the motor "
+        "(u q' < 0: the joint feels u / eta_b); 1 = lossless; a self-locking gear (<= 0) is "
+        "not modelled", low=0.0, high=1.0, low_open=True)
     trajectory: str = key(
         "auto", "str", "q_d(t): 'paper' (§III.B's sinusoids, 3 joints), 'sine' (q_i = c_i + a_i "
         "sin(2 pi f_i t + phi_i) inside the URDF's limits), 'exciting' (a Fourier series of "
