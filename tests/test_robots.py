@@ -366,20 +366,53 @@ def test_robust_updates_of_the_generalised_law_on_the_ur5():
 
 def test_regressor_ilc_on_a_motion_too_short_to_excite_its_parameters():
     """The Panda's 1 s motion (cond(Fbar) ~ 1e10, refused before issue 21): the update drops
-    the directions below FBAR_RCOND and the run says so in its message. At rate 20; at
-    100 1/s this motion diverges in iteration 2 (measured: the 1 s motion ends mid-period, so
-    p_i(T) meets the start of the next trial; reported in docs/studies.md)."""
+    the directions below FBAR_RCOND and the run says so in its message. At rate 20; at the
+    default 100 1/s see the next test."""
     s = Scenario.paper().replace(robot="panda", controller="regressor_ilc", duration=1.0,
-                                 dt=1e-3, iterations=3, regressor_rate=20.0,
+                                 dt=1e-3, iterations=6, regressor_rate=20.0,
                                  disturbance_amplitude=0.0)
     exp = run_experiment(s)
     assert exp.status == "ok", exp.message
     assert "not adapted" in exp.message and "cond of the kept part" in exp.message, exp.message
     first, last = exp.trials[0].max_abs_e, exp.trials[-1].max_abs_e
     # learns and stays bounded (issue 21): the largest error falls, no joint's doubles
-    # (measured: 0.0240 -> 0.0170 rad; joint 5 0.0089 -> 0.0170, the only one that grows)
+    # (measured: 24.2 -> 8.4 mrad; joint 4 5.96 -> 8.42, the only one that grows. Joint 5
+    # passes through 2.4x its first error in iteration 3, 1.9x without the normalised step)
     assert last.max() < first.max() and np.all(last < 2.0 * first), \
         f"max|e| per joint: first {first}, last {last}"
+
+
+@pytest.mark.parametrize("duration, iterations", [(1.0, 10), (0.05, 10)],
+                         ids=["panda-1s", "ur5-50ms"])
+def test_regressor_ilc_at_its_default_rate_learns_on_badly_excited_motions(duration,
+                                                                          iterations):
+    """At the default 100 1/s the Panda's 1 s motion (rho = 3.83 on the desired motion)
+    diverged in iteration 2 and the UR5's 50 ms motion (21 of 36 directions unexcited) in
+    iteration 1, before the update's step was normalised (STEP_RHO_MAX). Now both learn and
+    stay bounded. Measured (dt 1 ms, no disturbance): the Panda's largest error 13.0 -> 1.22
+    mrad, every joint within 2x of its first; the UR5's 10.7 -> 1.17 mrad, every joint falls."""
+    robot = "panda" if duration == 1.0 else "ur5"
+    s = Scenario.paper().replace(robot=robot, controller="regressor_ilc", duration=duration,
+                                 dt=1e-3, iterations=iterations, disturbance_amplitude=0.0)
+    exp = run_experiment(s)
+    assert exp.status == "ok", exp.message
+    first, last = exp.trials[0].max_abs_e, exp.trials[-1].max_abs_e
+    assert last.max() < first.max() / 5 and np.all(last < 2.0 * first), \
+        f"max|e| per joint: first {first}, last {last}"
+    if robot == "panda":
+        assert "normalised at the steps where it would" in exp.message, exp.message
+
+
+def test_without_the_normalised_step_the_short_panda_motion_diverges(monkeypatch):
+    """The normalisation is what keeps the previous test bounded: with STEP_RHO_MAX lifted,
+    the same run diverges in iteration 2 (a status, not NaN arrays)."""
+    from pinilc.control import regressor_ilc
+
+    monkeypatch.setattr(regressor_ilc, "STEP_RHO_MAX", float("inf"))
+    s = Scenario.paper().replace(robot="panda", controller="regressor_ilc", duration=1.0,
+                                 dt=1e-3, iterations=2, disturbance_amplitude=0.0)
+    exp = run_experiment(s)
+    assert exp.status == "diverged", exp.message
 
 
 def test_loading_a_result_whose_robot_is_gone_says_so(tmp_path, monkeypatch):

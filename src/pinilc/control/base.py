@@ -99,6 +99,7 @@ def law_params_dtype(n: int) -> np.dtype:
     f.add("L", "f8", (n,), (w,)).add("Pg", "f8", (n,), (w,))  # Arimoto gains (D and P type)
     f.add("gmat", "f8", (c, c))  # the regressor ILC's gain Gamma_p (p x p used)
     f.add("hc", "f8")            # the control period h_c [s] of the regressor ILC's update
+    f.add("rho_max", "f8")       # the regressor ILC's largest normalised step (STEP_RHO_MAX)
     return f.dtype()
 
 

@@ -38,6 +38,11 @@ ZZ2R, MX3, MY3, ZZ3, :func:`pinilc.model.regressor.arm_base_parameters_closed_fo
   spectrum is :attr:`RegressorILC.conditioning`; a run that drops directions says so in its
   message (:attr:`RegressorILC.setup_note`). This is computed once, in Python, at setup; the
   numba law applies Gamma_p only.
+* The step is normalised (:data:`STEP_RHO_MAX`): a step whose r = h_c (Y_b^T w)^T Gamma_p
+  (Y_b^T w) / (w^T Kd w) exceeds 1.9 is scaled down to it, so that the quasi-static loop's
+  V = p~^T Gamma_p^-1 p~ does not grow in a step. The largest eigenvalue rho of
+  h_c Gamma_p Y_b^T Kd^-1 Y_b along the desired motion (:attr:`RegressorILC.step_rho`, which
+  bounds r there) is reported in the message when it exceeds 1.9.
 
 The law is affine in w plus the paper's sign terms (s = theta_{s,i-1} >= 0, coupled gain
 gamma_5, K = Kd symmetric), the form the implicit step solves exactly. :func:`law` and
@@ -76,8 +81,20 @@ GAIN_SAMPLES = 400
 #: 1 / FBAR_RCOND. Measured: cond(Fbar) of the paper's arm 5.8e6 at most (4 s, any coordinate:
 #: every direction kept, the gain bit for bit the inverse), the UR5 6.1e6 (4 s, all kept), the
 #: Panda 3.6e7 (4 s, 42 of 43 kept), so100 inf. The Panda's 1 s motion (1.3e10, 39 of 43 kept)
-#: learns at 20 1/s and still diverges in iteration 2 at 100 1/s (it needs 1e-6 there).
+#: learns at 20 1/s; at 100 1/s it diverged in iteration 2 until the step was normalised
+#: (:data:`STEP_RHO_MAX`), and learns now.
 FBAR_RCOND = 1e-7
+#: the largest step of the explicit update. In the quasi-static loop Kd w = Y_b p~ a step
+#: p~ <- p~ - h_c Gamma_p Y_b^T w changes V = p~^T Gamma_p^-1 p~ by
+#: -h_c w^T Kd w (2 - r), r = h_c (Y_b^T w)^T Gamma_p (Y_b^T w) / (w^T Kd w): it grows where
+#: r > 2. :func:`commit` scales a step with r > STEP_RHO_MAX down to r = STEP_RHO_MAX (the
+#: normalised gradient step). 1.9: a 5 % margin below 2. r is at most the largest eigenvalue
+#: of h_c Gamma_p Y_b^T Kd^-1 Y_b at the same state; on the desired motion that is rho(t)
+#: (:meth:`RegressorILC.step_size`), whose maximum is, at dt = 1 ms: the Panda's 4 s motion
+#: 1.85, the UR5's 1.0, the Panda's 1 s motion 3.83 (it diverged in iteration 2 before); the
+#: paper's arm 4.1e-3 at dt = 50 us (the normalisation never acts there: its numbers are
+#: unchanged bit for bit)
+STEP_RHO_MAX = 1.9
 #: lambda_p when ``regressor_rate`` is unset [1/s]: the paper's arm's tuned value; on a URDF
 #: robot 100, at which the UR5's and the Panda's joints learn in 10 iterations (at 20 the UR5's
 #: shoulder lift falls 1.4x only: docs/studies.md, study ``robots``)
@@ -190,7 +207,11 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
         acc += sigma[j] * w[j]
     new = s[0] + gamma * acc
     mem[k, 0] = new
-    # the differential law for the constant parameters (explicit in p; idempotent in w)
+    # the differential law for the constant parameters (explicit in p; idempotent in w),
+    # normalised: where r = h_c (Y^T w)^T Gamma_p (Y^T w) / (w^T Kd w) exceeds P.rho_max
+    # (STEP_RHO_MAX) the step is scaled down to it, so that the quasi-static loop's
+    # V = p~^T Gamma_p^-1 p~ never grows in a step
+    quad = 0.0
     for a in range(npar):
         ga = 0.0
         for b in range(npar):
@@ -199,6 +220,18 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
                 ytw += ls[i * npar + b] * w[i]
             ga += P.gmat[a, b] * ytw
         state[a] = state[npar + a] + P.hc * ga
+        ytw = 0.0
+        for i in range(n):
+            ytw += ls[i * npar + a] * w[i]
+        quad += ga * ytw
+    damp = 0.0
+    for i in range(n):
+        damp += P.kd[i] * w[i] * w[i]
+    r = P.hc * quad
+    if r > P.rho_max * damp and damp > 0.0:
+        scale = P.rho_max * damp / r
+        for a in range(npar):
+            state[a] = state[npar + a] + scale * (state[a] - state[npar + a])
     for i in range(n):
         u[i] = P.kp[i] * e[i] + P.kd[i] * w[i] + ls[off + i] + sigma[i] * new
 
@@ -297,8 +330,15 @@ class RegressorILC(Controller):
     @property
     def setup_note(self) -> str:
         """What a result's message says of the setup: the conditioning line when the update
-        leaves directions of Fbar unadapted, else nothing."""
-        return "" if self.conditioning.full_rank else self.conditioning.text()
+        leaves directions of Fbar unadapted, and the step line when the update's step exceeds
+        :data:`STEP_RHO_MAX` on the desired motion; else nothing."""
+        notes = [] if self.conditioning.full_rank else [self.conditioning.text()]
+        if self.step_rho > STEP_RHO_MAX:
+            notes.append(f"regressor_ilc: the update's step reaches rho = {self.step_rho:.3g} "
+                         f"on the desired motion at regressor_rate {self.rate:g} 1/s (> "
+                         f"{STEP_RHO_MAX:g}, where the explicit update can overshoot): it is "
+                         "normalised at the steps where it would")
+        return "; ".join(notes)
 
     def regressor(self, q, v, ad, lam) -> np.ndarray:
         """Y_b(q, q', q''_d) in the coordinate's command units, shape (n, n_params).
@@ -316,24 +356,46 @@ class RegressorILC(Controller):
             Yb[m.tj] /= m.force_gain(lam)
         return Yb
 
-    def excitation(self) -> np.ndarray:
-        """Fbar = (1/N) sum_k Y_b^T Kd^-1 Y_b along the desired motion (N = ``GAIN_SAMPLES``
-        samples of [0, T), q = q_d, q' = q'_d), shape (n_params, n_params)."""
+    def _samples(self) -> list[np.ndarray]:
+        """Y_b at the ``GAIN_SAMPLES`` samples of [0, T) along the desired motion (q = q_d,
+        q' = q'_d)."""
         tr = self.trajectory
         t = np.linspace(0.0, self.duration, GAIN_SAMPLES, endpoint=False)
         qd, vd, ad = tr.position(t), tr.velocity(t), tr.acceleration(t)
+        tj = self.model.tj
+        return [self.regressor(qd[k], vd[k], ad[k],
+                               self.model.lam(float(vd[k, tj])) if tj >= 0 else 1.0)
+                for k in range(t.size)]
+
+    def excitation(self, samples=None) -> np.ndarray:
+        """Fbar = (1/N) sum_k Y_b^T Kd^-1 Y_b along the desired motion (N = ``GAIN_SAMPLES``
+        samples of [0, T), q = q_d, q' = q'_d), shape (n_params, n_params)."""
+        samples = self._samples() if samples is None else samples
         w = 1.0 / np.asarray(self.kd)
         F = np.zeros((self.n_params, self.n_params))
-        for k in range(t.size):
-            tj = self.model.tj
-            lam = self.model.lam(float(vd[k, tj])) if tj >= 0 else 1.0
-            Y = self.regressor(qd[k], vd[k], ad[k], lam)
+        for Y in samples:
             F += Y.T @ (w[:, None] * Y)
-        F /= t.size
+        F /= len(samples)
         return F
 
+    def step_size(self, gain, samples=None) -> float:
+        """rho = max_k of the largest eigenvalue of h_c Gamma_p Y_b^T Kd^-1 Y_b along the desired
+        motion (the samples of :meth:`excitation`): the explicit update's step in the
+        quasi-static loop p~(t_{k+1}) = (I - h_c Gamma_p Y_b^T Kd^-1 Y_b) p~(t_k). Computed as
+        the largest eigenvalue of the n x n matrix h_c Kd^-1/2 Y_b Gamma_p Y_b^T Kd^-1/2 (the
+        same nonzero spectrum)."""
+        samples = self._samples() if samples is None else samples
+        w = np.sqrt(1.0 / np.asarray(self.kd))
+        rho = 0.0
+        for Y in samples:
+            Z = w[:, None] * Y
+            S = self.h * (Z @ gain @ Z.T)
+            rho = max(rho, float(np.linalg.eigvalsh(0.5 * (S + S.T))[-1]))
+        return rho
+
     def _gain_matrix(self) -> np.ndarray:
-        F = self.excitation()
+        samples = self._samples()
+        F = self.excitation(samples)
         self.conditioning = Conditioning.of(F, self.rcond)
         if self.conditioning.full_rank:
             # every direction kept: the plain inverse, as before the truncation existed
@@ -341,7 +403,11 @@ class RegressorILC(Controller):
             Finv = 0.5 * (Finv + Finv.T)
         else:
             Finv = self.conditioning.truncated_inverse()
-        return self.rate * Finv
+        gain = self.rate * Finv
+        #: rho of the gain along the desired motion (:meth:`step_size`): above STEP_RHO_MAX
+        #: the law's normalisation acts there (:func:`commit`)
+        self.step_rho = self.step_size(gain, samples)
+        return gain
 
     # ------------------------------------------------------------------ interface
     @classmethod
@@ -394,4 +460,5 @@ class RegressorILC(Controller):
 
     def _fill(self, fields, plant):
         super()._fill(fields, plant)
-        fields.update(gam=[0.0, 0.0, 0.0, 0.0, self.gamma_sign], gmat=self.gain, hc=self.h)
+        fields.update(gam=[0.0, 0.0, 0.0, 0.0, self.gamma_sign], gmat=self.gain, hc=self.h,
+                      rho_max=STEP_RHO_MAX)
