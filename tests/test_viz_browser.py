@@ -308,17 +308,23 @@ def test_each_trial_is_visible_while_it_plays_with_its_lines(exported, tmp_path)
 
 
 # ----------------------------------------------------------------------------- a URDF robot
-#: Appended to a copy of a robot's export: once the animation is loaded (the last command),
-#: reports every mesh under pinilc's root with its vertex count.
+#: Appended to a copy of a robot's export: once the animation is loaded (the last command)
+#: and every expected mesh is parsed (``EXPECTED``, the names; three.js parses the Collada
+#: files asynchronously, so under load the animation can arrive first), or after 15 s of the
+#: page's time, reports every mesh under pinilc's root with its vertex count.
 MESH_PROBE = """<script>
+const pinilcExpected = EXPECTED;
+const pinilcStart = Date.now();
 const pinilcMeshes = setInterval(() => {
   if (viewer.animator.actions.length === 0) return;
-  clearInterval(pinilcMeshes);
   const out = [];
   viewer.scene_tree.find(["meshcat", "pinilc"]).object.traverse(o => {
     if (o.isMesh && o.geometry.attributes.position)
       out.push([o.parent.name, o.geometry.attributes.position.count]);
   });
+  const names = new Set(out.map(m => m[0]));
+  if (!pinilcExpected.every(n => names.has(n)) && Date.now() - pinilcStart < 15000) return;
+  clearInterval(pinilcMeshes);
   const pre = document.createElement("pre");
   pre.id = "pinilc-probe";
   pre.textContent = JSON.stringify(out);
@@ -352,8 +358,9 @@ def test_ur5_meshes_load_and_are_drawn_where_pinocchio_puts_the_joints(ur5_expor
     geometry = robot.visual_model()
     # three.js parsed every Collada file into a mesh
     probe_page = tmp_path / "probe.html"
-    probe_page.write_text(page.read_text(encoding="utf-8").replace("</body>", MESH_PROBE),
-                          encoding="utf-8")
+    expected = json.dumps([obj.name for obj in geometry.geometryObjects])
+    probe_page.write_text(page.read_text(encoding="utf-8").replace(
+        "</body>", MESH_PROBE.replace("EXPECTED", expected)), encoding="utf-8")
     loaded = dict(_probe(probe_page, tmp_path / "profile-probe", budget_ms=20_000))
     for obj in geometry.geometryObjects:
         assert loaded.get(obj.name, 0) >= MIN_MESH_VERTICES, \
