@@ -1,9 +1,10 @@
 """The per-step costs behind ``pinilc.sim.budget``'s run-time estimate, measured in one run.
 
 For each robot and law: CPU time per step of the Pinocchio engine (3 trials minus 1, so the
-setup cancels) beside a bare ``pin.aba`` on the same robot, measured in the same process. The
-ratio (step / aba) is what the budget's coefficients hold; it is far steadier on a shared
-machine than either time alone. Prints a markdown table and the estimate's ratio for each case.
+setup cancels) beside a bare ``pin.aba`` on the same robot, measured in the same process (the
+ratio step / aba says how loaded the machine was). The budget's coefficients
+(``budget.PINOCCHIO_STEP_FIT``) are seconds fitted to these per-step times. Prints a markdown
+table with measured / estimated for each case.
 
     python benchmarks/budget_fit.py [--robots paper,ur5,panda] [--laws pd,computed_torque,...]
 """

@@ -44,7 +44,7 @@ def test_time_estimate_follows_steps_iterations_and_the_terms_a_law_asks_for():
     assert one > 0
     assert budget.estimate(sc.replace(iterations=4)).seconds == pytest.approx(2 * one)
     assert budget.estimate(sc.replace(dt=2.5e-5)).seconds == pytest.approx(2 * one)
-    # each nominal-model term a law asks for adds its cost: PD+ < computed torque on the model
+    # each nominal-model term a law asks for adds its cost: computed torque asks for two
     pd, ct = (budget.step_seconds(sc.replace(controller=c), "pinocchio")
               for c in ("pd", "computed_torque"))
     fit = budget.PINOCCHIO_STEP_FIT

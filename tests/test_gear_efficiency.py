@@ -123,12 +123,16 @@ def _geared(**kw):
 
 
 @needs_ur5
-def test_a_lossless_efficiency_changes_no_number():
-    sc = _geared(gear_efficiency_forward=[1.0], gear_efficiency_backward=[1.0])
-    a, b = run_experiment(sc), run_experiment(sc.replace(
-        gear_efficiency_forward=Scenario().gear_efficiency_forward,
-        gear_efficiency_backward=Scenario().gear_efficiency_backward))
-    np.testing.assert_array_equal(a.trials[0].q, b.trials[0].q)
+def test_a_lossless_gear_takes_no_efficiency_path():
+    """Efficiencies of 1 (the default) leave the plant without an efficiency (the engine's and
+    the model's efficiency code is skipped, so the default numbers cannot move: the geared
+    UR5 case of benchmarks/numbers_matrix.py is bit-identical to the pre-efficiency main) and
+    the gain is exactly 1 for every sign of u and q'."""
+    plant = build_plant(_geared(gear_efficiency_forward=[1.0], gear_efficiency_backward=[1.0]))
+    assert plant.gears and not plant.has_efficiency
+    u = np.array([2.0, -2.0, 2.0, -2.0, 0.0, 1.0])
+    v = np.array([1.0, 1.0, -1.0, -1.0, 1.0, 0.0])
+    assert np.array_equal(plant.gear_gain(u, v), np.ones(6))
 
 
 @needs_ur5
@@ -144,10 +148,11 @@ def test_the_engine_and_mujoco_agree_on_a_lossy_gear(control_rate):
     from pinilc.sim.runtime import ServoController
 
     sc = _geared(control_rate=1000.0, dt=1e-4)
-    sim = run_experiment(sc if control_rate else sc.replace(control_rate=None, dt=1e-4))
+    regime = sc if control_rate else sc.replace(control_rate=None)
+    sim = run_experiment(regime)
     mj = run_loop(ServoController.from_scenario(sc), MujocoPlant.from_scenario(sc))
-    lossless = run_experiment(sc.replace(gear_efficiency_forward=[1.0],
-                                         gear_efficiency_backward=[1.0]))
+    lossless = run_experiment(regime.replace(gear_efficiency_forward=[1.0],
+                                             gear_efficiency_backward=[1.0]))
     assert sim.success and mj.status == "ok", mj.message
     e_sim, e_mj, e_0 = (ex.trials[0].max_abs_e for ex in (sim, mj, lossless))
     # the loss is seen: every joint's error moves by more than 5 % from the lossless run ...

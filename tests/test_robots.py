@@ -399,8 +399,15 @@ def test_regressor_ilc_at_its_default_rate_learns_on_badly_excited_motions(durat
     first, last = exp.trials[0].max_abs_e, exp.trials[-1].max_abs_e
     assert last.max() < first.max() / 5 and np.all(last < 2.0 * first), \
         f"max|e| per joint: first {first}, last {last}"
-    if robot == "panda":
-        assert "normalised at the steps where it would" in exp.message, exp.message
+    # the run says where the normalisation acted; on the Panda's motion the desired motion
+    # itself has rho above STEP_RHO_MAX (measured 3.83), the UR5's 50 ms motion not (0.925)
+    assert "the update's step was normalised to r = 1.9 at" in exp.message, exp.message
+    from pinilc.control.regressor_ilc import STEP_RHO_MAX, RegressorILC
+    from pinilc.sim.plants import build_plant
+
+    rho = RegressorILC.from_scenario(s, build_plant(s, nominal=True)).step_rho
+    assert rho == pytest.approx(3.83 if robot == "panda" else 0.925, rel=2e-2)
+    assert ("reaches rho" in exp.message) == (rho > STEP_RHO_MAX), exp.message
 
 
 def test_without_the_normalised_step_the_short_panda_motion_diverges(monkeypatch):

@@ -232,6 +232,7 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
         scale = P.rho_max * damp / r
         for a in range(npar):
             state[a] = state[npar + a] + scale * (state[a] - state[npar + a])
+        state[2 * npar] += 1.0  # the normalised commits of the trial, for the run's message
     for i in range(n):
         u[i] = P.kp[i] * e[i] + P.kd[i] * w[i] + ls[off + i] + sigma[i] * new
 
@@ -329,15 +330,20 @@ class RegressorILC(Controller):
 
     @property
     def setup_note(self) -> str:
-        """What a result's message says of the setup: the conditioning line when the update
-        leaves directions of Fbar unadapted, and the step line when the update's step exceeds
-        :data:`STEP_RHO_MAX` on the desired motion; else nothing."""
+        """What a result's message says of the controller: the conditioning line when the
+        update leaves directions of Fbar unadapted, the step line when the update's step
+        exceeds :data:`STEP_RHO_MAX` on the desired motion, and how many commits of each
+        finished trial were normalised (if any); else nothing."""
         notes = [] if self.conditioning.full_rank else [self.conditioning.text()]
         if self.step_rho > STEP_RHO_MAX:
             notes.append(f"regressor_ilc: the update's step reaches rho = {self.step_rho:.3g} "
                          f"on the desired motion at regressor_rate {self.rate:g} 1/s (> "
-                         f"{STEP_RHO_MAX:g}, where the explicit update can overshoot): it is "
-                         "normalised at the steps where it would")
+                         f"{STEP_RHO_MAX:g}, where the explicit update can overshoot)")
+        counts = getattr(self, "normalised_steps", [])
+        if any(counts):
+            notes.append("regressor_ilc: the update's step was normalised to r = "
+                         f"{STEP_RHO_MAX:g} at {sum(counts)} commits (per trial: "
+                         f"{', '.join(map(str, counts))})")
         return "; ".join(notes)
 
     def regressor(self, q, v, ad, lam) -> np.ndarray:
@@ -412,9 +418,10 @@ class RegressorILC(Controller):
     # ------------------------------------------------------------------ interface
     @classmethod
     def memory_floats(cls, n_steps, scenario):
-        """theta_s and p_i(t_k) on the grid (1 + p each), the state p and p_i(t_k)."""
+        """theta_s and p_i(t_k) on the grid (1 + p each), the state p and p_i(t_k) and the
+        count of normalised steps."""
         p = base_parameter_count(scenario)
-        return allocated_floats(n_steps, 1 + p, 2 * p)
+        return allocated_floats(n_steps, 1 + p, 2 * p + 1)
 
     @property
     def memory_width(self):
@@ -422,7 +429,7 @@ class RegressorILC(Controller):
 
     @property
     def state_size(self):
-        return 2 * self.n_params
+        return 2 * self.n_params + 1
 
     @property
     def columns(self) -> list[int]:
@@ -434,6 +441,8 @@ class RegressorILC(Controller):
         self.state[:self.n_params] = self.initial  # p_1(0)
         #: p at the end of every finished trial (p_i(T)), one array per trial
         self.history = []
+        #: per finished trial, the commits whose step was normalised (:data:`STEP_RHO_MAX`)
+        self.normalised_steps = []
 
     @property
     def theta_prev(self):
@@ -457,6 +466,8 @@ class RegressorILC(Controller):
 
     def end_trial(self):
         self.history.append(self.p.copy())
+        self.normalised_steps.append(int(self.state[2 * self.n_params]))
+        self.state[2 * self.n_params] = 0.0
 
     def _fill(self, fields, plant):
         super()._fill(fields, plant)

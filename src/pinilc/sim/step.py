@@ -361,13 +361,15 @@ def update(S, W):
 
 @jit_inline
 def start(S, W, table):
-    """Reset the work arrays for a trial: the initial state = the desired state at t = 0."""
+    """Reset the work arrays for a trial: the initial state = the desired state at t = 0, no
+    command before it (W.u = 0: the gears' efficiency reads the command of the step before)."""
     n = S.n
     for j in range(3 * n):
         W.d[j] = table[0, j]
     for j in range(n):
         W.q[j] = W.d[j]
         W.v[j] = W.d[n + j]
+        W.u[j] = 0.0
         W.w_prev[j] = 0.0
         W.sys.hint[j] = 0
         for r in range(4):

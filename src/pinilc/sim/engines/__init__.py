@@ -42,8 +42,8 @@ def compiled_refusal(scenario, plant=None, nominal=None) -> str | None:
                     "engine's dynamics are generated from ArmParameters (uniform rods), so it "
                     "runs on engine = 'pinocchio'")
         if p is not None and getattr(p, "gears", None):
-            return (f"the {label} has gears (armature and friction are not in the generated "
-                    "dynamics), so it runs on engine = 'pinocchio'")
+            return (f"the {label} has gears (armature, friction and efficiency are not in the "
+                    "generated dynamics), so it runs on engine = 'pinocchio'")
     return None
 
 
