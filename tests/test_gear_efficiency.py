@@ -159,3 +159,14 @@ def test_the_engine_and_mujoco_agree_on_a_lossy_gear(control_rate):
     assert np.all(np.abs(e_sim - e_0) > 0.05 * e_0), (e_sim, e_0)
     # ... and the two plants agree on it within 0.2 % of the error (measured: 0.05 % at most)
     np.testing.assert_allclose(e_sim, e_mj, rtol=2e-3)
+
+
+@needs_ur5
+def test_each_trial_starts_without_a_command_before_it():
+    """The efficiency reads the command of the step before; at a trial's first step there is
+    none (step.start zeroes W.u), so PD trials without a disturbance repeat bit for bit
+    (before, the second trial's first step used the first trial's last command)."""
+    exp = run_experiment(_geared(iterations=2, duration=0.2))
+    assert exp.success
+    np.testing.assert_array_equal(exp.trials[0].q, exp.trials[1].q)
+    np.testing.assert_array_equal(exp.trials[0].tau, exp.trials[1].tau)
