@@ -212,6 +212,29 @@ def test_an_abandoned_trial_commits_nothing():
     _assert_identical(ex_a, ex_b)
 
 
+def test_a_servo_controller_says_when_its_first_trial_builds_the_engine(monkeypatch):
+    """``on_build(engine)`` is called when the engine's sample must be compiled on this machine
+    (the first start_trial; as on a fresh machine: the cache reports no signature), and not
+    when it is already compiled."""
+    from pinilc.sim.engines import build
+
+    sc = Scenario.paper().replace(**SAFE)
+    calls = []
+    ServoController.from_scenario(sc).start_trial()  # compiled here, or loaded from the cache
+    ctrl = ServoController.from_scenario(sc, on_build=calls.append)
+    ctrl.start_trial()
+    assert calls == [], "nothing to build: nothing said"
+    monkeypatch.setattr(build, "is_cached", lambda *a, **k: False)
+    monkeypatch.setattr(build, "cached_signatures", lambda *a, **k: [])
+    monkeypatch.setattr(build, "record_build", lambda *a, **k: None)  # keep the real estimate
+    ctrl = ServoController.from_scenario(sc, on_build=calls.append)
+    ctrl.start_trial()
+    ctrl.start_trial()
+    assert calls == [ctrl.engine], "said once, before the first trial's build"
+    t = 0.0
+    assert np.all(np.isfinite(ctrl.step(t, *ctrl.desired(t)[:2])))
+
+
 def test_save_load_resumes_and_refuses_other_controllers(tmp_path):
     sc = Scenario.paper().replace(**SAFE)
     a = ServoController.from_scenario(sc)

@@ -144,7 +144,7 @@ class ServoController:
     it runs, with its control rate), :attr:`units` (the command units per joint).
     """
 
-    def __init__(self, scenario, *, on_fault: str = "raise"):
+    def __init__(self, scenario, *, on_fault: str = "raise", on_build=None):
         from pinilc.model.plant import coordinate_units
         if on_fault not in FAULT_POLICIES:
             raise InvalidParameterError("on_fault", on_fault, "one of 'raise', 'hold'")
@@ -153,6 +153,8 @@ class ServoController:
             scenario = scenario.replace(control_rate=1.0 / scenario.dt)
         self.scenario = scenario
         self.on_fault = on_fault
+        self._on_build = on_build
+        self._built = False
         nominal = build_plant(scenario, nominal=True)
         self.nominal = nominal
         ctrl = make_controller(scenario, nominal)
@@ -199,14 +201,20 @@ class ServoController:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_scenario(cls, scenario, *, on_fault: str = "raise") -> ServoController:
+    def from_scenario(cls, scenario, *, on_fault: str = "raise",
+                      on_build=None) -> ServoController:
         """The controller of ``scenario`` (a :class:`~pinilc.sim.scenario.Scenario`, a path
-        or a shipped name), at its ``control_rate`` (1 / dt when it has none)."""
+        or a shipped name), at its ``control_rate`` (1 / dt when it has none).
+
+        ``on_build(engine)`` is called before the engine's sample is compiled on this machine
+        (once; about a minute), at the first :meth:`start_trial`: e.g.
+        :func:`pinilc.sim.engines.build.print_note`, which says so on stderr. Default: silent,
+        like :func:`~pinilc.sim.simulate.run_experiment`."""
         from pinilc.sim.scenario import Scenario, load_scenario
 
         if not isinstance(scenario, Scenario):
             scenario = load_scenario(scenario)
-        return cls(scenario, on_fault=on_fault)
+        return cls(scenario, on_fault=on_fault, on_build=on_build)
 
     def _safe_limits(self) -> np.ndarray:
         """Per joint, the saturation of the safe command [command units]: the scenario's
@@ -232,6 +240,8 @@ class ServoController:
         if self._in_trial:
             self.abort_trial()
         ctrl = self.law
+        if not self._built:
+            self._build()
         self._committed = (ctrl.mem.copy(), ctrl.state.copy())
         ctrl.begin_trial(self.iteration + 1)
         self._entries["servo_start"](self._args[0], self._X.buffer)
@@ -242,6 +252,18 @@ class ServoController:
         self._faults: list[tuple] = []
         self._last_u[:] = 0.0
         self._in_trial = True
+
+    def _build(self) -> None:
+        """The engine's sample compiled (or loaded from numba's cache) before the first trial,
+        under the build lock, ``on_build`` told first if it compiles here."""
+        from pinilc.sim.engines import build
+
+        S, P, X, nom = self._args
+        ctrl = self.law
+        args = (S, P, X, nom, ctrl.mem_prev, ctrl.mem, ctrl.state, self._setup.table,
+                self._setup.npar, 0, self._q, self._v)
+        build.ensure_built(self._module, args, self._on_build, entry="control_sample_array")
+        self._built = True
 
     def abort_trial(self) -> None:
         """Abandon the open trial: the memory and the law's state return to the last committed

@@ -49,7 +49,7 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
         :func:`~pinilc.sim.engines.build.print_note`.
     """
     if getattr(scenario, "plant", "builtin") == "mujoco":
-        return _run_on_mujoco(scenario, plant, nominal, controller, progress)
+        return _run_on_mujoco(scenario, plant, nominal, controller, progress, on_build)
     t0 = time.perf_counter()
     plant = build_plant(scenario) if plant is None else plant
     if nominal is None and scenario.mismatched:
@@ -82,7 +82,7 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
                       seed=scenario.seed, wall_time=time.perf_counter() - t0, engine=engine)
 
 
-def _run_on_mujoco(scenario, plant, nominal, controller, progress) -> Experiment:
+def _run_on_mujoco(scenario, plant, nominal, controller, progress, on_build=None) -> Experiment:
     """``plant = "mujoco"``: the scenario's controller (:class:`pinilc.sim.runtime.
     ServoController`, its nominal model only) in an outer loop over MuJoCo's ``mj_step``
     (:class:`pinilc.sim.mujoco_plant.MujocoPlant`, the scenario's true plant)."""
@@ -96,7 +96,7 @@ def _run_on_mujoco(scenario, plant, nominal, controller, progress) -> Experiment
             raise InvalidParameterError(name, type(value).__name__, "None with plant = "
                                         "'mujoco' (the plant and controller come from the "
                                         "scenario)")
-    ctrl = ServoController.from_scenario(scenario)
+    ctrl = ServoController.from_scenario(scenario, on_build=on_build)
     return run_loop(ctrl, MujocoPlant.from_scenario(scenario), progress=progress)
 
 

@@ -43,8 +43,10 @@ DEFAULT_SECONDS = {"compiled": 75.0, "pinocchio": 70.0}
 #: the measured build times, in the cache directory
 RECORD_NAME = "build_seconds.json"
 #: the cached entry points of an engine module (:mod:`pinilc.sim.engines.kernel`): continuous
-#: control, and the sampled regime (``control_rate``); a run compiles the one it calls
-ENTRY_POINTS = ("run_trial", "run_sampled")
+#: control, the sampled regime (``control_rate``), and the run-time controller's sample
+#: (:class:`pinilc.sim.runtime.ServoController`, the array form of ``control_sample``); a run
+#: compiles the one it calls
+ENTRY_POINTS = ("run_trial", "run_sampled", "control_sample_array")
 #: the default entry point (continuous control)
 ENTRY_POINT = ENTRY_POINTS[0]
 
