@@ -69,9 +69,10 @@ STEP_SECONDS = {"pinocchio": 3.0e-6, "compiled": 0.6e-6}
 #: two runs): pd 5.9-11.4 / 9.9-12.5 / 8.7 us on the paper's arm / the UR5 / the Panda (plant),
 #: computed torque 27-39 us on the UR5 and 34 us on the Panda (two "model" terms; 61-70 us on the
 #: paper's arm), the regressor ILC 17-24 / 6-50 / 71 us, eq. (7) with the regressor psi
-#: 19-29 / 21-39 / 59 us. Two runs of one case differ by up to 8x (the UR5's regressor ILC), so
-#: the estimate is a rough figure: the benchmark prints measured / estimated, 0.25-2.2 in those
-#: runs. No test times it (a timed test on a shared machine is a flaky test).
+#: 19-29 / 21-39 / 59 us. Two runs of one case differ by up to 8x (the UR5's regressor ILC:
+#: 6.2 and 50 us, a third run 4.2 us), so the estimate is a rough figure: a run of the benchmark
+#: with these coefficients gave measured / estimated 0.08-2.15 (geometric mean 0.81; 0.37-2.15
+#: without that case). No test times it (a timed test on a shared machine is a flaky test).
 PINOCCHIO_STEP_FIT = {"plant": (9.0e-6, 0.0), "model": (12.0e-6, 0.0),
                       "regressor": (0.0, 1.2e-6), "psi": (0.0, 1.0e-6)}
 #: [B] one process that runs experiments (interpreter, Pinocchio, numba, both engines loaded):
