@@ -482,8 +482,10 @@ class Gear:
     (Pinocchio's ``model.armature``); the friction torque opposing the motion on the joint side
     is Fc sgn(q') + b q' (Coulomb plus viscous).
 
-    The efficiency is the gear's counterpart of the screw's Lambda, and it follows the
-    direction of *power*, u q', as the screw's does (raising is the motor driving the load):
+    The efficiency is the gear's counterpart of the screw's Lambda. It follows the direction
+    of *power*, u q'. (The screw's Lambda follows the nut's direction of motion, eq. (3); for
+    the lift under its own weight that is the same thing: raising is the motor driving the
+    load.)
 
     * forward (u q' > 0, the motor drives the load): the joint receives eta_f u;
     * backward (u q' < 0, the load drives the motor): the joint feels u / eta_b.
