@@ -136,18 +136,15 @@ class Plant:
                 model.armature[arm.model.joints[j + 1].idx_v] += gear.reflected_inertia
         self.model = model
         self.data = model.createData()
-        coulomb = np.zeros(self.n)
-        viscous = np.zeros(self.n)
+        # per joint: the gears' friction, and their efficiency's alpha and beta (Gear); 0 on
+        # joints without a gear
+        coulomb, viscous, alpha, beta = (np.zeros(self.n) for _ in range(4))
         for j, gear in self.gears.items():
             coulomb[j], viscous[j] = gear.coulomb, gear.viscous
+            alpha[j], beta[j] = gear.efficiency_coulomb, gear.efficiency_linear
         self.coulomb, self.viscous = coulomb, viscous
+        self.efficiency_coulomb, self.efficiency_linear = alpha, beta
         self.has_friction = bool(np.any(coulomb > 0) or np.any(viscous > 0))
-        # the gears' efficiency, alpha and beta of Gear (0 on joints without a lossy gear)
-        self.efficiency_coulomb = np.zeros(self.n)
-        self.efficiency_linear = np.zeros(self.n)
-        for j, gear in self.gears.items():
-            self.efficiency_coulomb[j] = gear.efficiency_coulomb
-            self.efficiency_linear[j] = gear.efficiency_linear
         self.has_efficiency = not all(gear.lossless for gear in self.gears.values())
         self.total_mass = float(sum(model.inertias[j].mass for j in range(1, model.njoints)))
         self.g = float(-model.gravity.linear[2])

@@ -288,15 +288,15 @@ class MujocoPlant:
         model.opt.noslip_iterations = NOSLIP_ITERATIONS
         model.opt.noslip_tolerance = NOSLIP_TOLERANCE
         self._dadr = np.array([model.jnt_dofadr[j] for j in jids], dtype=np.int64)
-        for j, gear in dict(gears or {}).items():
+        gears = dict(gears or {})
+        for j, gear in gears.items():
             dof = self._dadr[j]
             model.dof_armature[dof] = gear.reflected_inertia
             model.dof_frictionloss[dof] = gear.coulomb
             model.dof_damping[dof] = gear.viscous
         # the gears' efficiency as the screw's split: the gain (1 - beta) on the command and a
         # Coulomb friction alpha |u| added to Fc (set at each advance, from its command)
-        lossy = sorted(j for j, gear in dict(gears or {}).items() if not gear.lossless)
-        gears = dict(gears or {})
+        lossy = sorted(j for j, gear in gears.items() if not gear.lossless)
         self._eff_joints = np.array(lossy, dtype=np.int64)
         self._eff_dofs = self._dadr[self._eff_joints]
         self._eff_gain = np.array([1.0 - gears[j].efficiency_linear for j in lossy])
