@@ -42,10 +42,22 @@ def _fake_engine(directory: Path, name: str = "pinilc_fake_0123"):
     return module
 
 
-@pytest.fixture
-def cache(tmp_path, monkeypatch):
-    """An empty engine cache directory."""
+@pytest.fixture(params=["__pycache__", "NUMBA_CACHE_DIR"])
+def cache(request, tmp_path, monkeypatch):
+    """An empty engine cache directory, with numba's cache beside the module (``__pycache__``)
+    or in an empty ``NUMBA_CACHE_DIR`` (the variable for subprocesses and for this process's
+    numba, which reads it again before each compile; its setting too, read when imported)."""
+    from numba.core import config
+
     monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path))
+    if request.param == "NUMBA_CACHE_DIR":
+        numba_dir = tmp_path / "numba-cache"
+        numba_dir.mkdir()
+        monkeypatch.setenv("NUMBA_CACHE_DIR", str(numba_dir))
+        monkeypatch.setattr(config, "CACHE_DIR", str(numba_dir))
+    else:
+        monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+        monkeypatch.setattr(config, "CACHE_DIR", "")
     return tmp_path
 
 
@@ -57,7 +69,10 @@ def test_a_build_is_due_until_numba_cached_the_signature(cache):
     seconds = build.ensure_built(driver, (2.0, 3.0), on_build=calls.append)
     assert calls == ["compiled"], "on_build was not called before the build"
     assert seconds is not None and seconds > 0
-    assert len(build.index_files(driver.__file__)) == 1, "numba wrote no index file"
+    indexes = build.index_files(driver.__file__)
+    assert len(indexes) == 1, "numba wrote no index file"
+    assert str(indexes[0]) == driver.run_trial._cache._cache_file._index_path, (
+        "not the index numba itself reads and writes")
     assert build.is_cached(driver, (2.0, 3.0))
     assert driver.run_trial(2.0, 3.0) == 7.0
     # a fresh module object (another process would see the same): from the disk index
