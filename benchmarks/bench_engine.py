@@ -3,8 +3,8 @@
 Measured on ``Scenario.paper()`` (the paper's experiment: 5 trials of 4 s at dt = 5e-5):
 
 1. CPU time per integration step of the Pinocchio engine against one bare ``pin.aba`` call
-   (target: at most 5x), and of the compiled engine (target: no slower than the previous
-   implementation's 0.073 us/step, printed for comparison);
+   (target: at most 5x), and of the compiled engine (target: no slower than the hand-specialised
+   3-joint kernel's 0.073 us/step, printed for comparison);
 2. the compiled engine against its own dynamics alone: a numba loop that evaluates the generated
    M(q) and bias and does a symplectic Euler step, nothing else (the yardstick);
 3. the first build in a fresh cache directory (SymPy code generation, numba compilation of both
@@ -37,7 +37,7 @@ from pinilc.sim.engines import codegen
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
 
-#: the previous implementation's compiled engine (README before the single step)
+#: the hand-specialised 3-joint kernel's cost per step, an earlier design of the compiled engine
 PREVIOUS_COMPILED_US = 0.073
 
 

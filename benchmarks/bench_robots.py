@@ -5,7 +5,7 @@ and each controller (PD, eq. (7) generalised, the regressor ILC, computed torque
 per integration step of the whole simulator (the compiled driver, the step, the law and the
 Pinocchio callback: CRBA, nonLinearEffects and what the law asks of the nominal model) is
 divided by the CPU time of one bare ``pin.aba`` call at a fixed state of the same robot.
-Target (issue 12): at most 5x on the Panda (for the plain-feedback laws, whose step calls CRBA
+Target: at most 5x on the Panda (for the plain-feedback laws, whose step calls CRBA
 and nonLinearEffects only; model-based laws add their nominal terms and are printed too).
 
 CPU times are the calling thread's (``time.thread_time``, best of ``--repeat``)::

@@ -1,5 +1,5 @@
 """Cost of one ``ServoController.step`` from Python, and of a MuJoCo loop's control period
-against the built-in engine's, measured in one run (issue 18's numbers).
+against the built-in engine's, measured in one run.
 
     python benchmarks/bench_servo_controller.py
 

@@ -1,5 +1,5 @@
 """Where the compiled step's time goes: the paper's experiment with the step's pieces added one
-at a time, in one compiled loop and one run (issue 19: "measure where the time goes").
+at a time, in one compiled loop and one run.
 
 Levels (each adds to the one before; the plant is advanced by q'_d at levels 0-4 so that the
 state stays on the desired motion):

@@ -10,11 +10,11 @@ of the engine's libraries, which ``perf report`` reads to name them. Run it unde
     perf report -i perf.data --no-children --sort sym --percentage relative \
         --dsos "[JIT] tid <pid>"
 
-with the pid the script prints: the filter keeps the compiled code and drops the build (about
-a minute of numba and LLVM) and Python's share of the loop. In session 6 the profile was: the
-driver's inlined step 13 %, ``plant_directional`` 13 %, eq. (7)'s law 12.5 % and commit 8 %,
-``_try_pattern`` 8 %, ``solve_decoupled`` 7.6 %, NRT reference counts 7.3 %, libm sin / sincos
-6.5 %, memmove 3 %.
+with the pid the script prints: the filter keeps the compiled code and drops the build (about a
+minute of numba and LLVM) and Python's share of the loop. Measured 2026-12-20 (pinilc 0.1.0,
+x86_64, 2 cores, Python 3.11.7, numba 0.68.1), the profile was: the driver's inlined step 13 %,
+``plant_directional`` 13 %, eq. (7)'s law 12.5 % and commit 8 %, ``_try_pattern`` 8 %,
+``solve_decoupled`` 7.6 %, NRT reference counts 7.3 %, libm sin / sincos 6.5 %, memmove 3 %.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""Issue 21's numbers: the regressor ILC at its default settings on the UR5, the Panda and the
-paper's arm, 10 iterations, no disturbance, nominal and +-20 % masses.
+"""The regressor ILC at its default settings on the UR5, the Panda and the paper's arm,
+10 iterations, no disturbance, nominal and +-20 % masses.
 
 Per joint the verdict is "falls 5x" (max|e_j| of iteration 1 over iteration 10 >= 5), else
 "floor" when halving dt halves the final error (its ratio dt / (dt / 2) within [1.6, 2.5]: the

@@ -1,4 +1,4 @@
-"""A two-link planar arm as URDF text, shared by the tests of any robot (issue 12) and of
+"""A two-link planar arm as URDF text, shared by the tests of any robot and of
 scenario file paths: its masses, lengths, centres of mass and inertias are named so that a test
 can state the analytic dynamics."""
 

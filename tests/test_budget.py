@@ -1,4 +1,4 @@
-"""The estimates of pinilc.sim.budget on any robot (issue 21): memory from the robot's widths,
+"""The estimates of pinilc.sim.budget on any robot: memory from the robot's widths,
 run time from the measured per-step costs."""
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ Tolerances (measured on this machine for the whole matrix below, 2 x 0.3 s at dt
   whose minimiser is a Lipschitz function of its data, so round-off cannot flip it into another
   branch; a flip of the selected pattern changes the command by s or gamma |w|_1, i.e. the
   arrays at 1e-6 or more.
-* ``RTOL_TANH = 1e-6``: the smooth boundary layer (the issue's bound).
+* ``RTOL_TANH = 1e-6``: the smooth boundary layer.
 * The explicit scheme with the tanh layer chatters with an amplitude proportional to h and is
   chaotic: round-off differences reach O(1) after ~0.2 s (sigma flips between +-1 in both the
   old and the new Pinocchio engine) with the default eps = 1e-3. It is compared with a wider
@@ -181,7 +181,7 @@ def test_generated_dynamics_match_pinocchio(compiled):
 
 
 def test_engine_modules_are_the_driver_with_one_line_of_their_own():
-    """Issue 17 item 5: each engine module is the driver's whole text under a do-not-edit
+    """Each engine module is the driver's whole text under a do-not-edit
     header; the engines differ in the one line that imports ``dynamics``."""
     assert codegen.cached_dynamics_source() == codegen.dynamics_source()
     assert "math.cos(q3)" in codegen.dynamics_source()
@@ -296,8 +296,8 @@ def test_cache_works_across_processes():
 
 
 def test_a_continuous_run_calls_only_its_entry_point_and_a_sampled_run_the_other():
-    """The sampled regime is an entry point of its own (issue 19's "compile only what a run
-    uses"): in a fresh process a continuous run leaves ``run_sampled`` and the servo's
+    """The sampled regime is an entry point of its own (compile only what a
+    run uses): in a fresh process a continuous run leaves ``run_sampled`` and the servo's
     ``control_sample`` without a compiled or loaded signature, and a sampled run then uses
     ``run_sampled``."""
     script = (

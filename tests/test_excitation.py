@@ -1,4 +1,4 @@
-"""trajectory = "exciting" (issue 21): a Fourier series chosen for cond(Fbar) in the limits."""
+"""trajectory = "exciting": a Fourier series chosen for cond(Fbar) in the limits."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""A gear's efficiency by the direction of power (issue 21, item 4): the textbook's worm gear,
+"""A gear's efficiency by the direction of power: the textbook's worm gear,
 the law's forms, the plant's dynamics, the Pinocchio engine's step and the MuJoCo plant."""
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def _geared(**kw):
 def test_a_lossless_gear_takes_no_efficiency_path():
     """Efficiencies of 1 (the default) leave the plant without an efficiency (the engine's and
     the model's efficiency code is skipped, so the default numbers cannot move: the geared
-    UR5 case of benchmarks/numbers_matrix.py is bit-identical to the pre-efficiency main) and
+    UR5 case of benchmarks/numbers_matrix.py is bit-identical to the code without efficiencies) and
     the gain is exactly 1 for every sign of u and q'."""
     plant = build_plant(_geared(gear_efficiency_forward=[1.0], gear_efficiency_backward=[1.0]))
     assert plant.gears and not plant.has_efficiency

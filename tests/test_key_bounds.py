@@ -1,4 +1,4 @@
-"""Every numeric scenario key at its bounds (issue 20, item 4): the bound itself (or the last
+"""Every numeric scenario key at its bounds: the bound itself (or the last
 number inside an open bound) is accepted or refused with a ScenarioError, never another
 exception; the first number outside is refused naming the key; integer keys refuse values the
 kernels cannot hold, in a scenario and in a sweep grid. A few keys at their bounds run a tiny
@@ -140,8 +140,9 @@ SIM = dict(duration=0.05, dt=5e-5, output_rate=100.0, iterations=2, engine="comp
 def test_keys_at_their_bounds_simulate_on_the_compiled_engine():
     """encoder_counts = 2^31 quantises by 2 pi / 2^31 rad: the errors stay of the order of
     the unquantised run's (1e-4 rad; the velocity's backward difference sees 2.9e-5 rad/s
-    steps, which changes joint 3's small error by about 60 %), not hundreds of rad (the
-    overflow of issue 20); control_delay = 8 and seed = 2^63 - 1 run with finite metrics."""
+    steps, which changes joint 3's small error by about 60 %), not hundreds of rad (what
+    an overflow of the quantisation gives); control_delay = 8 and seed = 2^63 - 1 run with
+    finite metrics."""
     from pinilc.sim.simulate import run_experiment
 
     plain = run_experiment(Scenario.paper().replace(**SIM))

@@ -1,4 +1,4 @@
-"""The law is told its nominal model's Lambda, never the simulated plant's (issue 20).
+"""The law is told its nominal model's Lambda, never the simulated plant's.
 
 With ``plant_friction_scale`` the plant's screw has other Lambdas than the controller's nominal
 screw. The settings record carries both: the plant's step uses ``lam_up``/``lam_down``, the law

@@ -30,7 +30,7 @@ IDS = [p.stem for p in NOTEBOOKS]
 NOTEBOOK_TIMEOUT = 300
 #: Intended total for all notebooks in quick mode [s] (stated, checked per notebook above).
 TOTAL_BUDGET = 180
-#: The notebooks the issue asks for (a missing one is a failure, not a silently smaller suite).
+#: The notebooks pinilc ships (a missing one is a failure, not a silently smaller suite).
 EXPECTED = ("01_model_and_errata", "02_screw_nut_transmission", "03_reproduce_the_paper",
             "04_lambda_and_friction", "05_viewer", "06_your_robot", "07_your_loop")
 #: Least number of inline figures each notebook draws (a figure that silently stops rendering,

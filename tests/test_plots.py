@@ -364,7 +364,7 @@ def test_iteration_colours_are_readable_on_white(n):
 def test_contrast_on_white_reference_values():
     assert plots.contrast_on_white("black") == pytest.approx(21.0)
     assert plots.contrast_on_white("white") == pytest.approx(1.0)
-    # viridis' yellow-green end, formerly iteration 5 of Figs. 3-4
+    # viridis' yellow-green end (iteration 5 of Figs. 3-4 if viridis were used)
     assert plots.contrast_on_white("#bddf26") < 2.0
 
 

@@ -1,4 +1,4 @@
-"""The regressor ILC on any motion (issue 21): the truncated gain and badly excited motions."""
+"""The regressor ILC on any motion: the truncated gain and badly excited motions."""
 
 from __future__ import annotations
 

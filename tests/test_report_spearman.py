@@ -17,7 +17,7 @@ def test_ties_get_average_ranks():
     ry = np.array([1, 3, 2, 4.5, 4.5])
     expected = np.corrcoef(rx, ry)[0, 1]
     assert _spearman(x, y) == pytest.approx(expected, abs=RHO_ATOL)
-    # ranking ties by their order (the old implementation) gives another number
+    # ranking ties by their order (a plain argsort ranking) gives another number
     by_order = np.corrcoef(np.argsort(np.argsort(x)), np.argsort(np.argsort(y)))[0, 1]
     assert abs(by_order - expected) > 1e-3
 

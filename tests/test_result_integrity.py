@@ -1,4 +1,4 @@
-"""Results that stand alone (issue 20, items 1-2): the URDF and trajectory copied in, the
+"""Results that stand alone: the URDF and trajectory copied in, the
 manifest of hashes and the run id, array headers read before data, and the data checks.
 
 The experiments are built by hand on a tiny scenario (no simulation runs).

@@ -1,4 +1,4 @@
-"""Any URDF arm (issue 12): Robot, robots by name, polarised C regressor, trajectories, runs."""
+"""Any URDF arm: Robot, robots by name, polarised C regressor, trajectories, runs."""
 
 from __future__ import annotations
 
@@ -256,7 +256,7 @@ def test_ur5_regressor_ilc_learns():
     exp = run_experiment(s)
     assert exp.status == "ok" and exp.engine == "pinocchio"
     first, last = exp.trials[0].max_abs_e, exp.trials[-1].max_abs_e
-    # at the robot default rate (100 1/s, issue 21) the largest error falls 3.5x in 4 trials
+    # at the robot default rate (100 1/s) the largest error falls 3.5x in 4 trials
     # of this 2 s motion; wrist 3 stays where it was (measured 4.59e-3 -> 4.63e-3 rad: the
     # wrists do not learn in a few trials of 2 s, docs/studies.md finding 10)
     assert last.max() < first.max() / 3.0 and np.all(last < 1.05 * first), (first, last)
@@ -365,7 +365,7 @@ def test_robust_updates_of_the_generalised_law_on_the_ur5():
 
 
 def test_regressor_ilc_on_a_motion_too_short_to_excite_its_parameters():
-    """The Panda's 1 s motion (cond(Fbar) ~ 1e10, refused before issue 21): the update drops
+    """The Panda's 1 s motion (cond(Fbar) ~ 1e10): the update drops
     the directions below FBAR_RCOND and the run says so in its message. At rate 20; at the
     default 100 1/s see the next test."""
     s = Scenario.paper().replace(robot="panda", controller="regressor_ilc", duration=1.0,
@@ -375,7 +375,7 @@ def test_regressor_ilc_on_a_motion_too_short_to_excite_its_parameters():
     assert exp.status == "ok", exp.message
     assert "not adapted" in exp.message and "cond of the kept part" in exp.message, exp.message
     first, last = exp.trials[0].max_abs_e, exp.trials[-1].max_abs_e
-    # learns and stays bounded (issue 21): the largest error falls, no joint's doubles
+    # learns and stays bounded: the largest error falls, no joint's doubles
     # (measured: 24.2 -> 8.4 mrad; joint 4 5.96 -> 8.42, the only one that grows. Joint 5
     # passes through 2.4x its first error in iteration 3, 1.9x without the normalised step)
     assert last.max() < first.max() and np.all(last < 2.0 * first), \
@@ -387,8 +387,8 @@ def test_regressor_ilc_on_a_motion_too_short_to_excite_its_parameters():
 def test_regressor_ilc_at_its_default_rate_learns_on_badly_excited_motions(duration,
                                                                           iterations):
     """At the default 100 1/s the Panda's 1 s motion (rho = 3.83 on the desired motion)
-    diverged in iteration 2 and the UR5's 50 ms motion (21 of 36 directions unexcited) in
-    iteration 1, before the update's step was normalised (STEP_RHO_MAX). Now both learn and
+    diverges in iteration 2 and the UR5's 50 ms motion (21 of 36 directions unexcited) in
+    iteration 1 without the update's normalised step (STEP_RHO_MAX). With it both learn and
     stay bounded. Measured (dt 1 ms, no disturbance): the Panda's largest error 13.0 -> 1.22
     mrad, every joint within 2x of its first; the UR5's 10.7 -> 1.17 mrad, every joint falls."""
     robot = "panda" if duration == 1.0 else "ur5"
@@ -423,9 +423,9 @@ def test_without_the_normalised_step_the_short_panda_motion_diverges(monkeypatch
 
 
 def test_loading_a_result_whose_robot_is_gone_says_so(tmp_path, monkeypatch):
-    """A result made from a URDF file holds its copy (issue 20): deleting the file changes
+    """A result made from a URDF file holds its copy: deleting the file changes
     nothing. A result whose robot cannot be loaded here (a named robot whose package is not
-    installed) says exactly that, not "not a valid scenario" (issue 21)."""
+    installed) says exactly that, not "not a valid scenario"."""
     from pinilc.errors import OptionalDependencyError
     from pinilc.model import robots
     from pinilc.sim.results import Experiment

@@ -1,4 +1,4 @@
-"""pinilc.ServoController: the learning controller in a loop pinilc does not own (issue 18).
+"""pinilc.ServoController: the learning controller in a loop pinilc does not own.
 
 The outer Python loop over ``ctrl.step`` on pinilc's own plant must reproduce
 ``run_experiment`` bit for bit; units, timing, faults, abandoned trials and the learned-state
@@ -37,6 +37,12 @@ CASES = {
     "implicit_regressor_ilc": dict(SHORT, servo_law="implicit", controller="regressor_ilc"),
     "implicit_limits_qfilter": dict(SHORT, servo_law="implicit", torque_limit=[0.05, 2.0, 2.0],
                                     q_filter_cutoff=50.0),
+    "implicit_feedforward_mismatch_delay": dict(
+        SHORT, servo_law="implicit", coordinate="direct", learned_feedforward="model",
+        plant_mass_scale=[1.2, 0.8, 1.3], control_delay=1, q_filter_cutoff=50.0),
+    "zoh_pd_feedforward_observer_free": dict(SHORT, controller="pd", coordinate="direct",
+                                             learned_feedforward="model",
+                                             plant_mass_scale=[1.2, 1.2, 1.2]),
 }
 
 

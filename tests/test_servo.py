@@ -1,4 +1,4 @@
-"""Servo-rate control (pinilc.sim.servo, issue 13): the implicit sampled-data law, the delay,
+"""Servo-rate control (pinilc.sim.servo): the implicit sampled-data law, the delay,
 the encoder, the Q-filter, the gains by bandwidth, and the keys' checks."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The simulator and the controllers on Pinocchio's ABA (issue 3's checks).
+"""The simulator and the controllers on Pinocchio's ABA.
 
 Short experiments (0.3-0.5 s) keep the file fast; the full experiment lives in the benchmark and
 in `pinilc reproduce`.

@@ -1,4 +1,4 @@
-"""Nothing of the user's replaced, and refusals before the work (issue 20, items 3-4): export
+"""Nothing of the user's replaced, and refusals before the work: export
 and study refuse existing files, temporaries are pinilc's own, one writer per output
 directory, save checks before the run, one meaning per exit code."""
 

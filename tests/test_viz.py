@@ -568,7 +568,7 @@ def test_viewer_server_listens_on_127_0_0_1_only(arm):
     with viz.Viewer(arm) as viewer:
         assert viewer.url.startswith("http://127.0.0.1:"), viewer.url
         listening = _assert_loopback_only(viewer.server.pid, viewer.url)
-        # HTTP and WebSocket share the page's port; ZMQ is a Unix socket (issue 20)
+        # HTTP and WebSocket share the page's port; ZMQ is a Unix socket
         assert listening == {("127.0.0.1", urllib.parse.urlsplit(viewer.url).port)}, listening
         assert viewer.server.zmq_url.startswith("ipc://"), viewer.server.zmq_url
         with urllib.request.urlopen(viewer.url, timeout=10) as page:

@@ -1,4 +1,4 @@
-"""The meshcat viewer on URDF robots with their own meshes (pinilc.output.viz, issue 12 point 7).
+"""The meshcat viewer on URDF robots with their own meshes (pinilc.output.viz).
 
 Needs meshcat (the ``viz`` extra) and example-robot-data (the ``robots`` extra).
 """
@@ -366,7 +366,7 @@ def test_a_result_whose_urdf_is_gone_names_the_file(ur5_experiment, tmp_path):
                                               r"experiment ran on robot"):
             viz.export_html(exp, tmp_path / "x.html")
         assert not (tmp_path / "x.html").exists()
-        # a saved result holds its copy of the URDF (issue 20): it still draws
+        # a saved result holds its copy of the URDF: it still draws
         assert viz.export_html(saved, tmp_path / "x.html").stat().st_size > 0
     finally:
         robots._load.cache_clear()

@@ -7,7 +7,7 @@ views. The step's settings and work arrays (:mod:`pinilc.sim.step`) and the laws
 
 Every per-joint field is :func:`width` wide (at least :data:`WIDTH` entries): an arm of n <=
 WIDTH joints has the same layout, so numba compiles each engine *once* for every such arm (the
-kernels loop over the record's ``n``, a value; issue 19). A dtype built by :class:`Fields`
+kernels loop over the record's ``n``, a value). A dtype built by :class:`Fields`
 carries each field's logical shape (n entries) in its metadata, and :class:`Record` views show
 exactly that part.
 """

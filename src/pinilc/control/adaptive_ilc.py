@@ -372,7 +372,7 @@ class AdaptiveILC(Controller):
                       leak=self.leakage, dz=self.deadzone)
         if self.psi == PSI_PAPER:
             # psi13 for the nominal model's Lambda of each direction (the law is told the
-            # direction; it never sees the simulated plant's Lambdas, issue 20)
+            # direction; it never sees the simulated plant's Lambdas)
             m = self.model
             fields.update(psi13=[self.psi13(m.lambda_up), self.psi13(m.lambda_down)])
 

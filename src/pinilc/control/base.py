@@ -66,7 +66,7 @@ def param_capacity(n: int) -> int:
     """The widest parameter vector a law record of per-joint width n holds: 10 inertial
     parameters per link bound every base-parameter set, and eq. (7)'s five. The records'
     shapes depend on the width only, so every law of every arm up to
-    :data:`pinilc.records.WIDTH` joints runs on one compiled signature (issue 19); the law's
+    :data:`pinilc.records.WIDTH` joints runs on one compiled signature; the law's
     own width is the value ``P.p``."""
     return max(5, 10 * int(n))
 
@@ -256,12 +256,18 @@ class Controller(abc.ABC):
 
     n = 3
 
+    #: memory columns after the law's own (the learned feedforward's f, e, e':
+    #: :class:`pinilc.control.feedforward.LearnedFeedforward`, set by the trial set-up)
+    extra_columns = 0
+
     def begin_experiment(self, n_steps: int, iterations: int) -> None:
-        """Allocate the memory of a ``n_steps`` trial (theta_0 = 0)."""
+        """Allocate the memory of a ``n_steps`` trial (theta_0 = 0; f_0 = 0), the law's
+        :attr:`memory_width` columns and the :attr:`extra_columns` after them."""
         self.n_steps = n_steps
         # (allocated_floats counts these arrays)
-        rows = n_steps if self.memory_width else 1
-        width = max(1, self.memory_width)
+        total = self.memory_width + self.extra_columns
+        rows = n_steps if total else 1
+        width = max(1, total)
         self.mem_prev = np.zeros((rows, width))
         self.mem = np.zeros((rows, width))
         self.state = np.zeros(max(1, self.state_size))

@@ -44,7 +44,8 @@ THREAD_ANGLES = (5.0, 10.0, 15.0, 20.0, 30.0)
 BASELINES = ("pd", "pd_plus", "computed_torque", "arimoto_ilc", "adaptive_ilc")
 
 
-#: the figures the README shows (copied by ``pinilc reproduce --gallery DIR``)
+#: the gallery's figures, which the README and docs/guide.md show (copied by ``pinilc reproduce
+#: --gallery DIR``)
 GALLERY = ("fig3_position_errors_screw_angle", "fig4_velocity_errors_screw_angle",
            "fig5_max_errors_screw_angle", "fig5_max_errors_direct",
            "fig6_screw_velocity_error_screw_angle", "fig7_screw_angle_error_screw_angle",
@@ -123,7 +124,7 @@ def reproduce(out, *, quick: bool = False, engine: str | None = None, progress: 
               gallery=None, workers: int | None = None) -> dict:
     """Run the reproduction and write figures, tables and ``REPORT.md`` into ``out``.
 
-    ``gallery``: a directory to copy the README's figures into (:data:`GALLERY`).
+    ``gallery``: a directory to copy the gallery's figures into (:data:`GALLERY`).
     ``workers``: processes for the experiments (default: the machine's cores, at most 4; 1 runs
     every experiment in this process). The measurements do not depend on it.
     Returns a summary dict (paths and the measured tables).

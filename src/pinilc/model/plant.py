@@ -28,6 +28,11 @@ side, the friction torque Fc sgn(q') + b q' (:meth:`Plant.friction`; the simulat
 at the step's measured velocity), and its efficiency by the direction of power: the joint
 receives :meth:`Plant.gear_gain` x u (eta_f u driven, u / eta_b back-driven; the simulator
 evaluates it at the step's measured velocity and the command of the step before).
+
+A plant may differ from the model its controller believes in by what only it has
+(``extra_viscous``, ``extra_coulomb``: joint-side friction in Pinocchio's coordinates, added
+like a gear's; ``payload``: a mass on the last moving link); the nominal model is built without
+them (:func:`pinilc.sim.plants.build_plant`).
 """
 
 from __future__ import annotations
@@ -38,10 +43,19 @@ import numpy as np
 import pinocchio as pin
 
 from pinilc.errors import InvalidParameterError
+from pinilc.model.robot import payload_inertia
 from pinilc.validation import as_vector, check_choice, check_positive
 
 COORDINATES = ("screw_angle", "nut_position", "direct")
 LAMBDA_CONVENTIONS = ("paper", "signed")
+
+
+def _nonnegative(label: str, x, n: int) -> np.ndarray:
+    """``x`` as n finite numbers >= 0 (one number for all), or an error naming ``label``."""
+    x = as_vector(label, np.ravel(x).tolist() * n if np.size(x) == 1 else x, n)
+    if np.any(x < 0.0):
+        raise InvalidParameterError(label, x.tolist(), "numbers >= 0", "Plant")
+    return x
 
 
 def joint1_units(coordinate: str) -> tuple[str, str]:
@@ -89,12 +103,28 @@ class Plant:
         The prismatic joint the screw drives (0-based; the paper's lift: 0).
     gears : mapping, optional
         ``{joint index: Gear}`` on revolute or continuous joints.
+    extra_viscous, extra_coulomb : sequence of float, optional
+        Joint-side friction b_j q'_j and Fc_j sgn(q'_j) (n,) the plant has beyond its gears'
+        (the scenario's ``plant_damping`` / ``plant_coulomb``), in Pinocchio's coordinates
+        (on the screw joint the nut: N s/m and N), added to :attr:`viscous` / :attr:`coulomb`.
+    payload : (float, sequence of float), optional
+        ``(mass, com)``: a payload fixed to the last moving link
+        (:meth:`~pinilc.model.robot.Robot.with_payload`; ``plant_payload_mass`` /
+        ``plant_payload_com``); :attr:`arm` is then a copy carrying it.
     """
 
     def __init__(self, arm, screw=None, coordinate: str = "screw_angle", lambdas=None,
-                 convention: str = "paper", *, screw_joint: int = 0, gears=None):
+                 convention: str = "paper", *, screw_joint: int = 0, gears=None,
+                 extra_viscous=None, extra_coulomb=None, payload=None):
         check_choice("coordinate", coordinate, COORDINATES, context="Plant")
         check_choice("lambda_convention", convention, LAMBDA_CONVENTIONS, context="Plant")
+        self.payload = None
+        if payload is not None:
+            mass, com = payload
+            payload_inertia(mass, com)  # checks both
+            if float(mass) > 0.0:
+                arm = arm.with_payload(mass, com)  # a copy: a cached Robot is never changed
+                self.payload = (float(mass), tuple(float(c) for c in np.ravel(com)))
         self.arm = arm
         self.screw = screw
         self.n = int(arm.model.nv)
@@ -136,11 +166,16 @@ class Plant:
                 model.armature[arm.model.joints[j + 1].idx_v] += gear.reflected_inertia
         self.model = model
         self.data = model.createData()
-        # per joint: the gears' friction, and their efficiency's alpha and beta (Gear); 0 on
-        # joints without a gear
-        coulomb, viscous, alpha, beta = (np.zeros(self.n) for _ in range(4))
+        # per joint: the friction only the plant has (plant_damping, plant_coulomb) plus the
+        # gears', and the gears' efficiency's alpha and beta (Gear; 0 on joints without a gear)
+        self.extra_viscous, self.extra_coulomb = (
+            np.zeros(self.n) if x is None else np.array(_nonnegative(label, x, self.n))
+            for label, x in (("plant_damping", extra_viscous), ("plant_coulomb", extra_coulomb)))
+        coulomb, viscous = self.extra_coulomb.copy(), self.extra_viscous.copy()
+        alpha, beta = np.zeros(self.n), np.zeros(self.n)
         for j, gear in self.gears.items():
-            coulomb[j], viscous[j] = gear.coulomb, gear.viscous
+            coulomb[j] += gear.coulomb
+            viscous[j] += gear.viscous
             alpha[j], beta[j] = gear.efficiency_coulomb, gear.efficiency_linear
         self.coulomb, self.viscous = coulomb, viscous
         self.efficiency_coulomb, self.efficiency_linear = alpha, beta
@@ -231,7 +266,8 @@ class Plant:
         return f
 
     def friction(self, v) -> np.ndarray:
-        """The gears' joint-side friction torque Fc sgn(q') + b q' (n,) [N m]."""
+        """The joint-side friction Fc sgn(q') + b q' (n,) of the gears and of ``extra_*`` at
+        Pinocchio's velocities ``v`` [N m; N on a prismatic joint]."""
         v = np.asarray(v, dtype=float)
         return self.coulomb * np.sign(v) + self.viscous * v
 

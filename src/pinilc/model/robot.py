@@ -408,6 +408,28 @@ class Robot:
         out._visual = None
         return out
 
+    @property
+    def payload_joint(self) -> int:
+        """The Pinocchio joint id carrying a payload: the last moving joint (``njoints - 1``;
+        on a serial chain the joint that moves the tool, on a URDF robot its child link frame
+        is that of the last non-locked joint)."""
+        return int(self.model.njoints - 1)
+
+    def with_payload(self, mass: float, com) -> Robot:
+        """A copy with a payload rigidly fixed to the last moving link (:attr:`payload_joint`):
+        :func:`payload_inertia` (``mass`` [kg] at ``com`` [m] in that joint's frame) added to
+        its body's inertia (a model-mismatch plant; the original is untouched)."""
+        inertia = payload_inertia(mass, com)
+        model = self.model.copy()
+        j = self.payload_joint
+        model.inertias[j] = model.inertias[j] + inertia
+        out = type(self).__new__(type(self))
+        out.__dict__.update(self.__dict__)
+        out.model = model
+        out.data = model.createData()
+        out._visual = None
+        return out
+
     def with_length_scale(self, scale: float) -> Robot:
         """A copy with every length times ``scale``: the joints' and frames' placements, the
         bodies' centres of mass, and their rotational inertias about the centre of mass times
@@ -438,6 +460,29 @@ class Robot:
 
 #: relative tolerance of the inertia checks (of the largest principal moment)
 INERTIA_RTOL = 1e-12
+
+
+#: radius [m] of the solid sphere a payload's own rotational inertia is that of (2/5 m r^2
+#: about every axis through its centre): "point-like", and positive, so that a body of the
+#: payload alone still has a positive-definite inertia in every simulator
+PAYLOAD_RADIUS = 0.01
+
+
+def payload_inertia(mass: float, com) -> pin.Inertia:
+    """The payload of ``plant_payload_mass`` / ``plant_payload_com``: ``mass`` [kg] at ``com``
+    (3,) [m], a uniform solid sphere of radius :data:`PAYLOAD_RADIUS` about it."""
+    try:
+        m = float(mass)
+        c = np.asarray(com, dtype=float)
+    except (TypeError, ValueError):
+        m, c = math.nan, np.full(3, math.nan)
+    if not (math.isfinite(m) and m >= 0.0):
+        raise InvalidParameterError("plant_payload_mass", mass, "a finite number >= 0 [kg]")
+    if c.shape != (3,) or not np.all(np.isfinite(c)):
+        raise InvalidParameterError("plant_payload_com", np.asarray(com).tolist(),
+                                    "3 finite numbers [m] (x, y, z in the last moving joint's "
+                                    "frame)")
+    return pin.Inertia(m, c, np.eye(3) * (0.4 * m * PAYLOAD_RADIUS ** 2))
 
 
 def check_link_inertias(robot, *, source: str = "URDF") -> None:
@@ -553,6 +598,6 @@ def build_visual_model(robot):
     return geom
 
 
-__all__ = ["CONTINUOUS_MODELS", "INERTIA_RTOL", "PRISMATIC_MODELS", "REVOLUTE_MODELS", "Robot",
-           "build_visual_model", "check_joint_limits", "check_link_inertias",
-           "coriolis_regressor", "joint_kind"]
+__all__ = ["CONTINUOUS_MODELS", "INERTIA_RTOL", "PAYLOAD_RADIUS", "PRISMATIC_MODELS",
+           "REVOLUTE_MODELS", "Robot", "build_visual_model", "check_joint_limits",
+           "check_link_inertias", "coriolis_regressor", "joint_kind", "payload_inertia"]

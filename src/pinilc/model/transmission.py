@@ -8,7 +8,7 @@ torque ``T`` and the axial force on the nut ``F`` (the paper's tau_1) are relate
 with ``Lambda = Lambda_u`` when the nut moves up and ``Lambda = Lambda_d`` when it moves down,
 both given by eq. (4). A screw rotation ``phi`` moves the nut by ``x = phi r tan(delta)``.
 
-Conventions (fixed project-wide, see the common brief):
+Conventions (the same throughout pinilc):
 
 * ``radius`` is the *mean thread radius* r. The paper calls r "the diameter of the screw", but its
   formulas (``delta = p / (2 pi r)``, ``x = phi r tan(delta)``, ``T = F r Lambda``) only make sense

@@ -65,7 +65,7 @@ STEP_SECONDS = {"pinocchio": 3.0e-6, "compiled": 0.6e-6}
 #: dynamics with the law ("plant"), and each nominal-model term a law asks for (the law's
 #: ``needs``: "model" for each of M, the bias, C q'_d + G; "regressor" for Y_b; "psi" for the
 #: polarised Y_c of eq. (7) on a robot). Fitted to CPU time per step measured by
-#: ``python benchmarks/budget_fit.py`` (3 trials minus 1; session 7, a quiet 2-core machine,
+#: ``python benchmarks/budget_fit.py`` (3 trials minus 1; 2026-12-20, a quiet 2-core machine,
 #: two runs): pd 5.9-11.4 / 9.9-12.5 / 8.7 us on the paper's arm / the UR5 / the Panda (plant),
 #: computed torque 27-39 us on the UR5 and 34 us on the Panda (two "model" terms; 61-70 us on the
 #: paper's arm), the regressor ILC 17-24 / 6-50 / 71 us, eq. (7) with the regressor psi
@@ -89,7 +89,11 @@ def _learning_floats(scenario) -> int:
     ``memory_floats``)."""
     from pinilc.control import CONTROLLERS
 
-    return int(CONTROLLERS[scenario.controller].memory_floats(scenario.n_steps, scenario))
+    floats = int(CONTROLLERS[scenario.controller].memory_floats(scenario.n_steps, scenario))
+    if scenario.learned_feedforward != "off":
+        # the learned feedforward's f and r per joint, in mem_prev and mem
+        floats += 2 * scenario.n_steps * 2 * scenario.n_joints
+    return floats
 
 
 def _machine_memory() -> int | None:

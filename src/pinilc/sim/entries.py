@@ -6,7 +6,7 @@ call an entry point once per control period, so they pass each record as its one
 structured array (:attr:`pinilc.records.Record.buffer`) to a thin compiled wrapper that takes
 element 0 (a view, by reference) and calls the engine's function itself. The wrappers are the
 engine module's ``*_array`` functions (:mod:`pinilc.sim.engines.kernel`), cached on disk with
-it: a new process loads them (they used to be compiled in every process, 9 s before a
+it: a new process loads them (compiling them in every process would cost 9 s before a
 ``ServoController``'s first step, measured).
 """
 

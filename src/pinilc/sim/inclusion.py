@@ -64,7 +64,7 @@ damped Newton iterations.
 The one definition of these solvers: numba functions on a *system record* (:func:`system_dtype`:
 the problem A, beta, s, the hint and Newton's start, the solution and the scratch, any n), which
 numba passes by pointer: a call that passed the dozen arrays of a system cost about 100 ns,
-measured (issue 19). Both engines run them (:mod:`pinilc.sim.implicit`); from Python,
+measured. Both engines run them (:mod:`pinilc.sim.implicit`); from Python,
 :mod:`pinilc.sim.solvers` wraps them for NumPy arrays. Systems of n <= 3 are solved with the
 closed-form (Cramer) formulas, larger ones by Gaussian elimination with partial pivoting.
 Nothing here raises: every solver returns a status code
@@ -109,7 +109,7 @@ def system_dtype(n: int) -> np.dtype:
     face solves (``idx``, ``sub``, ``rhs``, ``sol``, ``work``) and of Newton's method (``F``,
     ``sg``, ``dsig``, ``dw``, ``wtry``, ``Ftry``, ``sgtry``, ``J``). The solvers take the record
     and scalars only: numba passes a record by pointer, where a call with the dozen arrays
-    of a system costs about 100 ns (measured, issue 19).
+    of a system costs about 100 ns (measured).
     """
     n = max(1, int(n))
     return np.dtype([(f, "f8", (n,)) for f in SYSTEM_VECTORS]
@@ -485,7 +485,7 @@ def solve_sign_inclusion(Y, n, gamma, has_hint, tol):
 def _no(n):
     """False, as a run-time value: a solver called with the constant False is compiled again
     for that literal (numba types a constant argument as a literal), here for the one copy of
-    the sign inclusion that its run-time calls already compile (issue 19, the build time)."""
+    the sign inclusion that its run-time calls already compile (less build time)."""
     return n < 0
 
 

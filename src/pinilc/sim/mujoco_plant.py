@@ -30,7 +30,15 @@ the mass and the inertia of every MuJoCo body moved by joint j (the bodies fused
 j's Pinocchio body) by the j-th scale, which is
 :meth:`pinilc.model.robot.Robot.with_inertia_scale` (centres of mass kept); the paper's arm
 takes the scaled masses and lengths into its URDF instead, as
-:func:`pinilc.sim.plants.build_plant` does. The integrator is MuJoCo's (``implicitfast`` by
+:func:`pinilc.sim.plants.build_plant` does. What only the plant has goes where pinilc's plant
+puts it (:class:`~pinilc.model.plant.Plant`'s ``extra_viscous``, ``extra_coulomb``,
+``payload``): ``plant_damping`` is added to ``dof_damping`` and ``plant_coulomb`` to
+``dof_frictionloss`` of MuJoCo's joint (on the screw joint the nut's slide, so N s/m and N
+on the nut in every coordinate, as in Pinocchio; the screw's own friction b T / r is added
+to it at each step), a true stick where pinilc's explicit Fc sgn(q') chatters about q' = 0;
+the payload (``plant_payload_mass`` at ``plant_payload_com`` in the frame of the last moving
+joint's body, which is Pinocchio's joint frame) is merged into that body's mass, centre of
+mass and principal inertia (:func:`add_payload`). The integrator is MuJoCo's (``implicitfast`` by
 default; without damping and actuators it is the semi-implicit Euler step of
 :mod:`pinilc.sim.step`: free motion agrees with ``pin.aba`` so integrated to 1e-9, tested), the
 timestep the scenario's ``dt`` unless given. ``torque_limit`` clips the command before the
@@ -200,6 +208,56 @@ def mujoco_urdf(xml: str, locked=None, *, source: str = "URDF") -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+def _nonnegative(label: str, x, n: int) -> np.ndarray:
+    """``x`` as n finite numbers >= 0, or an error naming ``label``."""
+    x = as_vector(label, x, n)
+    if np.any(x < 0.0):
+        raise InvalidParameterError(label, x.tolist(), "numbers >= 0", "MujocoPlant")
+    return x
+
+
+def add_payload(model, body: int, mass: float, com) -> None:
+    """Add a payload to MuJoCo body ``body`` of a compiled ``model``, in place.
+
+    The payload is :func:`pinilc.model.robot.payload_inertia`: ``mass`` [kg] at ``com`` (3,)
+    [m] in the body's frame, a solid sphere of radius
+    :data:`~pinilc.model.robot.PAYLOAD_RADIUS` (the Pinocchio plant's payload). The body's
+    mass, centre of mass ``body_ipos``, principal axes ``body_iquat`` and principal moments
+    ``body_inertia`` become those of the body and the payload together (parallel-axis theorem:
+    both inertias about the common centre of mass, summed and diagonalised), and
+    ``mj_setConst`` recomputes what the compiler derived from them (subtree masses, the
+    constraints' inverse weights).
+    """
+    from pinilc.model.robot import payload_inertia
+
+    mujoco = _mujoco()
+
+    pay = payload_inertia(mass, com)
+    m_p, c_p, i_p = pay.mass, np.array(pay.lever), np.array(pay.inertia)
+    m_b, c_b = float(model.body_mass[body]), np.array(model.body_ipos[body])
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, model.body_iquat[body])
+    rot = rot.reshape(3, 3)
+    i_b = rot @ np.diag(model.body_inertia[body]) @ rot.T
+    total = m_b + m_p
+    c = (m_b * c_b + m_p * c_p) / total
+
+    def shift(m, d):  # inertia of a point mass m at offset d
+        return m * (float(d @ d) * np.eye(3) - np.outer(d, d))
+
+    inertia = i_b + shift(m_b, c_b - c) + i_p + shift(m_p, c_p - c)
+    moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+    if np.linalg.det(axes) < 0.0:
+        axes[:, 0] = -axes[:, 0]
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, axes.reshape(-1))
+    model.body_mass[body] = total
+    model.body_ipos[body] = c
+    model.body_iquat[body] = quat
+    model.body_inertia[body] = moments
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+
+
 class MujocoPlant:
     """A plant simulated by MuJoCo, in a pinilc plant's coordinates (see the module docstring).
 
@@ -236,6 +294,15 @@ class MujocoPlant:
         Mass and inertia factor of the bodies each joint moves (``plant_mass_scale``).
     torque_limit : sequence of float, optional
         |u_j| <= limit_j on the commands (0 = none), applied before the disturbance.
+    damping, coulomb : sequence of float, optional
+        Joint friction beyond the gears' (``plant_damping``, ``plant_coulomb``), per joint in
+        pinilc's order, on MuJoCo's joint (the nut's slide on the screw joint: N s/m, N):
+        added to ``dof_damping`` and ``dof_frictionloss``.
+    payload : (float, sequence of float), optional
+        ``(mass, com)`` (``plant_payload_mass``, ``plant_payload_com``): a payload fixed to the
+        body of the last of ``joint_names`` (pinilc's order, the last moving joint), ``com`` in
+        that body's frame (the joint's child link frame), combined into the body's mass,
+        centre of mass and principal inertia (:func:`add_payload`).
 
     Attributes
     ----------
@@ -254,7 +321,7 @@ class MujocoPlant:
                  timestep: float = 5e-5, integrator: str = DEFAULT_INTEGRATOR, locked=None,
                  screw_joint: int = -1, transmission: bool = False, scale: float = 1.0,
                  radius: float = 0.0, lambdas=(1.0, 1.0), gears=None, mass_scale=None,
-                 torque_limit=None):
+                 torque_limit=None, damping=None, coulomb=None, payload=None):
         mujoco = _mujoco()
         ctx = "MujocoPlant"
         self.timestep = check_positive("timestep", timestep, unit="s", context=ctx)
@@ -301,9 +368,17 @@ class MujocoPlant:
         self._eff_dofs = self._dadr[self._eff_joints]
         self._eff_gain = np.array([1.0 - gears[j].efficiency_linear for j in lossy])
         self._eff_alpha = np.array([gears[j].efficiency_coulomb for j in lossy])
-        self._eff_fc = np.array([gears[j].coulomb for j in lossy])
+        # what only the plant has: joint friction on MuJoCo's joints (the nut's on the screw
+        # joint), a payload on the last moving body
+        if damping is not None:
+            model.dof_damping[self._dadr] += _nonnegative("plant_damping", damping, n)
+        if coulomb is not None:
+            model.dof_frictionloss[self._dadr] += _nonnegative("plant_coulomb", coulomb, n)
+        self._eff_fc = model.dof_frictionloss[self._eff_dofs].copy()
         if mass_scale is not None:
             self._scale_bodies(model, as_vector("plant_mass_scale", mass_scale, n))
+        if payload is not None and float(payload[0]) != 0.0:
+            add_payload(model, int(model.jnt_bodyid[jids[-1]]), *payload)
         self.limits = (np.zeros(n) if torque_limit is None
                        else as_vector("torque_limit", torque_limit, n))
         self._limited = self.limits > 0.0
@@ -317,6 +392,8 @@ class MujocoPlant:
         self._a = 0.5 * (1.0 / self.lambda_up + 1.0 / self.lambda_down)
         self._b = 0.5 * (1.0 / self.lambda_down - 1.0 / self.lambda_up)
         self._tdof = int(self._dadr[self.tj]) if self.tj >= 0 else -1
+        # the screw joint's own Coulomb friction (plant_coulomb), under the screw's
+        self._fc_screw = float(model.dof_frictionloss[self._tdof]) if self.tj >= 0 else 0.0
         self._identity = bool(np.array_equal(self._dadr, np.arange(n))
                               and np.array_equal(self._qadr, np.arange(n)))
         self._bad = np.array([int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS,
@@ -349,7 +426,8 @@ class MujocoPlant:
     def from_plant(cls, plant, *, timestep: float, integrator: str = DEFAULT_INTEGRATOR,
                    mass_scale=None, torque_limit=None) -> MujocoPlant:
         """The MuJoCo twin of a :class:`pinilc.model.plant.Plant` (its URDF text, locked joints,
-        screw, coordinate, Lambdas and gears); ``mass_scale`` as ``plant_mass_scale``."""
+        screw, coordinate, Lambdas, gears, and what only it has: ``extra_viscous``,
+        ``extra_coulomb``, ``payload``); ``mass_scale`` as ``plant_mass_scale``."""
         arm = plant.arm
         if not arm.urdf_xml:
             raise ModelError(arm.name, "has no URDF text for MuJoCo")
@@ -357,7 +435,10 @@ class MujocoPlant:
                    integrator=integrator, locked=arm.locked, screw_joint=plant.tj,
                    transmission=plant.transmission, scale=plant.scale, radius=plant.radius,
                    lambdas=(plant.lambda_up, plant.lambda_down), gears=plant.gears,
-                   mass_scale=mass_scale, torque_limit=torque_limit)
+                   mass_scale=mass_scale, torque_limit=torque_limit,
+                   damping=getattr(plant, "extra_viscous", None),
+                   coulomb=getattr(plant, "extra_coulomb", None),
+                   payload=getattr(plant, "payload", None))
 
     @classmethod
     def from_scenario(cls, scenario, *, timestep=None, integrator=None) -> MujocoPlant:
@@ -367,7 +448,8 @@ class MujocoPlant:
         ----------
         scenario : pinilc.sim.scenario.Scenario
             The experiment; its robot, screw, coordinate, Lambdas, gears, locked joints,
-            ``plant_*_scale`` and ``torque_limit`` define the plant.
+            ``plant_*_scale``, ``plant_damping``, ``plant_coulomb``, ``plant_payload_*`` and
+            ``torque_limit`` define the plant.
         timestep : float, optional
             h [s]; default the scenario's ``mujoco_timestep`` if it has one, else ``dt``.
         integrator : str, optional
@@ -507,7 +589,7 @@ class MujocoPlant:
             c = b * torque / r
             if c >= 0.0:
                 # a Coulomb friction of magnitude c: MuJoCo's frictionloss decides stick/slip
-                friction[tdof] = c
+                friction[tdof] = c + self._fc_screw
                 applied[tdof] = a * torque / r
                 up = qvel[tdof] > -REST_SPEED
                 step(m, d)
@@ -525,7 +607,7 @@ class MujocoPlant:
         step (current direction first; the other if the new velocity disagrees). Returns the
         direction applied (True: up)."""
         m, d, tdof = self.model, self.data, self._tdof
-        self._friction[tdof] = 0.0
+        self._friction[tdof] = self._fc_screw
         up = bool(self._qvel[tdof] >= 0.0)
         saved = (self._qpos.copy(), self._qvel.copy(), d.qacc_warmstart.copy(), d.time)
         for is_up in (up, not up):
@@ -579,4 +661,4 @@ class MujocoPlant:
 
 
 __all__ = ["DEFAULT_INTEGRATOR", "FRICTION_IMPEDANCE", "INTEGRATORS", "NOSLIP_ITERATIONS",
-           "NOSLIP_TOLERANCE", "REST_SPEED", "MujocoPlant", "mujoco_urdf"]
+           "NOSLIP_TOLERANCE", "REST_SPEED", "MujocoPlant", "add_payload", "mujoco_urdf"]

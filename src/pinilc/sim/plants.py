@@ -17,6 +17,12 @@ def build_plant(scenario, params: ArmParameters | None = None, screw=None, *,
     is built from the [arm] keys (or ``params``); another robot from its URDF
     (``robot``), its body masses and inertias scaled by ``plant_mass_scale`` and its lengths by
     ``plant_length_scale`` (:meth:`~pinilc.model.robot.Robot.with_length_scale`).
+
+    What only the plant has (zero by default) goes to the true plant alone, never to the
+    nominal model: ``plant_damping`` and ``plant_coulomb`` to its joint friction
+    (:attr:`Plant.viscous <pinilc.model.plant.Plant.viscous>`, ``coulomb``; not to the modelled
+    gears), ``plant_payload_mass`` at ``plant_payload_com`` to the inertia of its last moving
+    joint (on a copy of the robot: :meth:`~pinilc.model.robot.Robot.with_payload`).
     """
     mismatched = scenario.mismatched and not nominal
     if scenario.paper_robot:
@@ -37,9 +43,15 @@ def build_plant(scenario, params: ArmParameters | None = None, screw=None, *,
     lam = None
     if scenario.lambda_up is not None or scenario.lambda_down is not None:
         lam = scenario.lambdas()
+    extra = {}
+    if mismatched:
+        n = arm.n
+        extra = dict(extra_viscous=scenario.per_joint("plant_damping", n),
+                     extra_coulomb=scenario.per_joint("plant_coulomb", n),
+                     payload=(scenario.plant_payload_mass, scenario.plant_payload_com))
     return Plant(arm, screw, scenario.coordinate, lambdas=lam,
                  convention=scenario.lambda_convention, screw_joint=max(tj, 0),
-                 gears=scenario.gears())
+                 gears=scenario.gears(), **extra)
 
 
 __all__ = ["build_plant"]

@@ -1,4 +1,4 @@
-"""What loading a saved result checks before it hands the data out (issue 20): the summary's
+"""What loading a saved result checks before it hands the data out: the summary's
 fields and format version, the scenario read from the result's own folder (a missing robot
 named as such), step and row counts, every array's ``.npy`` header before its data, and the
 values (time grid, finiteness, e = q_d - q, bounds, metrics). Every refusal is one
@@ -60,7 +60,7 @@ SUMMARY_SCHEMA_1 = "pinilc.experiment/1"
 Q_LIMIT = 1.0e4
 V_LIMIT = 1.0e6
 #: the engines a result can name (a run_loop plant of the user's is saved as external_plant)
-KNOWN_ENGINES = ("compiled", "pinocchio", "mujoco")
+KNOWN_ENGINES = ("compiled", "pinocchio", "mujoco", "drake")
 _PLANT_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]{0,63}$")
 #: the widest learning memory a stored theta may have (eq. (7) with p + 1 base parameters)
 MAX_THETA_WIDTH = 4096

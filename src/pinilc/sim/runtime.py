@@ -347,9 +347,10 @@ class ServoController:
     def _skip(self, j0: int, j1: int) -> None:
         """Samples j0 .. j1 - 1 were not computed: their rows keep the previous memory."""
         ctrl = self.law
-        if ctrl.memory_width:
+        if ctrl.memory_width or ctrl.extra_columns:
             rows = np.arange(j0, j1) * self.hold
             ctrl.mem[rows] = ctrl.mem_prev[rows]
+            self._setup.feedforward.skip(ctrl.mem_prev, ctrl.mem, rows)
         self._missed += j1 - j0
 
     def _fault(self, kind: str, message: str) -> np.ndarray:

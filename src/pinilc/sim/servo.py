@@ -1,4 +1,4 @@
-"""Servo-rate control: the sampled-data laws beyond the zero-order hold of eq. (7) (issue 13).
+"""Servo-rate control: the sampled-data laws beyond the zero-order hold of eq. (7).
 
 With ``control_rate`` f_c the controller runs every m = 1 / (f_c dt) plant steps, period
 T = m dt, and its command is held in between (:mod:`pinilc.sim.step`). ``servo_law`` picks
@@ -77,7 +77,7 @@ import math
 
 import numpy as np
 
-from pinilc.control import laws
+from pinilc.control import feedforward, laws
 from pinilc.control.base import NEED_BIAS, NEED_MASS
 from pinilc.jit import jit, jit_inline
 from pinilc.sim.implicit import (
@@ -128,8 +128,10 @@ def settings_fields(scenario, plant, h: float, n: int) -> dict:
 
 
 def needs(scenario) -> int:
-    """What the implicit servo law needs from the nominal model (M and the bias), else 0."""
-    if scenario.control_rate is not None and scenario.servo_law == "implicit":
+    """What the implicit servo law and the learned feedforward need from the nominal model (M
+    and the bias), else 0."""
+    if scenario.control_rate is not None and (scenario.servo_law == "implicit"
+                                              or scenario.learned_feedforward != "off"):
         return NEED_MASS | NEED_BIAS
     return 0
 
@@ -209,10 +211,15 @@ def apply_gains(ctrl, scenario, nominal) -> None:
 
 
 def end_trial(setup, ctrl) -> None:
-    """Between trials: the Q-filter on the memory of the trial that ran (sample rows)."""
+    """Between trials: the Q-filter on the law's memory of the trial that ran (sample rows),
+    then the learned feedforward's update (:class:`pinilc.control.feedforward.
+    LearnedFeedforward`; nothing when it is off)."""
     if setup.q_pole > 0.0 and ctrl.memory_width:
         stride = max(1, int(setup.settings.hold))
-        q_filter(ctrl.mem, stride, int(setup.n_steps), float(setup.q_pole))
+        mem = ctrl.mem if ctrl.mem.shape[1] == ctrl.memory_width else \
+            ctrl.mem[:, :ctrl.memory_width]
+        q_filter(mem, stride, int(setup.n_steps), float(setup.q_pole))
+    setup.feedforward.update(ctrl.mem_prev, ctrl.mem)
 
 
 # --------------------------------------------------------------------------- numba
@@ -290,11 +297,12 @@ def _with_estimate(S, X, cmd, i):
 
 
 @jit_inline
-def _observe(S, X, k, nom):
+def _observe(S, X, k, nom, mem_prev):
     """X.sv_dh: the disturbance estimate, the last sample's prediction error of the nominal
     model (M^, b^ of the last sample's measured state, as that sample's prediction used),
     M^ (v_k - v_{k-1}) / T - (u_{k-1} - b^), filtered d^ <- (1 - g) d^ + g estimate
-    (g = S.observer; d^ = 0 at t = 0); with ``observer_order`` 1 also its slope per sample
+    (g = S.observer; d^ = 0 at t = 0; u_{k-1} without its learned feedforward, which is the
+    torque the model lacks, not a disturbance); with ``observer_order`` 1 also its slope per sample
     X.sv_ds (filtered the same way; 0 unless the screw's direction was the same over the last
     two samples: a Lambda switch is a jump, not a trend). Then M^, b^ of this sample are kept
     for the next."""
@@ -311,7 +319,8 @@ def _observe(S, X, k, nom):
             acc = 0.0
             for j in range(n):
                 acc += X.sv_My1[i, j] * (X.sv_vm[j] - X.sv_vm1[j])
-            est = acc / S.hc - X.sv_u[slot, i] + X.sv_b1[i]
+            est = (acc / S.hc - X.sv_u[slot, i] + X.sv_b1[i]
+                   + feedforward.value(S, mem_prev, k - S.hold, i))
             if turned and S.transmission and i == tj:
                 # the screw turned over the last sample: its Lambda switched inside it, the
                 # estimate is of the switch, not of a disturbance; d^ is held
@@ -324,12 +333,51 @@ def _observe(S, X, k, nom):
     hist[1] = hist[0]
     hist[0] = 1 if up else 0
     hist[2] = hist[2] + 1 if k > 0 else 1
+    _keep_model(S, X, nom, up)
+
+
+@jit_inline
+def _keep_model(S, X, nom, up):
+    """M^, b^ of this sample's measured state (command units, Lambda for ``up``) and its
+    velocity into X.sv_My1, X.sv_b1, X.sv_vm1, for the next sample's estimates."""
+    n = S.n
     _in_command_units(S, X, nom, up)
     for i in range(n):
         X.sv_vm1[i] = X.sv_vm[i]
         X.sv_b1[i] = X.sv_b[i]
         for j in range(n):
             X.sv_My1[i, j] = X.My[i, j]
+
+
+@jit_inline
+def _learn_residual(S, X, k, nom, mem):
+    """The learned feedforward's measurement (:mod:`pinilc.control.feedforward`): the torque
+    the nominal model lacked over the last sample, r = u_{k-1} - b^ - M^ (v_k - v_{k-1}) / T
+    (the command applied over it, learned feedforward included; M^, b^ of the last sample's
+    measured state) into the memory row of that command. Over a sample in which the screw
+    turned (its Lambda switched inside it) joint tj keeps the row before's value. Nothing
+    when the learned feedforward is off; keeps the model for the next sample unless the
+    observer does."""
+    c0 = S.ff_col
+    if c0 < 0:
+        return
+    n = S.n
+    tj = S.tj
+    up = X.sv_vm[tj] >= 0.0 if tj >= 0 else True
+    if k > 0:
+        row = k - S.hold
+        slot = (k // S.hold - 1) % SLOTS
+        turned = tj >= 0 and S.transmission and (X.sv_vm1[tj] >= 0.0) != up
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += X.sv_My1[i, j] * (X.sv_vm[j] - X.sv_vm1[j])
+            r = X.sv_u[slot, i] - X.sv_b1[i] - acc / S.hc
+            if turned and i == tj:
+                r = mem[row - S.hold, c0 + n + i] if row > 0 else 0.0
+            mem[row, c0 + n + i] = r
+    if not (S.servo_implicit and S.observer > 0.0):
+        _keep_model(S, X, nom, up)  # (the observer keeps it otherwise)
 
 
 @jit_inline
@@ -362,6 +410,7 @@ def _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom):
     base = k // m
     for i in range(jj):
         _with_estimate(S, X, X.sv_u[(base + i) % SLOTS], i)
+        feedforward.remove(S, X, k + i * m, mem_prev)
         code, force, lam_s = nominal_explicit_step(S, X, nom, T, up)
         if code != OK:
             return code
@@ -390,6 +439,9 @@ def _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom):
     if code != OK:
         return code
     laws.commit(P, r, X, gamma, up, lam_c, mem_prev, mem, state, nom)
+    # the learned feedforward joins the command and not the prediction: it is the torque the
+    # nominal model lacks
+    feedforward.add(S, X, r, mem_prev)
     clip(S, X.u)
     _queue(S, X, r)
     return OK
@@ -411,6 +463,9 @@ def _zoh_command(S, P, X, k, mem_prev, mem, state, nom):
         X.w[j] = X.ed[j]
         X.sigma[j] = sign_of(S, X.ed[j])
     laws.commit(P, k, X, gamma, up, lam_c, mem_prev, mem, state, nom)
+    # the learned feedforward of the row the command is applied at (d samples on)
+    r = k + S.delay * S.hold
+    feedforward.add(S, X, r if r < S.n_steps else k, mem_prev)
     clip(S, X.u)
     first = 0 if k == 0 else S.delay
     for i in range(first, S.delay + 1):
@@ -426,9 +481,10 @@ def sample(S, P, X, k, table, mem_prev, mem, state, nom):
     X.sig_hold. Returns a status of :mod:`pinilc.status`."""
     n = S.n
     code = OK
+    _learn_residual(S, X, k, nom, mem)
     if S.servo_implicit:
         if S.observer > 0.0:
-            _observe(S, X, k, nom)
+            _observe(S, X, k, nom, mem_prev)
         first = 0 if k == 0 else S.delay
         for jj in range(first, S.delay + 1):
             if k + jj * S.hold >= S.n_steps:

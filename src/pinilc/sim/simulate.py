@@ -48,7 +48,7 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
         records (once per machine: :func:`pinilc.sim.engines.build.ensure_built`), e.g.
         :func:`~pinilc.sim.engines.build.print_note`.
     """
-    if getattr(scenario, "plant", "builtin") == "mujoco":
+    if getattr(scenario, "plant", "builtin") in ("mujoco", "drake"):
         return _run_on_mujoco(scenario, plant, nominal, controller, progress, on_build)
     t0 = time.perf_counter()
     plant = build_plant(scenario) if plant is None else plant
@@ -83,21 +83,28 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
 
 
 def _run_on_mujoco(scenario, plant, nominal, controller, progress, on_build=None) -> Experiment:
-    """``plant = "mujoco"``: the scenario's controller (:class:`pinilc.sim.runtime.
-    ServoController`, its nominal model only) in an outer loop over MuJoCo's ``mj_step``
-    (:class:`pinilc.sim.mujoco_plant.MujocoPlant`, the scenario's true plant)."""
+    """``plant = "mujoco"`` or ``"drake"``: the scenario's controller (:class:`pinilc.sim.
+    runtime.ServoController`, its nominal model only) in an outer loop over an external
+    simulator of the scenario's true plant: MuJoCo's ``mj_step``
+    (:class:`pinilc.sim.mujoco_plant.MujocoPlant`) or Drake's discrete ``MultibodyPlant``
+    (:class:`pinilc.sim.drake_plant.DrakePlant`)."""
     from pinilc.errors import InvalidParameterError
     from pinilc.sim.loop import run_loop
-    from pinilc.sim.mujoco_plant import MujocoPlant
     from pinilc.sim.runtime import ServoController
 
+    which = scenario.plant
+    if which == "drake":
+        from pinilc.sim.drake_plant import DrakePlant as External
+    else:
+        from pinilc.sim.mujoco_plant import MujocoPlant as External
     for name, value in (("plant", plant), ("nominal", nominal), ("controller", controller)):
         if value is not None:
             raise InvalidParameterError(name, type(value).__name__, "None with plant = "
-                                        "'mujoco' (the plant and controller come from the "
+                                        f"{which!r} (the plant and controller come from the "
                                         "scenario)")
+    external = External.from_scenario(scenario)  # first: a missing extra fails at once
     ctrl = ServoController.from_scenario(scenario, on_build=on_build)
-    return run_loop(ctrl, MujocoPlant.from_scenario(scenario), progress=progress)
+    return run_loop(ctrl, external, progress=progress)
 
 
 def _run_trials(scenario, setup, ctrl, driver, amps, progress, on_build):

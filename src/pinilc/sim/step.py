@@ -48,7 +48,7 @@ Settings beyond the paper (all off by default)
   evaluated from the measured e(t_k), e'(t_k) (explicitly: sgn(e'(t_k)), the memory updated
   with e'(t_k)) and the command held (zero-order hold) and applied explicitly in between; the
   plant keeps its integration step dt.
-  ``servo_law = "implicit"``, ``control_delay``, ``encoder_counts`` (issue 13): the sample's
+  ``servo_law = "implicit"``, ``control_delay``, ``encoder_counts``: the sample's
   work is done by :func:`pinilc.sim.servo.sample` (the implicit discrete-time law with the
   controller's nominal model, a delay queue, a quantised measurement); the held command is
   applied the same way.

@@ -14,6 +14,7 @@ import numpy as np
 from pinilc import status
 from pinilc.control import laws
 from pinilc.control.base import fill_record, nominal_dtype
+from pinilc.control.feedforward import LearnedFeedforward
 from pinilc.records import Record
 from pinilc.sim import servo, step, work
 from pinilc.sim.inclusion import SIGN_TOL, TANH_MAX_ITER, TANH_TOL
@@ -37,10 +38,11 @@ def steps_of(scenario) -> tuple[int, int]:
     return n_steps, stride
 
 
-def settings_for(scenario, model, nominal, ctrl, n_steps: int, stride: int):
+def settings_for(scenario, model, nominal, ctrl, n_steps: int, stride: int, ff_col: int = -1):
     """The settings record (:func:`pinilc.sim.work.settings_dtype`) of a trial whose screw,
     Lambdas, coordinate scale and rotor are ``model``'s (the plant for the step, the nominal
-    model for the sampled controller) and whose controller believes in ``nominal``."""
+    model for the sampled controller) and whose controller believes in ``nominal``;
+    ``ff_col`` the learned feedforward's first memory column (-1: off)."""
     n = model.n
     h = float(scenario.dt)
     tr = model.transmission
@@ -62,7 +64,7 @@ def settings_for(scenario, model, nominal, ctrl, n_steps: int, stride: int):
         gain_down=1.0 / (r * lam_down) if tr else 1.0, rotor=float(j_y), limits=limits,
         limited=bool(np.any(limits > 0.0)), hold=hold, q_limit=Q_LIMIT, v_limit=V_LIMIT,
         sign_tol=SIGN_TOL, tanh_tol=TANH_TOL, tanh_iter=TANH_MAX_ITER,
-        needs=int(ctrl.needs) | servo.needs(scenario),
+        needs=int(ctrl.needs) | servo.needs(scenario), ff_col=int(ff_col),
         **servo.settings_fields(scenario, model, h, n))
 
 
@@ -85,21 +87,28 @@ class TrialSetup:
         h = float(scenario.dt)
         rate = scenario.control_rate
         self.hold = max(1, int(round(1.0 / (rate * h)))) if rate is not None else 0
+        traj = trajectory_of(scenario, nominal) if trajectory is None else trajectory
+        self.trajectory = traj
+        self.table = traj.table(self.n_steps, h)
+        #: the learned feedforward (its memory columns follow the law's: the controller
+        #: allocates them in begin_experiment)
+        self.feedforward = LearnedFeedforward.from_scenario(
+            scenario, ctrl, n, self.n_steps, self.hold, h)
+        ctrl.extra_columns = self.feedforward.columns
+        ff_col = self.feedforward.settings_column
         #: the plant's step settings (its screw's Lambdas)
-        self.settings = settings_for(scenario, plant, nominal, ctrl, self.n_steps, self.stride)
+        self.settings = settings_for(scenario, plant, nominal, ctrl, self.n_steps, self.stride,
+                                     ff_col)
         #: the sampled controller's settings: everything from the nominal model (the
         #: controller sees only what it believes, never the plant's Lambdas)
         self.controller_settings = settings_for(scenario, nominal, nominal, ctrl, self.n_steps,
-                                                self.stride)
+                                                self.stride, ff_col)
         self.q_pole = servo.q_pole(float(scenario.q_filter_cutoff), max(1, self.hold) * h)
         self.law = ctrl.law_params(plant)
         self.work = work.make_work(n)
         #: the sampled controller's own record (measured state, its law's numbers, its queue)
         self.controller_work = work.make_work(n)
         self.nominal_arrays = Record(nominal_dtype(n))
-        traj = trajectory_of(scenario, nominal) if trajectory is None else trajectory
-        self.trajectory = traj
-        self.table = traj.table(self.n_steps, h)
         p, pn = plant.arm, nominal.arm
         self.par = _rod_parameters(p)
         self.npar = _rod_parameters(pn)

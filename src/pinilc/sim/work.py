@@ -72,6 +72,7 @@ def settings_dtype(n: int) -> np.dtype:
         ("hc", "f8"),              # the control period T = hold h [s]
         ("observer", "f8"),        # disturbance_observer gain g in [0, 1] (0: none)
         ("obs_order", "i8"),       # observer_order: 0 held, 1 extrapolated linearly
+        ("ff_col", "i8"),          # the learned feedforward's first memory column, -1: off
     ):
         f.add(name, kind)
     return f.dtype()

@@ -22,27 +22,29 @@ brings its own sweep) -> measure -> render -> write, under ``out``:
 ``out/figures/*.png``, ``*.svg``
     The figures.
 
-=============  ===================================================================  ==========
-name           what                                                                 issue 6
-=============  ===================================================================  ==========
-long_run       50 iterations of eq. (7) in every joint-1 coordinate, with and        item 1
+=============  ===================================================================
+name           what
+=============  ===================================================================
+long_run       50 iterations of eq. (7) in every joint-1 coordinate, with and
                without disturbance; the mechanism read from theta (theta_5)
-robust         100 iterations with random disturbance: eq. (7) against its          item 2
+robust         100 iterations with random disturbance: eq. (7) against its
                projection, leakage and dead-zone variants
-regressor      eq. (7)'s psi against the full-dynamics base-parameter regressor     item 3
-monte_carlo    >= 100 disturbance seeds of the paper's experiment: median and       item 4
+regressor      eq. (7)'s psi against the full-dynamics base-parameter regressor
+monte_carlo    >= 100 disturbance seeds of the paper's experiment: median and
                5-95 % band per iteration
-mismatch       plant masses, lengths, friction +-20 % with the nominal controller:  item 5
+mismatch       plant masses, lengths, friction +-20 % with the nominal controller:
                adaptive ILC against computed torque and PD+
-actuator       rotor inertia, torque limits and a sampled-data controller           item 6
+actuator       rotor inertia, torque limits and a sampled-data controller
                (1-10 kHz, zero-order hold): which of the paper's gains survive
-robots         the paper's experiment on the UR5 and the Panda (eq. (7)              issue 12
+robots         the paper's experiment on the UR5 and the Panda (eq. (7)
                generalised, regressor ILC, PD+, computed torque, +-20 % masses)
-servo_rate     eq. (7) at 1-10 kHz: zero-order hold against the implicit law        issue 13
+servo_rate     eq. (7) at 1-10 kHz: zero-order hold against the implicit law
                (pinilc.sim.servo), delay 0 and 1, 100 iterations
-mujoco         pinilc.ServoController on MuJoCo against the built-in plant: the     issue 18
+mujoco         pinilc.ServoController on MuJoCo against the built-in plant: the
                paper's arm (3 coordinates), the UR5 and the Panda, +-20 % masses
-=============  ===================================================================  ==========
+unknown_plant  1 kHz with a one-sample delay on MuJoCo and Drake: masses, damping,
+               Coulomb friction and payloads the model does not have, every law
+=============  ===================================================================
 
 ``quick=True`` shrinks every study (a few iterations of fractions of a second at coarse steps)
 to seconds, for the test suite; its numbers are not the study's findings.
@@ -68,6 +70,7 @@ from pinilc.experiments.studies import (
     robots,
     robust,
     servo_rate,
+    unknown_plant,
 )
 from pinilc.experiments.studies.actuator import sampled_gain_bound, torque_need
 from pinilc.experiments.studies.mismatch import MISMATCH_CASES, MISMATCH_CONTROLLERS
@@ -78,7 +81,7 @@ from pinilc.output.markdown import machine, table
 #: every study: name -> (module, one-line description)
 STUDIES = {m.__name__.rsplit(".", 1)[1]: (m, m.DESCRIPTION)
            for m in (long_run, robust, regressor, monte_carlo, mismatch, actuator, robots,
-                     servo_rate, mujoco)}
+                     servo_rate, mujoco, unknown_plant)}
 
 
 @dataclass

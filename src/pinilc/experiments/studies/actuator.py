@@ -1,4 +1,4 @@
-"""Study ``actuator`` (issue 6 item 6): rotor inertia, torque limits and a sampled-data
+"""Study ``actuator``: rotor inertia, torque limits and a sampled-data
 controller at 1-10 kHz with zero-order hold: which of the paper's gains survive."""
 
 from __future__ import annotations

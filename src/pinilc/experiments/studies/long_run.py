@@ -1,4 +1,4 @@
-"""Study ``long_run`` (issue 6 item 1): >= 50 iterations of eq. (7) in each joint-1 coordinate,
+"""Study ``long_run``: >= 50 iterations of eq. (7) in each joint-1 coordinate,
 with and without the disturbance, plus the tanh boundary layer and a sampled controller; the
 mechanism read from the logged theta."""
 

@@ -1,4 +1,4 @@
-"""Study ``mismatch`` (issue 6 item 5): the plant's masses, lengths and friction perturbed by
+"""Study ``mismatch``: the plant's masses, lengths and friction perturbed by
 +-20 % while every controller keeps the nominal model: adaptive ILC against computed torque
 and PD+."""
 

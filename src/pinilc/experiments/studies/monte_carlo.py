@@ -1,4 +1,4 @@
-"""Study ``monte_carlo`` (issue 6 item 4): >= 100 disturbance seeds of the paper's experiment,
+"""Study ``monte_carlo``: >= 100 disturbance seeds of the paper's experiment,
 median and 5-95 % band of max|e_j| per iteration (a sweep over seeds with
 :func:`pinilc.experiments.sweep.run_sweep`, which this study runs in place of the pool)."""
 

@@ -1,4 +1,4 @@
-"""Study ``mujoco`` (issue 18): the learning controller on a plant nobody here wrote.
+"""Study ``mujoco``: the learning controller on a plant pinilc did not write.
 
 The same experiments run twice: on pinilc's own plant (the simulator's sampled regime) and on
 MuJoCo (``plant = "mujoco"``: :class:`pinilc.sim.runtime.ServoController` in an outer loop over

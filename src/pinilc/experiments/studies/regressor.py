@@ -1,4 +1,4 @@
-"""Study ``regressor`` (issue 6 item 3): eq. (7)'s psi against the full-dynamics
+"""Study ``regressor``: eq. (7)'s psi against the full-dynamics
 base-parameter regressor ILC."""
 
 from __future__ import annotations

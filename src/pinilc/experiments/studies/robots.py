@@ -1,4 +1,4 @@
-"""Study ``robots`` (issue 12): the paper's experiment transplanted to the UR5 and the Panda.
+"""Study ``robots``: the paper's experiment transplanted to the UR5 and the Panda.
 
 Each robot follows the paper's sinusoids mapped onto it (:class:`pinilc.sim.trajectory.
 SineTrajectory`: one sinusoid per joint inside the URDF's limits) for 10 iterations at
@@ -37,7 +37,7 @@ CONTROLLERS = {
 }
 PLANTS = {"nominal": {}, "masses +20 %": dict(plant_mass_scale=1.2),
           "masses -20 %": dict(plant_mass_scale=0.8)}
-#: the issue's target: max|e_j| falls at least this much from iteration 1 to the last
+#: the target: max|e_j| falls at least this much from iteration 1 to the last
 TARGET_RATIO = 5.0
 #: a final error within this factor of the integration floor counts as "at the floor"
 FLOOR_FACTOR = 3.0

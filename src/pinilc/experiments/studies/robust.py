@@ -1,4 +1,4 @@
-"""Study ``robust`` (issue 6 item 2): 100 iterations with random disturbance, eq. (7) against its
+"""Study ``robust``: 100 iterations with random disturbance, eq. (7) against its
 projection, leakage and dead-zone variants, with the paper's continuous-time law (implicit
 step) and with a 10 kHz digital controller."""
 

@@ -103,7 +103,7 @@ def _run_task(task) -> tuple[str, dict]:
     from pinilc.sim.simulate import build_plant, run_experiment
 
     sc = Scenario.from_dict(scenario_dict)
-    if sc.plant == "mujoco":  # the controller and the plant both come from the scenario
+    if sc.plant in ("mujoco", "drake"):  # the controller and the plant both come from the scenario
         exp = run_experiment(sc)
         return label, summarise(exp, None, keep)
     plant = build_plant(sc)

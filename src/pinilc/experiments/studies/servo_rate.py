@@ -1,4 +1,4 @@
-"""Study ``servo_rate`` (issue 13): eq. (7) on a real servo, sampled at 1-10 kHz with a zero-order
+"""Study ``servo_rate``: eq. (7) on a real servo, sampled at 1-10 kHz with a zero-order
 hold against the implicit discrete-time law of :mod:`pinilc.sim.servo`, in every joint-1
 coordinate, with and without a one-sample computation delay, over 100 iterations with the
 paper's disturbance."""
@@ -32,7 +32,7 @@ LAWS = {
     "implicit + observer + Q": dict(servo_law="implicit", disturbance_observer=1.0,
                                     observer_order=1, q_filter_cutoff=Q_CUTOFF),
 }
-#: the goal (issue 13): at 1 kHz with a one-sample delay, max|e| within these factors of the
+#: the servo-rate goal: at 1 kHz with a one-sample delay, max|e| within these factors of the
 #: continuous-time law's (joint 1, joints 2-3) at the compared iterations
 GOAL_RATE = 1000.0
 GOAL_DELAY = 1
@@ -160,7 +160,7 @@ def render(tables: dict) -> tuple[list[str], list]:
     L.append("")
     L += [f"### The goal: {st['goal_rate'] / 1000:g} kHz, delay {st['goal_delay']}", ""]
     f1, f2, _ = st["goal_factors"]
-    L.append(f"Goal (issue 13): bounded, and max|e| within {f1:g}x of the continuous-time "
+    L.append(f"Goal: bounded, and max|e| within {f1:g}x of the continuous-time "
              f"law's on joint 1 and {f2:g}x on joints 2-3, at iterations "
              + " and ".join(str(i) for i in compare) + ".")
     L.append("")

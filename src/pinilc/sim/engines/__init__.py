@@ -18,6 +18,8 @@ and the bias come from (:mod:`pinilc.sim.engines.codegen`):
 
 from __future__ import annotations
 
+import numpy as np
+
 from pinilc.errors import InvalidParameterError
 
 #: the engines a scenario may name (key ``engine``); "auto" is :func:`select_engine`'s choice
@@ -30,7 +32,14 @@ def compiled_refusal(scenario, plant=None, nominal=None) -> str | None:
     Every controller and every scenario key is covered. What it cannot run: a plant or nominal
     model whose arm was read from a URDF file (``Arm.from_urdf``): the generated dynamics are
     the SymPy derivation of :class:`~pinilc.model.parameters.ArmParameters`' uniform rods, and a
-    file may describe other inertias.
+    file may describe other inertias; a plant with joint friction or a payload (gears, or what
+    only the plant has: ``plant_damping``, ``plant_coulomb``, ``plant_payload_mass``), which the
+    generated dynamics do not hold.
+
+    Without a ``plant`` the scenario's own true plant is meant (its plant-only keys decide);
+    with one, that plant's friction and payload decide, so a controller that is given its
+    nominal model as its plant (:class:`pinilc.ServoController`) picks the same engine with
+    and without the plant-only keys.
     """
     if not scenario.paper_robot:
         return (f"robot {scenario.robot!r} is not the paper's arm; the compiled engine's "
@@ -44,6 +53,21 @@ def compiled_refusal(scenario, plant=None, nominal=None) -> str | None:
         if p is not None and getattr(p, "gears", None):
             return (f"the {label} has gears (armature, friction and efficiency are not in the "
                     "generated dynamics), so it runs on engine = 'pinocchio'")
+    if plant is None:
+        keys = list(getattr(scenario, "plant_only", ()))
+    else:
+        keys = []
+        if np.any(getattr(plant, "extra_viscous", 0.0)):
+            keys.append("plant_damping")
+        if np.any(getattr(plant, "extra_coulomb", 0.0)):
+            keys.append("plant_coulomb")
+        if getattr(plant, "payload", None) is not None:
+            keys.append("plant_payload_mass")
+        if not keys and getattr(plant, "has_friction", False):
+            keys = ["joint friction"]
+    if keys:
+        return (f"the plant has {', '.join(keys)} (joint friction and a payload are not in "
+                "the generated dynamics), so it runs on engine = 'pinocchio'")
     return None
 
 

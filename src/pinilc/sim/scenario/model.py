@@ -211,9 +211,21 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
 
     @property
     def mismatched(self) -> bool:
-        """True when the simulated plant differs from the nominal model (plant_*_scale)."""
+        """True when the simulated plant differs from the nominal model (``plant_*_scale``
+        away from 1, or what only the plant has: :attr:`plant_only`)."""
         return (any(x != 1.0 for x in self.plant_mass_scale)
-                or self.plant_length_scale != (1.0, 1.0) or self.plant_friction_scale != 1.0)
+                or self.plant_length_scale != (1.0, 1.0) or self.plant_friction_scale != 1.0
+                or bool(self.plant_only))
+
+    @property
+    def plant_only(self) -> tuple[str, ...]:
+        """The keys of what only the simulated plant has, set away from zero
+        (``plant_damping``, ``plant_coulomb``, ``plant_payload_mass``; the payload's
+        ``plant_payload_com`` counts with its mass): the nominal model has none of them."""
+        keys = [k for k in ("plant_damping", "plant_coulomb") if any(getattr(self, k))]
+        if self.plant_payload_mass > 0.0:
+            keys.append("plant_payload_mass")
+        return tuple(keys)
 
     # ------------------------------------------------------------ the robot
     @property

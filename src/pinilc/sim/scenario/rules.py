@@ -89,7 +89,7 @@ def check_extensions(s) -> None:
             "(here 1/(control_rate dt) = {m!r}), or none")
     if s.control_rate is None:
         for key, off in (("servo_law", "zoh"), ("control_delay", 0),
-                         ("encoder_counts", 0)):
+                         ("encoder_counts", 0), ("learned_feedforward", "off")):
             if getattr(s, key) != off:
                 raise ScenarioError(key, getattr(s, key),
                                     f"{off!r} without a control_rate (the setting belongs "
@@ -130,6 +130,10 @@ def check_applies(s) -> None:
                             f"'plain' for controller {s.controller!r} (adaptation chooses the "
                             "theta update of " + " or ".join(map(repr, ADAPTIVE_CONTROLLERS))
                             + ", which this controller does not have)")
+    if s.plant_payload_mass == 0.0 and any(s.plant_payload_com):
+        raise ScenarioError("plant_payload_com", list(s.plant_payload_com),
+                            "[0.0, 0.0, 0.0] (the default) while plant_payload_mass = 0: it is "
+                            "the payload's centre of mass, and there is no payload")
     if s.plant != "mujoco":
         for key in ("mujoco_timestep", "mujoco_integrator"):
             default = SCENARIO_KEYS[key].default

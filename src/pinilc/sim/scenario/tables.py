@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from pinilc.control import ADAPTATIONS
 from pinilc.control import CONTROLLERS as _CONTROLLER_CLASSES
+from pinilc.control.feedforward import FEEDFORWARD_FORMS
 from pinilc.model.parameters import PAPER_ARM
 from pinilc.model.plant import COORDINATES, LAMBDA_CONVENTIONS
 from pinilc.model.transmission import LEAD_ANGLE_MODES, PAPER_SCREW
@@ -22,8 +23,8 @@ from pinilc.sim.step import SCHEMES, SIGNS
 
 #: Choices of the string keys: each registry is defined once, where its concept lives.
 CONTROLLERS = tuple(_CONTROLLER_CLASSES)
-#: Which simulator runs the plant (key ``plant``): pinilc's step, or MuJoCo.
-PLANTS = ("builtin", "mujoco")
+#: Which simulator runs the plant (key ``plant``): pinilc's step, MuJoCo, or Drake.
+PLANTS = ("builtin", "mujoco", "drake")
 #: MuJoCo's integrators (``mjtIntegrator``), key ``mujoco_integrator``.
 MUJOCO_INTEGRATORS = ("Euler", "implicitfast", "implicit", "RK4")
 #: Largest seed: what a TOML integer (64-bit signed) holds.
@@ -101,7 +102,7 @@ class ControllerKeys:
         "e' at this rate and held (zero-order hold) in between; none = continuous-time law at "
         "every step", unit="Hz", note="1/(control_rate dt) an integer >= 1",
         none_means="law at every step", **POS)
-    # servo-rate control (pinilc.sim.servo; issue 13): the sampled controller's law and realism
+    # servo-rate control (pinilc.sim.servo): the sampled controller's law and realism
     servo_law: str = key(
         "zoh", "str", "law of the sampled controller (control_rate): 'zoh' = eq. (7) at the "
         "measured e, e', held; 'implicit' = eq. (7) with the next-sample velocity error "
@@ -120,6 +121,18 @@ class ControllerKeys:
         0.0, "float", "cutoff of the zero-phase first-order Q-filter applied to the learning "
         "memory between trials (forward-backward, unit DC gain); 0 = no filter", unit="Hz",
         **NONNEG)
+    learned_feedforward: str = key(
+        "off", "str", "a learned feedforward beside the law: the torque the nominal model "
+        "lacked over each sample, r = u - b^ - M^ (v_(j+1) - v_j) / T, learnt from trial to "
+        "trial, f_(i+1) = Q[(1 - g) f_i + g r_i], added to the command and kept out of the "
+        "servo law's prediction (pinilc.control.feedforward); 'model' = on, 'off' = none",
+        note="needs control_rate", choices=FEEDFORWARD_FORMS)
+    feedforward_gain: float = key(
+        0.5, "float", "learning gain g of the learned feedforward", low=0.0, high=2.0,
+        low_open=True, high_open=True)
+    feedforward_cutoff: float = key(
+        20.0, "float", "cut-off of the learned feedforward's zero-phase Q-filter (first "
+        "order, forward-backward, unit DC gain); 0 = no filter", unit="Hz", **NONNEG)
     disturbance_observer: float = key(
         0.0, "float", "gain g of the implicit servo law's disturbance estimate: the last "
         "sample's prediction error of the nominal model, low-pass filtered d^ <- (1 - g) d^ + g "
@@ -176,9 +189,34 @@ class PlantKeys:
         1.0, "float", "model mismatch: the simulated screw's friction f is this times the "
         "scenario's (Lambda of eq. (4) follows; the controller keeps the nominal one)",
         note="1 when lambda_up or lambda_down is set; the scaled screw must not jam", **NONNEG)
+    plant_damping: tuple[float, ...] = key(
+        (0.0,), "joints", "model mismatch: viscous friction b_j q'_j per joint that the "
+        "simulated plant has and the controller's model does not, joint side, in Pinocchio's "
+        "joint coordinates: on a screw joint (the paper's joint 1) b_1 x' acts on the nut in "
+        "N s/m in every coordinate (screw_angle and nut_position feel it through the screw, T "
+        "= F r Lambda; direct as the nut force); added to the plant's joint friction like "
+        "gear_viscous, in MuJoCo to dof_damping", unit="N m s/rad (N s/m on a prismatic joint)",
+        **NONNEG)
+    plant_coulomb: tuple[float, ...] = key(
+        (0.0,), "joints", "model mismatch: Coulomb (dry) friction Fc_j sgn(q'_j) per joint that "
+        "the simulated plant has and the controller's model does not, joint side, in "
+        "Pinocchio's joint coordinates (on a screw joint a force in N on the nut, in every "
+        "coordinate, as plant_damping); the built-in step applies it explicitly with the sign "
+        "of the step's start velocity (it chatters about q' = 0 at a coarse dt), MuJoCo as "
+        "dof_frictionloss (it sticks)", unit="N m (N on a prismatic joint)", **NONNEG)
+    plant_payload_mass: float = key(
+        0.0, "float", "model mismatch: mass of a point-like payload rigidly fixed to the last "
+        "moving link (the tool), unknown to the controller; 0 = none", unit="kg", **NONNEG)
+    plant_payload_com: tuple[float, ...] = key(
+        (0.0, 0.0, 0.0), "vector", "centre of mass of plant_payload_mass in the frame of the "
+        "last moving joint (Pinocchio's joint frame, MuJoCo's body frame: for a URDF robot the "
+        "child link frame of the last non-locked joint; on the paper's arm the forearm's frame "
+        "at the elbow, x along the forearm, so (l2, 0, 0) is the tool point); the payload is a "
+        "solid sphere of radius 1 cm about it", unit="m", length=3,
+        note="(0, 0, 0) while plant_payload_mass = 0")
     plant: str = key(
-        "builtin", "str", "which simulator runs the plant: pinilc's own step, or MuJoCo through "
-        "pinilc.ServoController", choices=PLANTS)
+        "builtin", "str", "which simulator runs the plant: pinilc's own step, or MuJoCo or "
+        "Drake (pinilc.sim.drake_plant) through pinilc.ServoController", choices=PLANTS)
     mujoco_timestep: float | None = key(
         None, "optional_float", "MuJoCo's integration step", unit="s",
         note="needs plant = 'mujoco'", none_means="dt", **POS)
