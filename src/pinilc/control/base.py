@@ -19,7 +19,10 @@ The extension contract (one numba function pair per law, one Python class per co
    and returns ``(gamma, code, value)``; ``code`` is :data:`LAW_OK` or :data:`LAW_FAILED`
    (``value`` is then the number the message shows).
 2. ``commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom)`` reads the step's solution
-   ``W.w``, ``W.sigma`` and writes the command ``W.u`` (n) and the memory row k. (The work
+   ``W.w``, ``W.sigma`` and writes the command ``W.u`` (n) and the memory row k; a law may
+   compute ``W.u`` from its own terms rather than from ``W.tau0``, so something added to the
+   command from outside the law acts on ``W.u`` after ``commit`` (as the learned feedforward,
+   :mod:`pinilc.control.feedforward`, does). (The work
    record is passed whole: one pointer, where a dozen array arguments cost about 0.08 us per
    call.)
 3. ``P`` is one :func:`law_params_dtype` record for every law (unused fields stay zero);
