@@ -113,7 +113,7 @@ def _pinilc_imports(name: str) -> set[str]:
             out.add(base)
             for a in node.names:  # ``from pinilc.control import laws`` names a module
                 sub = f"{base}.{a.name}"
-                if importlib.util.find_spec(base) is not None and _is_module(sub):
+                if base.startswith("pinilc") and _is_module(base) and _is_module(sub):
                     out.add(sub)
     return {m for m in out if m == "pinilc" or m.startswith("pinilc.")}
 
