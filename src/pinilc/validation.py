@@ -65,6 +65,14 @@ def check_choice(name: str, value, choices, *, context: str = ""):
     return value
 
 
+def nonnegative_vector(name: str, value, n: int, *, context: str = "") -> np.ndarray:
+    """:func:`as_vector` whose entries are all >= 0, or an error naming ``name``."""
+    a = as_vector(name, value, n)
+    if np.any(a < 0.0):
+        raise InvalidParameterError(name, a.tolist(), "numbers >= 0", context)
+    return a
+
+
 def as_vector(name: str, value, n: int) -> np.ndarray:
     """A finite float vector of length ``n`` (copied), or a :class:`ShapeError` naming ``name``."""
     try:

@@ -44,7 +44,7 @@ import pinocchio as pin
 
 from pinilc.errors import InvalidParameterError
 from pinilc.model.robot import payload_inertia
-from pinilc.validation import as_vector, check_choice, check_positive
+from pinilc.validation import as_vector, check_choice, check_positive, nonnegative_vector
 
 COORDINATES = ("screw_angle", "nut_position", "direct")
 LAMBDA_CONVENTIONS = ("paper", "signed")
@@ -52,10 +52,8 @@ LAMBDA_CONVENTIONS = ("paper", "signed")
 
 def _nonnegative(label: str, x, n: int) -> np.ndarray:
     """``x`` as n finite numbers >= 0 (one number for all), or an error naming ``label``."""
-    x = as_vector(label, np.ravel(x).tolist() * n if np.size(x) == 1 else x, n)
-    if np.any(x < 0.0):
-        raise InvalidParameterError(label, x.tolist(), "numbers >= 0", "Plant")
-    return x
+    return nonnegative_vector(label, np.ravel(x).tolist() * n if np.size(x) == 1 else x, n,
+                              context="Plant")
 
 
 def joint1_units(coordinate: str) -> tuple[str, str]:

@@ -81,7 +81,6 @@ and the disturbance d_m sin(t), all taken from the scenario's
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 
 import numpy as np
 
@@ -92,7 +91,15 @@ from pinilc.errors import (
     SimulationError,
 )
 from pinilc.model.transmission import efficiency_gain
-from pinilc.validation import as_vector, check_choice, check_positive, check_real
+from pinilc.sim.external_plant import ExternalPlant
+from pinilc.sim.simulator_urdf import drake_urdf, root_link
+from pinilc.validation import (
+    as_vector,
+    check_choice,
+    check_positive,
+    check_real,
+    nonnegative_vector,
+)
 
 #: Drake's discrete solvers (``DiscreteContactApproximation``): SAP integrates joint damping
 #: implicitly, TAMSI explicitly
@@ -101,9 +108,6 @@ APPROXIMATIONS = ("sap", "tamsi")
 DEFAULT_APPROXIMATION = "sap"
 #: a state beyond this (|q| + |v|) is a diverged plant (MuJoCo's bound)
 STATE_BOUND = 1e10
-#: URDF elements removed besides the geometry: top-level, and children of a joint
-_ROBOT_TAGS = ("transmission", "mujoco", "gazebo")
-_JOINT_TAGS = ("dynamics", "safety_controller", "calibration")
 
 
 def _drake():
@@ -116,49 +120,7 @@ def _drake():
     return pydrake
 
 
-def drake_urdf(xml: str, locked=None, *, source: str = "URDF") -> str:
-    """URDF text for Drake's parser: no geometry, no transmissions, no joint dynamics or
-    safety controllers, the locked joints fixed.
-
-    Parameters
-    ----------
-    xml : str
-        The robot's URDF text.
-    locked : mapping, optional
-        ``{joint name: value}`` [rad or m] of joints to fix at that value
-        (:func:`pinilc.sim.mujoco_plant.mujoco_urdf`).
-    source : str
-        Name of the robot in messages.
-
-    Raises
-    ------
-    ModelError
-        If the text is not XML or a locked joint is missing or not movable.
-    """
-    from pinilc.sim.mujoco_plant import mujoco_urdf
-
-    root = ET.fromstring(mujoco_urdf(xml, locked, source=source))
-    for tag in _ROBOT_TAGS:
-        for element in root.findall(tag):
-            root.remove(element)
-    for joint in root.iter("joint"):
-        for tag in _JOINT_TAGS:
-            for element in joint.findall(tag):
-                joint.remove(element)
-    return ET.tostring(root, encoding="unicode")
-
-
-def _root_link(xml: str) -> str:
-    root = ET.fromstring(xml)
-    children = {j.find("child").get("link") for j in root.iter("joint")
-                if j.find("child") is not None}
-    roots = [link.get("name") for link in root.iter("link") if link.get("name") not in children]
-    if len(roots) != 1:
-        raise ModelError("URDF", f"has {len(roots)} root links {roots}, expected one tree")
-    return roots[0]
-
-
-class DrakePlant:
+class DrakePlant(ExternalPlant):
     """A plant simulated by Drake, in a pinilc plant's coordinates (see the module docstring).
 
     Build it with :meth:`from_scenario` (the scenario's true plant) or :meth:`from_plant`.
@@ -219,6 +181,8 @@ class DrakePlant:
     #: the name a result records as its engine
     name = "drake"
 
+    ENGINE = "Drake"
+
     def __init__(self, urdf_xml: str, joint_names, *, g: float = 9.81,
                  timestep: float = 5e-5, approximation: str = DEFAULT_APPROXIMATION,
                  locked=None, screw_joint: int = -1, transmission: bool = False,
@@ -235,17 +199,15 @@ class DrakePlant:
         check_choice("approximation", approximation, APPROXIMATIONS, context=ctx)
         self.approximation = approximation
         names = tuple(joint_names)
-        self.n = n = len(names)
-        self.tj = int(screw_joint)
-        self.transmission = bool(transmission) and self.tj >= 0
-        self.scale = float(scale) if self.tj >= 0 else 1.0
-        self.radius = float(radius)
-        self.lambda_up, self.lambda_down = (float(x) for x in lambdas)
+        self._set_coordinates(names, screw_joint=screw_joint, transmission=transmission,
+                              scale=scale, radius=radius, lambdas=lambdas,
+                              torque_limit=torque_limit)
+        n = self.n
         gears = dict(gears or {})
-        damping = np.zeros(n) if damping is None else self._nonnegative("plant_damping",
-                                                                         damping, n)
-        coulomb = np.zeros(n) if coulomb is None else self._nonnegative("plant_coulomb",
-                                                                        coulomb, n)
+        damping = (np.zeros(n) if damping is None
+                   else nonnegative_vector("plant_damping", damping, n, context=ctx))
+        coulomb = (np.zeros(n) if coulomb is None
+                   else nonnegative_vector("plant_coulomb", coulomb, n, context=ctx))
         for j, gear in gears.items():
             if not 0 <= int(j) < n:
                 raise InvalidParameterError("gear_ratio", {j: gear.ratio},
@@ -276,7 +238,7 @@ class DrakePlant:
             (instance,) = Parser(plant).AddModelsFromString(xml, "urdf")
         except (RuntimeError, ValueError) as e:
             raise ModelError("URDF", f"Drake cannot load it: {e}") from e
-        root = _root_link(xml)
+        root = root_link(xml)
         if root != "world":
             plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(root, instance))
         joints = []
@@ -342,10 +304,6 @@ class DrakePlant:
         self._scratch = self.context.Clone().get_mutable_state()
 
         # the commands' maps
-        self.limits = (np.zeros(n) if torque_limit is None
-                       else as_vector("torque_limit", torque_limit, n))
-        self._limited = self.limits > 0.0
-        self._any_limit = bool(self._limited.any())
         fc = coulomb.copy()
         for j, gear in gears.items():
             fc[j] += gear.coulomb
@@ -359,13 +317,6 @@ class DrakePlant:
         self.reset(np.zeros(n), np.zeros(n))
 
     # ---------------------------------------------------------------- building
-    @staticmethod
-    def _nonnegative(label: str, x, n: int) -> np.ndarray:
-        x = as_vector(label, x, n)
-        if np.any(x < 0.0):
-            raise InvalidParameterError(label, x.tolist(), "numbers >= 0", "DrakePlant")
-        return x
-
     def _rotor_at_nut(self, up: bool) -> float:
         """The rotor's inertia J seen at the nut, J / (r^2 Lambda tan(delta)) [kg]."""
         lam = self.lambda_up if up else self.lambda_down
@@ -418,19 +369,11 @@ class DrakePlant:
         """The Drake twin of a :class:`pinilc.model.plant.Plant` (its URDF text, locked joints,
         screw, coordinate, Lambdas, gears, and what only it has: ``extra_viscous``,
         ``extra_coulomb``, ``payload``); ``mass_scale`` as ``plant_mass_scale``."""
-        arm = plant.arm
-        if not arm.urdf_xml:
-            raise ModelError(arm.name, "has no URDF text for Drake")
-        screw = getattr(plant, "screw", None)
-        return cls(arm.urdf_xml, arm.joint_names, g=plant.g, timestep=timestep,
-                   approximation=approximation, locked=arm.locked, screw_joint=plant.tj,
-                   transmission=plant.transmission, scale=plant.scale, radius=plant.radius,
-                   lambdas=(plant.lambda_up, plant.lambda_down), gears=plant.gears,
-                   mass_scale=mass_scale, torque_limit=torque_limit,
-                   damping=getattr(plant, "extra_viscous", None),
-                   coulomb=getattr(plant, "extra_coulomb", None),
-                   payload=getattr(plant, "payload", None), rotor_inertia=rotor_inertia,
-                   tan_lead=None if screw is None else screw.tan_lead)
+        screw = plant.screw
+        return cls(timestep=timestep, approximation=approximation, rotor_inertia=rotor_inertia,
+                   tan_lead=None if screw is None else screw.tan_lead,
+                   **cls._twin_arguments(plant, mass_scale=mass_scale,
+                                         torque_limit=torque_limit))
 
     @classmethod
     def from_scenario(cls, scenario, *, timestep=None,
@@ -458,8 +401,6 @@ class DrakePlant:
             (``lambda_convention = "signed"``: a negative reflected inertia), a bad timestep
             or solver.
         """
-        from pinilc.sim.plants import build_plant
-
         _drake()
         if not scenario.paper_robot and tuple(scenario.plant_length_scale) != (1.0, 1.0):
             raise InvalidParameterError(
@@ -468,15 +409,10 @@ class DrakePlant:
                 "pinilc does not rewrite); the built-in plant scales it", "DrakePlant")
         if timestep is None:
             timestep = getattr(scenario, "drake_timestep", None) or scenario.dt
-        plant = build_plant(scenario)
-        mass_scale = None
-        if scenario.mismatched and not scenario.paper_robot:
-            mass_scale = scenario.per_joint("plant_mass_scale", plant.n)
+        plant, args = cls._scenario_plant(scenario)
         return cls.from_plant(plant, timestep=timestep, approximation=approximation,
-                              mass_scale=mass_scale,
-                              torque_limit=scenario.per_joint("torque_limit", plant.n),
                               rotor_inertia=float(scenario.rotor_inertia)
-                              if plant.transmission else 0.0)
+                              if plant.transmission else 0.0, **args)
 
     # ---------------------------------------------------------------- state
     def _state(self) -> np.ndarray:
@@ -485,12 +421,7 @@ class DrakePlant:
     def reset(self, q, v, disturbance: float = 0.0) -> None:
         """Set the state (q, v) in joint coordinates, t = 0, and the disturbance amplitude d_m
         [command units] of d(t) = d_m sin(t) on every joint's command (eq. (6))."""
-        q = as_vector("q", q, self.n).copy()
-        v = as_vector("v", v, self.n).copy()
-        self._dm = check_real("disturbance", disturbance, context="DrakePlant.reset")
-        if self.tj >= 0:
-            q[self.tj] /= self.scale
-            v[self.tj] /= self.scale
+        q, v = self._nut_state(q, v, disturbance)
         x = np.zeros(2 * self.n)
         x[self._qadr] = q
         x[self.n + self._dadr] = v
@@ -509,21 +440,11 @@ class DrakePlant:
         """Simulated time since :meth:`reset` [s] (steps times h)."""
         return self._k * self.timestep
 
-    @property
-    def q(self) -> np.ndarray:
-        """Joint coordinates (n,) (the screw joint's y = scale x), a copy."""
-        q = self.plant.GetPositions(self.context)[self._qadr]
-        if self.tj >= 0:
-            q[self.tj] *= self.scale
-        return q
+    def _positions(self) -> np.ndarray:
+        return self.plant.GetPositions(self.context)
 
-    @property
-    def v(self) -> np.ndarray:
-        """Joint velocities (n,) in the coordinates, a copy."""
-        v = self.plant.GetVelocities(self.context)[self._dadr]
-        if self.tj >= 0:
-            v[self.tj] *= self.scale
-        return v
+    def _velocities(self) -> np.ndarray:
+        return self.plant.GetVelocities(self.context)
 
     def _at(self, q, v=None):
         """A scratch context at coordinates ``q`` (nut coordinates, pinilc's order)."""

@@ -91,7 +91,6 @@ disturbance d_m sin(t) on every joint's command (eq. (6)), all taken from the sc
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 
 import numpy as np
 
@@ -101,7 +100,9 @@ from pinilc.errors import (
     OptionalDependencyError,
     SimulationError,
 )
-from pinilc.validation import as_vector, check_choice, check_positive, check_real
+from pinilc.sim.external_plant import ExternalPlant
+from pinilc.sim.simulator_urdf import mujoco_urdf
+from pinilc.validation import as_vector, check_choice, check_positive, nonnegative_vector
 
 #: MuJoCo's integrators (the ``integrator`` argument, scenario key ``mujoco_integrator``)
 INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
@@ -118,8 +119,6 @@ NOSLIP_TOLERANCE = 1e-12
 #: a nut slower than this [m/s] before a step in which it sticks counts as at rest (its
 #: reported Lambda is then Lambda_u, as for x' = 0 in pinilc.sim.step)
 REST_SPEED = 1e-9
-#: child elements a fixed joint does not take
-_MOVING_JOINT_TAGS = ("axis", "limit", "dynamics", "mimic", "calibration", "safety_controller")
 
 
 def _mujoco():
@@ -128,92 +127,6 @@ def _mujoco():
     except ImportError as e:
         raise OptionalDependencyError("mujoco", "mujoco", "The MuJoCo plant") from e
     return mujoco
-
-
-def _floats(text, default, what, source):
-    if text is None:
-        return np.array(default, dtype=float)
-    try:
-        out = np.array([float(x) for x in text.split()], dtype=float)
-    except ValueError as e:
-        raise ModelError(source, f"{what} {text!r} is not three numbers") from e
-    if out.shape != (3,):
-        raise ModelError(source, f"{what} {text!r} is not three numbers")
-    return out
-
-
-def mujoco_urdf(xml: str, locked=None, *, source: str = "URDF") -> str:
-    """URDF text for MuJoCo's importer: no geometry, the locked joints fixed.
-
-    Parameters
-    ----------
-    xml : str
-        The robot's URDF text.
-    locked : mapping, optional
-        ``{joint name: value}`` [rad or m] of joints to fix at that value (a revolute or
-        continuous joint's origin turned about its axis, a prismatic one's moved along it).
-    source : str
-        Name of the robot in messages.
-
-    Returns
-    -------
-    str
-        The URDF without ``<visual>`` and ``<collision>`` elements.
-
-    Raises
-    ------
-    ModelError
-        If the text is not XML or a locked joint is missing or not movable.
-    """
-    import pinocchio as pin
-
-    try:
-        root = ET.fromstring(xml)
-    except ET.ParseError as e:
-        raise ModelError(source, f"is not well-formed XML: {e}") from e
-    for link in root.iter("link"):
-        for tag in ("visual", "collision"):
-            for element in link.findall(tag):
-                link.remove(element)
-    joints = {j.get("name"): j for j in root.iter("joint")}
-    for name, value in (locked or {}).items():
-        joint = joints.get(name)
-        kind = None if joint is None else joint.get("type")
-        if kind not in ("revolute", "continuous", "prismatic"):
-            raise ModelError(source, f"cannot lock joint {name!r}: not a revolute, continuous or "
-                                     "prismatic joint of the URDF")
-        origin = joint.find("origin")
-        xyz = _floats(None if origin is None else origin.get("xyz"), (0.0, 0.0, 0.0),
-                      f"joint {name!r}'s origin xyz", source)
-        rpy = _floats(None if origin is None else origin.get("rpy"), (0.0, 0.0, 0.0),
-                      f"joint {name!r}'s origin rpy", source)
-        axis_element = joint.find("axis")
-        axis = _floats(None if axis_element is None else axis_element.get("xyz"),
-                       (1.0, 0.0, 0.0), f"joint {name!r}'s axis", source)
-        axis = axis / np.linalg.norm(axis)
-        rot = pin.rpy.rpyToMatrix(*rpy)
-        if kind == "prismatic":
-            xyz = xyz + rot @ axis * float(value)
-        else:
-            rot = rot @ pin.AngleAxis(float(value), axis).matrix()
-            rpy = pin.rpy.matrixToRpy(rot)
-        for tag in _MOVING_JOINT_TAGS:
-            for element in joint.findall(tag):
-                joint.remove(element)
-        if origin is None:
-            origin = ET.SubElement(joint, "origin")
-        origin.set("xyz", " ".join(repr(float(x)) for x in xyz))
-        origin.set("rpy", " ".join(repr(float(x)) for x in rpy))
-        joint.set("type", "fixed")
-    return ET.tostring(root, encoding="unicode")
-
-
-def _nonnegative(label: str, x, n: int) -> np.ndarray:
-    """``x`` as n finite numbers >= 0, or an error naming ``label``."""
-    x = as_vector(label, x, n)
-    if np.any(x < 0.0):
-        raise InvalidParameterError(label, x.tolist(), "numbers >= 0", "MujocoPlant")
-    return x
 
 
 def add_payload(model, body: int, mass: float, com) -> None:
@@ -258,7 +171,7 @@ def add_payload(model, body: int, mass: float, com) -> None:
     mujoco.mj_setConst(model, mujoco.MjData(model))
 
 
-class MujocoPlant:
+class MujocoPlant(ExternalPlant):
     """A plant simulated by MuJoCo, in a pinilc plant's coordinates (see the module docstring).
 
     Build it with :meth:`from_scenario` (the scenario's true plant) or :meth:`from_plant`.
@@ -317,6 +230,8 @@ class MujocoPlant:
     #: the name a result records as its engine
     name = "mujoco"
 
+    ENGINE = "MuJoCo"
+
     def __init__(self, urdf_xml: str, joint_names, *, g: float = 9.81,
                  timestep: float = 5e-5, integrator: str = DEFAULT_INTEGRATOR, locked=None,
                  screw_joint: int = -1, transmission: bool = False, scale: float = 1.0,
@@ -328,7 +243,10 @@ class MujocoPlant:
         check_choice("integrator", integrator, INTEGRATORS, context=ctx)
         self.integrator = integrator
         names = tuple(joint_names)
-        self.n = n = len(names)
+        self._set_coordinates(names, screw_joint=screw_joint, transmission=transmission,
+                              scale=scale, radius=radius, lambdas=lambdas,
+                              torque_limit=torque_limit)
+        n = self.n
         try:
             model = mujoco.MjModel.from_xml_string(mujoco_urdf(urdf_xml, locked))
         except ValueError as e:
@@ -354,7 +272,6 @@ class MujocoPlant:
         model.dof_solimp[:] = (FRICTION_IMPEDANCE, FRICTION_IMPEDANCE, 0.001, 0.5, 2.0)
         model.opt.noslip_iterations = NOSLIP_ITERATIONS
         model.opt.noslip_tolerance = NOSLIP_TOLERANCE
-        self._dadr = np.array([model.jnt_dofadr[j] for j in jids], dtype=np.int64)
         gears = dict(gears or {})
         for j, gear in gears.items():
             dof = self._dadr[j]
@@ -371,23 +288,16 @@ class MujocoPlant:
         # what only the plant has: joint friction on MuJoCo's joints (the nut's on the screw
         # joint), a payload on the last moving body
         if damping is not None:
-            model.dof_damping[self._dadr] += _nonnegative("plant_damping", damping, n)
+            model.dof_damping[self._dadr] += nonnegative_vector("plant_damping", damping, n,
+                                                                context=ctx)
         if coulomb is not None:
-            model.dof_frictionloss[self._dadr] += _nonnegative("plant_coulomb", coulomb, n)
+            model.dof_frictionloss[self._dadr] += nonnegative_vector("plant_coulomb", coulomb,
+                                                                     n, context=ctx)
         self._eff_fc = model.dof_frictionloss[self._eff_dofs].copy()
         if mass_scale is not None:
             self._scale_bodies(model, as_vector("plant_mass_scale", mass_scale, n))
         if payload is not None and float(payload[0]) != 0.0:
             add_payload(model, int(model.jnt_bodyid[jids[-1]]), *payload)
-        self.limits = (np.zeros(n) if torque_limit is None
-                       else as_vector("torque_limit", torque_limit, n))
-        self._limited = self.limits > 0.0
-        self._any_limit = bool(self._limited.any())
-        self.tj = int(screw_joint)
-        self.transmission = bool(transmission) and self.tj >= 0
-        self.scale = float(scale) if self.tj >= 0 else 1.0
-        self.radius = float(radius)
-        self.lambda_up, self.lambda_down = (float(x) for x in lambdas)
         # 1 / Lambda_u = a - b, 1 / Lambda_d = a + b
         self._a = 0.5 * (1.0 / self.lambda_up + 1.0 / self.lambda_down)
         self._b = 0.5 * (1.0 / self.lambda_down - 1.0 / self.lambda_up)
@@ -428,17 +338,8 @@ class MujocoPlant:
         """The MuJoCo twin of a :class:`pinilc.model.plant.Plant` (its URDF text, locked joints,
         screw, coordinate, Lambdas, gears, and what only it has: ``extra_viscous``,
         ``extra_coulomb``, ``payload``); ``mass_scale`` as ``plant_mass_scale``."""
-        arm = plant.arm
-        if not arm.urdf_xml:
-            raise ModelError(arm.name, "has no URDF text for MuJoCo")
-        return cls(arm.urdf_xml, arm.joint_names, g=plant.g, timestep=timestep,
-                   integrator=integrator, locked=arm.locked, screw_joint=plant.tj,
-                   transmission=plant.transmission, scale=plant.scale, radius=plant.radius,
-                   lambdas=(plant.lambda_up, plant.lambda_down), gears=plant.gears,
-                   mass_scale=mass_scale, torque_limit=torque_limit,
-                   damping=getattr(plant, "extra_viscous", None),
-                   coulomb=getattr(plant, "extra_coulomb", None),
-                   payload=getattr(plant, "payload", None))
+        return cls(timestep=timestep, integrator=integrator, **cls._twin_arguments(
+            plant, mass_scale=mass_scale, torque_limit=torque_limit))
 
     @classmethod
     def from_scenario(cls, scenario, *, timestep=None, integrator=None) -> MujocoPlant:
@@ -462,8 +363,6 @@ class MujocoPlant:
             For ``rotor_inertia`` > 0 (not representable, see the module docstring), a bad
             timestep or integrator.
         """
-        from pinilc.sim.plants import build_plant
-
         if scenario.rotor_inertia > 0.0:
             raise InvalidParameterError(
                 "rotor_inertia", scenario.rotor_inertia,
@@ -473,26 +372,16 @@ class MujocoPlant:
             timestep = getattr(scenario, "mujoco_timestep", None) or scenario.dt
         if integrator is None:
             integrator = getattr(scenario, "mujoco_integrator", None) or DEFAULT_INTEGRATOR
-        plant = build_plant(scenario)
-        mass_scale = None
-        if scenario.mismatched and not scenario.paper_robot:
-            mass_scale = scenario.per_joint("plant_mass_scale", plant.n)
-        return cls.from_plant(plant, timestep=timestep, integrator=integrator,
-                              mass_scale=mass_scale,
-                              torque_limit=scenario.per_joint("torque_limit", plant.n))
+        plant, args = cls._scenario_plant(scenario)
+        return cls.from_plant(plant, timestep=timestep, integrator=integrator, **args)
 
     # ---------------------------------------------------------------- state
     def reset(self, q, v, disturbance: float = 0.0) -> None:
         """Set the state (q, v) in joint coordinates, t = 0, and the disturbance amplitude d_m
         [command units] of d(t) = d_m sin(t) on every joint's command (eq. (6))."""
-        q = as_vector("q", q, self.n).copy()  # as_vector may return the caller's array
-        v = as_vector("v", v, self.n).copy()
-        self._dm = check_real("disturbance", disturbance, context="MujocoPlant.reset")
+        q, v = self._nut_state(q, v, disturbance)
         mj, d = self._mj, self.data
         mj.mj_resetData(self.model, d)
-        if self.tj >= 0:
-            q[self.tj] /= self.scale
-            v[self.tj] /= self.scale
         d.qpos[self._qadr] = q
         d.qvel[self._dadr] = v
         d.time = 0.0
@@ -504,21 +393,11 @@ class MujocoPlant:
         """Simulated time since :meth:`reset` [s]."""
         return float(self.data.time)
 
-    @property
-    def q(self) -> np.ndarray:
-        """Joint coordinates (n,) (the screw joint's y = scale x), a copy."""
-        q = self.data.qpos[self._qadr]
-        if self.tj >= 0:
-            q[self.tj] *= self.scale
-        return q
+    def _positions(self) -> np.ndarray:
+        return self.data.qpos
 
-    @property
-    def v(self) -> np.ndarray:
-        """Joint velocities (n,) in the coordinates, a copy."""
-        v = self.data.qvel[self._dadr]
-        if self.tj >= 0:
-            v[self.tj] *= self.scale
-        return v
+    def _velocities(self) -> np.ndarray:
+        return self.data.qvel
 
     def mass_matrix(self, q) -> np.ndarray:
         """M(q) (n, n) in nut coordinates (x on the screw joint) and pinilc's joint order, from
