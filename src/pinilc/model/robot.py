@@ -391,6 +391,16 @@ class Robot:
             self._visual = build_visual_model(self)
         return self._visual
 
+    def _with_model(self, model) -> Robot:
+        """A copy of this robot on another Pinocchio ``model`` (its own Data; the visual model
+        rebuilt on demand)."""
+        out = type(self).__new__(type(self))
+        out.__dict__.update(self.__dict__)
+        out.model = model
+        out.data = model.createData()
+        out._visual = None
+        return out
+
     def with_inertia_scale(self, scale) -> Robot:
         """A copy whose body j (moved by joint j) has mass, first moments and inertia times
         ``scale[j]`` (a model-mismatch plant; centre of mass and radius of gyration kept)."""
@@ -401,12 +411,7 @@ class Robot:
         for j in range(1, model.njoints):
             I = model.inertias[j]
             model.inertias[j] = pin.Inertia(I.mass * s[j - 1], I.lever, I.inertia * s[j - 1])
-        out = type(self).__new__(type(self))
-        out.__dict__.update(self.__dict__)
-        out.model = model
-        out.data = model.createData()
-        out._visual = None
-        return out
+        return self._with_model(model)
 
     @property
     def payload_joint(self) -> int:
@@ -423,12 +428,7 @@ class Robot:
         model = self.model.copy()
         j = self.payload_joint
         model.inertias[j] = model.inertias[j] + inertia
-        out = type(self).__new__(type(self))
-        out.__dict__.update(self.__dict__)
-        out.model = model
-        out.data = model.createData()
-        out._visual = None
-        return out
+        return self._with_model(model)
 
     def with_length_scale(self, scale: float) -> Robot:
         """A copy with every length times ``scale``: the joints' and frames' placements, the
@@ -446,12 +446,7 @@ class Robot:
             model.inertias[j] = pin.Inertia(I.mass, I.lever * k, I.inertia * k * k)
         for f in model.frames:
             f.placement = pin.SE3(f.placement.rotation, f.placement.translation * k)
-        out = type(self).__new__(type(self))
-        out.__dict__.update(self.__dict__)
-        out.model = model
-        out.data = model.createData()
-        out._visual = None
-        return out
+        return self._with_model(model)
 
     def __repr__(self) -> str:
         src = self.urdf_path if self.urdf_path is not None else "generated"

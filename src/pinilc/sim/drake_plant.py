@@ -96,7 +96,6 @@ from pinilc.sim.simulator_urdf import drake_urdf, root_link
 from pinilc.validation import (
     as_vector,
     check_choice,
-    check_positive,
     check_real,
     nonnegative_vector,
 )
@@ -121,41 +120,20 @@ def _drake():
 
 
 class DrakePlant(ExternalPlant):
-    """A plant simulated by Drake, in a pinilc plant's coordinates (see the module docstring).
+    """A discrete Drake ``MultibodyPlant`` of a pinilc plant (see the module docstring).
 
-    Build it with :meth:`from_scenario` (the scenario's true plant) or :meth:`from_plant`.
+    Its constructor takes :class:`~pinilc.sim.external_plant.ExternalPlant`'s arguments (the
+    robot, its coordinates, the mass scale and torque limits), filled by :meth:`from_scenario`
+    (the scenario's true plant) and :meth:`from_plant` (a Plant's twin), and Drake's:
 
     Parameters
     ----------
-    urdf_xml : str
-        The robot's URDF text (geometry is ignored).
-    joint_names : sequence of str
-        The movable joints in pinilc's order (the n coordinates).
-    g : float
-        Gravitational acceleration [m/s^2] along -z.
     timestep : float
         Drake's discrete time step h [s].
     approximation : str
         Drake's discrete solver, one of :data:`APPROXIMATIONS`.
-    locked : mapping, optional
-        ``{joint name: value}`` of joints fixed at a reference value [rad or m].
-    screw_joint : int
-        The joint the screw drives (0-based), -1 for none.
-    transmission : bool
-        The screw joint's command is the motor torque T (``screw_angle``, ``nut_position``);
-        False: the nut force F (``direct``).
-    scale : float
-        y = scale x on the screw joint (1 / (r tan(delta)) in ``screw_angle``, else 1).
-    radius : float
-        Mean thread radius r [m].
-    lambdas : (float, float)
-        (Lambda_u, Lambda_d) of eq. (3) (Lambda_d negative under the ``signed`` convention).
     gears : mapping, optional
         ``{joint index: Gear}`` (rotor inertia, Coulomb and viscous friction, efficiency).
-    mass_scale : sequence of float, optional
-        Mass and inertia factor of the bodies each joint moves (``plant_mass_scale``).
-    torque_limit : sequence of float, optional
-        |u_j| <= limit_j on the commands (0 = none), applied before the disturbance.
     damping, coulomb : sequence of float, optional
         Joint friction beyond the gears' (``plant_damping``, ``plant_coulomb``), per joint in
         pinilc's order, on Drake's joint (the nut's prismatic joint on the screw joint: N s/m,
@@ -170,10 +148,8 @@ class DrakePlant(ExternalPlant):
 
     Attributes
     ----------
-    n : int
-        Number of joints (coordinates).
-    timestep : float
-        h [s].
+    n, timestep
+        As :class:`~pinilc.sim.external_plant.ExternalPlant`.
     plant, context : pydrake MultibodyPlant and its Context
         Drake's plant and this plant's own context.
     """
@@ -195,14 +171,12 @@ class DrakePlant(ExternalPlant):
         from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
 
         ctx = "DrakePlant"
-        self.timestep = h = check_positive("timestep", timestep, unit="s", context=ctx)
-        check_choice("approximation", approximation, APPROXIMATIONS, context=ctx)
-        self.approximation = approximation
-        names = tuple(joint_names)
-        self._set_coordinates(names, screw_joint=screw_joint, transmission=transmission,
-                              scale=scale, radius=radius, lambdas=lambdas,
-                              torque_limit=torque_limit)
-        n = self.n
+        self.approximation = check_choice("approximation", approximation, APPROXIMATIONS,
+                                          context=ctx)
+        names = self._set_coordinates(joint_names, timestep, screw_joint=screw_joint,
+                                      transmission=transmission, scale=scale, radius=radius,
+                                      lambdas=lambdas, torque_limit=torque_limit)
+        n, h = self.n, self.timestep
         gears = dict(gears or {})
         damping = (np.zeros(n) if damping is None
                    else nonnegative_vector("plant_damping", damping, n, context=ctx))
@@ -471,36 +445,9 @@ class DrakePlant(ExternalPlant):
         return b[self._dadr]
 
     # ---------------------------------------------------------------- stepping
-    def advance(self, u, steps: int) -> None:
-        """Hold the command u (n,) for ``steps`` discrete steps of Drake's plant.
-
-        Parameters
-        ----------
-        u : array_like
-            Commands in the coordinate's units: the motor torque T [N m] on the screw joint
-            (``screw_angle``, ``nut_position``), the nut force [N] in ``direct``, joint torques
-            [N m] (forces [N]) elsewhere; clipped to ``torque_limit``. Each step adds
-            d_m sin(t) to every joint's command.
-        steps : int
-            Number of steps (>= 1).
-
-        Raises
-        ------
-        ShapeError
-            If ``u`` is not a finite (n,) vector.
-        InvalidParameterError
-            If ``steps`` is not an integer >= 1.
-        SimulationError
-            If the state becomes non-finite (or beyond :data:`STATE_BOUND`).
-        """
-        u = np.array(u, dtype=float)
-        if u.shape != (self.n,) or not math.isfinite(sum(u.tolist())):
-            u = as_vector("u", u, self.n)
-        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-            raise InvalidParameterError("steps", steps, "an integer >= 1", "DrakePlant.advance")
-        if self._any_limit:
-            lim = self.limits[self._limited]
-            u[self._limited] = np.clip(u[self._limited], -lim, lim)
+    def _advance(self, u: np.ndarray, steps: int) -> None:
+        """:meth:`ExternalPlant.advance` on Drake: ``steps`` discrete steps (``u`` checked and
+        clipped); the state beyond :data:`STATE_BOUND` is a diverged plant."""
         plant, context, scratch = self.plant, self.context, self._scratch
         n, h, dm, tj = self.n, self.timestep, self._dm, self.tj
         dadr, identity = self._dadr, self._identity

@@ -10,21 +10,63 @@ supplies its model, its step (``advance``) and :meth:`_positions` / :meth:`_velo
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from pinilc.validation import as_vector, check_real
+from pinilc.errors import InvalidParameterError
+from pinilc.validation import as_vector, check_positive, check_real
 
 
 class ExternalPlant:
-    """A plant another simulator steps, in a pinilc plant's coordinates."""
+    """A plant another simulator steps, in a pinilc plant's coordinates.
+
+    The constructor arguments every subclass takes (besides its engine's own):
+
+    Parameters
+    ----------
+    urdf_xml : str
+        The robot's URDF text (geometry is ignored).
+    joint_names : sequence of str
+        The movable joints in pinilc's order (the n coordinates).
+    g : float
+        Gravitational acceleration [m/s^2] along -z.
+    locked : mapping, optional
+        ``{joint name: value}`` of joints fixed at a reference value [rad or m].
+    screw_joint : int
+        The joint the screw drives (0-based), -1 for none.
+    transmission : bool
+        The screw joint's command is the motor torque T (``screw_angle``, ``nut_position``);
+        False: the nut force F (``direct``).
+    scale : float
+        y = scale x on the screw joint (1 / (r tan(delta)) in ``screw_angle``, else 1).
+    radius : float
+        Mean thread radius r [m].
+    lambdas : (float, float)
+        (Lambda_u, Lambda_d) of eq. (3) (Lambda_d negative under the ``signed`` convention).
+    mass_scale : sequence of float, optional
+        Mass and inertia factor of the bodies each joint moves (``plant_mass_scale``).
+    torque_limit : sequence of float, optional
+        |u_j| <= limit_j on the commands (0 = none), applied before the disturbance.
+
+    Attributes
+    ----------
+    n : int
+        Number of joints (coordinates).
+    timestep : float
+        The engine's step h [s].
+    """
 
     #: the engine's name in messages (the subclass's)
     ENGINE = "external plant"
 
-    def _set_coordinates(self, joint_names, *, screw_joint: int, transmission: bool,
-                         scale: float, radius: float, lambdas, torque_limit) -> None:
-        """n, the screw joint tj (-1: none), whether it has a screw, y / x = scale, the
-        screw's radius and (Lambda_u, Lambda_d), the torque limits (0 = none)."""
+    def _set_coordinates(self, joint_names, timestep, *, screw_joint: int, transmission: bool,
+                         scale: float, radius: float, lambdas, torque_limit) -> tuple[str, ...]:
+        """The engine's step h (checked), n, the screw joint tj (-1: none), whether it has a
+        screw, y / x = scale, the screw's radius and (Lambda_u, Lambda_d), the torque limits
+        (0 = none); returns the joint names."""
+        self.timestep = check_positive("timestep", timestep, unit="s",
+                                       context=type(self).__name__)
         names = tuple(joint_names)
         self.n = n = len(names)
         self.tj = int(screw_joint)
@@ -36,6 +78,7 @@ class ExternalPlant:
                        else as_vector("torque_limit", torque_limit, n))
         self._limited = self.limits > 0.0
         self._any_limit = bool(self._limited.any())
+        return names
 
     # ---------------------------------------------------------------- constructors
     @classmethod
@@ -69,6 +112,44 @@ class ExternalPlant:
             mass_scale = scenario.per_joint("plant_mass_scale", plant.n)
         return plant, dict(mass_scale=mass_scale,
                            torque_limit=scenario.per_joint("torque_limit", plant.n))
+
+    # ---------------------------------------------------------------- stepping
+    def advance(self, u, steps: int) -> None:
+        """Hold the command u (n,) for ``steps`` steps of the engine.
+
+        Parameters
+        ----------
+        u : array_like
+            Commands in the coordinate's units: the motor torque T [N m] on the screw joint
+            (``screw_angle``, ``nut_position``), the nut force [N] in ``direct``, joint torques
+            [N m] (forces [N]) elsewhere; clipped to ``torque_limit``. Each step adds
+            d_m sin(t) to every joint's command.
+        steps : int
+            Number of the engine's steps (>= 1).
+
+        Raises
+        ------
+        ShapeError
+            If ``u`` is not a finite (n,) vector.
+        InvalidParameterError
+            If ``steps`` is not an integer >= 1.
+        SimulationError
+            If the engine finds the state non-finite or diverged.
+        """
+        u = np.array(u, dtype=float)  # a copy; validated below only when it looks wrong
+        if u.shape != (self.n,) or not math.isfinite(sum(u.tolist())):
+            u = as_vector("u", u, self.n)
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise InvalidParameterError("steps", steps, "an integer >= 1",
+                                        f"{type(self).__name__}.advance")
+        if self._any_limit:
+            lim = self.limits[self._limited]
+            u[self._limited] = np.clip(u[self._limited], -lim, lim)
+        self._advance(u, int(steps))
+
+    def _advance(self, u: np.ndarray, steps: int) -> None:
+        """The engine's steps under the checked, clipped command ``u``."""
+        raise NotImplementedError
 
     # ---------------------------------------------------------------- state
     def _positions(self) -> np.ndarray:

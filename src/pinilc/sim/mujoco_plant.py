@@ -102,7 +102,7 @@ from pinilc.errors import (
 )
 from pinilc.sim.external_plant import ExternalPlant
 from pinilc.sim.simulator_urdf import mujoco_urdf
-from pinilc.validation import as_vector, check_choice, check_positive, nonnegative_vector
+from pinilc.validation import as_vector, check_choice, nonnegative_vector
 
 #: MuJoCo's integrators (the ``integrator`` argument, scenario key ``mujoco_integrator``)
 INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
@@ -174,39 +174,18 @@ def add_payload(model, body: int, mass: float, com) -> None:
 class MujocoPlant(ExternalPlant):
     """A plant simulated by MuJoCo, in a pinilc plant's coordinates (see the module docstring).
 
-    Build it with :meth:`from_scenario` (the scenario's true plant) or :meth:`from_plant`.
+    Parameters: :class:`~pinilc.sim.external_plant.ExternalPlant`'s (the robot, its
+    coordinates, the mass scale and torque limits; :meth:`from_scenario` and
+    :meth:`from_plant` fill them) and MuJoCo's own:
 
     Parameters
     ----------
-    urdf_xml : str
-        The robot's URDF text (geometry is ignored).
-    joint_names : sequence of str
-        The movable joints in pinilc's order (the n coordinates).
-    g : float
-        Gravitational acceleration [m/s^2] along -z.
     timestep : float
         MuJoCo's timestep h [s] (one mj_step).
     integrator : str
         One of :data:`INTEGRATORS`.
-    locked : mapping, optional
-        ``{joint name: value}`` of joints fixed at a reference value [rad or m].
-    screw_joint : int
-        The joint the screw drives (0-based), -1 for none.
-    transmission : bool
-        The screw joint's command is the motor torque T (``screw_angle``, ``nut_position``);
-        False: the nut force F (``direct``).
-    scale : float
-        y = scale x on the screw joint (1 / (r tan(delta)) in ``screw_angle``, else 1).
-    radius : float
-        Mean thread radius r [m].
-    lambdas : (float, float)
-        (Lambda_u, Lambda_d) of eq. (3) (Lambda_d negative under the ``signed`` convention).
     gears : mapping, optional
         ``{joint index: Gear}`` (armature, Coulomb and viscous friction).
-    mass_scale : sequence of float, optional
-        Mass and inertia factor of the bodies each joint moves (``plant_mass_scale``).
-    torque_limit : sequence of float, optional
-        |u_j| <= limit_j on the commands (0 = none), applied before the disturbance.
     damping, coulomb : sequence of float, optional
         Joint friction beyond the gears' (``plant_damping``, ``plant_coulomb``), per joint in
         pinilc's order, on MuJoCo's joint (the nut's slide on the screw joint: N s/m, N):
@@ -219,10 +198,8 @@ class MujocoPlant(ExternalPlant):
 
     Attributes
     ----------
-    n : int
-        Number of joints (coordinates).
-    timestep : float
-        h [s].
+    n, timestep
+        As :class:`~pinilc.sim.external_plant.ExternalPlant`.
     model, data : mujoco.MjModel, mujoco.MjData
         MuJoCo's model and data (this plant's own).
     """
@@ -239,13 +216,10 @@ class MujocoPlant(ExternalPlant):
                  torque_limit=None, damping=None, coulomb=None, payload=None):
         mujoco = _mujoco()
         ctx = "MujocoPlant"
-        self.timestep = check_positive("timestep", timestep, unit="s", context=ctx)
-        check_choice("integrator", integrator, INTEGRATORS, context=ctx)
-        self.integrator = integrator
-        names = tuple(joint_names)
-        self._set_coordinates(names, screw_joint=screw_joint, transmission=transmission,
-                              scale=scale, radius=radius, lambdas=lambdas,
-                              torque_limit=torque_limit)
+        self.integrator = check_choice("integrator", integrator, INTEGRATORS, context=ctx)
+        names = self._set_coordinates(joint_names, timestep, screw_joint=screw_joint,
+                                      transmission=transmission, scale=scale, radius=radius,
+                                      lambdas=lambdas, torque_limit=torque_limit)
         n = self.n
         try:
             model = mujoco.MjModel.from_xml_string(mujoco_urdf(urdf_xml, locked))
@@ -416,36 +390,8 @@ class MujocoPlant(ExternalPlant):
         return full[np.ix_(self._dadr, self._dadr)]
 
     # ---------------------------------------------------------------- stepping
-    def advance(self, u, steps: int) -> None:
-        """Hold the command u (n,) for ``steps`` mj_step calls.
-
-        Parameters
-        ----------
-        u : array_like
-            Commands in the coordinate's units: the motor torque T [N m] on the screw joint
-            (``screw_angle``, ``nut_position``), the nut force [N] in ``direct``, joint torques
-            [N m] (forces [N]) elsewhere; clipped to ``torque_limit``. Each step adds
-            d_m sin(t) to every joint's command.
-        steps : int
-            Number of mj_step calls (>= 1).
-
-        Raises
-        ------
-        ShapeError
-            If ``u`` is not a finite (n,) vector.
-        InvalidParameterError
-            If ``steps`` is not an integer >= 1.
-        SimulationError
-            If MuJoCo finds the state or the accelerations non-finite (or beyond 1e10).
-        """
-        u = np.array(u, dtype=float)  # a copy; validated below only when it looks wrong
-        if u.shape != (self.n,) or not math.isfinite(sum(u.tolist())):
-            u = as_vector("u", u, self.n)
-        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-            raise InvalidParameterError("steps", steps, "an integer >= 1", "MujocoPlant.advance")
-        if self._any_limit:
-            lim = self.limits[self._limited]
-            u[self._limited] = np.clip(u[self._limited], -lim, lim)
+    def _advance(self, u: np.ndarray, steps: int) -> None:
+        """:meth:`ExternalPlant.advance` on MuJoCo (``u`` checked and clipped)."""
         if self._eff_joints.size:
             ue = u[self._eff_joints]
             self._friction[self._eff_dofs] = self._eff_fc + self._eff_alpha * np.abs(ue)

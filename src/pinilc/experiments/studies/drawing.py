@@ -17,6 +17,11 @@ def engines_line(counts: dict[str, int]) -> str:
               "both engines run the same step).")
 
 
+def opening(setting: str, engines: dict[str, int]) -> list[str]:
+    """A report's first lines: its setting and the engines line (:func:`engines_line`)."""
+    return [setting, "", engines_line(engines), ""]
+
+
 def status_text(run: dict) -> str:
     """``ok``, or ``diverged (message)``, from a run's ``status`` and ``message``."""
     if run["status"] == "ok":

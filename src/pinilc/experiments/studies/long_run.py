@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 from pinilc.experiments.studies.drawing import (
-    engines_line,
     figure,
     iteration_axis,
+    opening,
     pick_iterations,
     semilog,
     status_text,
@@ -143,15 +143,16 @@ def render(tables: dict) -> tuple[list[str], list]:
     """The report lines and ``[(name, figure, caption)]``, from :func:`measure`'s tables."""
     st, runs, floor = tables["setting"], tables["runs"], tables["floor"]
     n_it, rate = st["iterations"], st["rate"]
-    L = [f"Setting: the paper's experiment (eq. (7), Kp = Kd = 10, Gamma = 15 I5, 4 s trials, "
-         f"dt = {st['dt']:g} s, implicit scheme, exact sgn unless noted) run for {n_it} "
-         "iterations in each joint-1 coordinate, with the paper's disturbance "
-         "(d_m ~ U[-1, 1] drawn per iteration, seed 0) and without it. Two more runs: the "
-         "boundary layer tanh(e'/1e-3) in place of sgn(e'), and a sampled-data (digital) "
-         f"controller at {rate / 1000:g} kHz with zero-order hold in `nut_position` (the law "
-         "evaluated from the measured e' at each sample; `screw_angle` cannot run sampled at "
-         "this rate, see the study `actuator`).", ""]
-    L += [engines_line(tables["engines"]), ""]
+    setting = (
+        f"Setting: the paper's experiment (eq. (7), Kp = Kd = 10, Gamma = 15 I5, 4 s trials, "
+        f"dt = {st['dt']:g} s, implicit scheme, exact sgn unless noted) run for {n_it} "
+        "iterations in each joint-1 coordinate, with the paper's disturbance "
+        "(d_m ~ U[-1, 1] drawn per iteration, seed 0) and without it. Two more runs: the "
+        "boundary layer tanh(e'/1e-3) in place of sgn(e'), and a sampled-data (digital) "
+        f"controller at {rate / 1000:g} kHz with zero-order hold in `nut_position` (the law "
+        "evaluated from the measured e' at each sample; `screw_angle` cannot run sampled at "
+        "this rate, see the study `actuator`).")
+    L = opening(setting, tables["engines"])
     rows = []
     for label, t in runs.items():
         e = np.asarray(t["max_abs_e"], dtype=float)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pinilc.experiments.studies.drawing import engines_line, figure, status_text
+from pinilc.experiments.studies.drawing import figure, opening, status_text
 from pinilc.experiments.studies.running import QUICK, engine_counts, metric_array
 from pinilc.output.markdown import fmt, table
 from pinilc.sim.scenario import Scenario
@@ -92,17 +92,17 @@ def render(tables: dict) -> tuple[list[str], list]:
     """The report lines and ``[(name, figure, caption)]``, from :func:`measure`'s tables."""
     runs, st = tables["runs"], tables["setting"]
     groups = st["groups"]
-    L = [f"Setting: the paper's experiment in `screw_angle` ({st['iterations']} iterations); "
-         "the simulated plant's masses m1..m3, lengths l1, l2 and the screw's friction f "
-         "(hence Lambda by eq. (4)) are scaled, the controller keeps the nominal values (for "
-         "eq. (7) only psi13 = g r Lambda is model-based; computed torque and PD+ use the "
-         "whole nominal M, C, G). Computed torque runs with the paper's gains (as "
-         "accelerations: Kp = Kd = 10 gives a 3 rad/s loop) and with stiff gains (Kp = 1e4, "
-         "Kd = 200: 100 rad/s, critically damped). The main table has no disturbance, so that "
-         "the model error is all that differs from the nominal run; the paper's disturbance "
-         f"(d_m ~ U[-1, 1], seed 0) is added for {len(groups[1][1])} of the plants below it.",
-         ""]
-    L += [engines_line(tables["engines"]), ""]
+    setting = (
+        f"Setting: the paper's experiment in `screw_angle` ({st['iterations']} iterations); "
+        "the simulated plant's masses m1..m3, lengths l1, l2 and the screw's friction f "
+        "(hence Lambda by eq. (4)) are scaled, the controller keeps the nominal values (for "
+        "eq. (7) only psi13 = g r Lambda is model-based; computed torque and PD+ use the "
+        "whole nominal M, C, G). Computed torque runs with the paper's gains (as "
+        "accelerations: Kp = Kd = 10 gives a 3 rad/s loop) and with stiff gains (Kp = 1e4, "
+        "Kd = 200: 100 rad/s, critically damped). The main table has no disturbance, so that "
+        "the model error is all that differs from the nominal run; the paper's disturbance "
+        f"(d_m ~ U[-1, 1], seed 0) is added for {len(groups[1][1])} of the plants below it.")
+    L = opening(setting, tables["engines"])
     for amp, cs in groups:
         rows = []
         for cl in MISMATCH_CONTROLLERS:

@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from pinilc.experiments.studies.drawing import (
-    engines_line,
     figure,
     iteration_axis,
+    opening,
     semilog,
     status_text,
 )
@@ -116,15 +116,16 @@ def render(tables: dict) -> tuple[list[str], list]:
     """The report lines and figures, from :func:`measure`'s tables only."""
     runs, st = tables["runs"], tables["setting"]
     ps, rs = st["paper"], st["robots"]
-    L = [f"Setting: the paper's arm, {ps['iterations']} iterations of {ps['duration']:g} s at "
-         f"dt = {ps['dt']:g} s, eq. (7) with the implicit servo law at 2 kHz, no disturbance; "
-         f"the UR5 and the Panda, {rs['iterations']} iterations of {rs['duration']:g} s at "
-         f"dt = {rs['dt']:g} s, eq. (7) generalised at 1 kHz. 'builtin' is pinilc's plant "
-         "(the simulator's sampled regime); 'mujoco' the same controller "
-         "(pinilc.ServoController, its nominal model only) in an outer loop over MuJoCo's "
-         "mj_step (implicitfast at the same dt; MuJoCo's own rigid-body dynamics from the "
-         "URDF; the screw's Lambda as a force and MuJoCo friction on the nut).", ""]
-    L += [engines_line(tables["engines"]), ""]
+    setting = (
+        f"Setting: the paper's arm, {ps['iterations']} iterations of {ps['duration']:g} s at "
+        f"dt = {ps['dt']:g} s, eq. (7) with the implicit servo law at 2 kHz, no disturbance; "
+        f"the UR5 and the Panda, {rs['iterations']} iterations of {rs['duration']:g} s at "
+        f"dt = {rs['dt']:g} s, eq. (7) generalised at 1 kHz. 'builtin' is pinilc's plant "
+        "(the simulator's sampled regime); 'mujoco' the same controller "
+        "(pinilc.ServoController, its nominal model only) in an outer loop over MuJoCo's "
+        "mj_step (implicitfast at the same dt; MuJoCo's own rigid-body dynamics from the "
+        "URDF; the screw's Lambda as a force and MuJoCo friction on the nut).")
+    L = opening(setting, tables["engines"])
     L += ["Rule: max|e_j| falls at least "
           f"{st['target_ratio']:g}x from iteration 1 to the last, or ends within "
           f"{st['floor_factor']:g}x of the integration floor (dt/2 times the spread of q'_d); "

@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from pinilc.experiments.studies.drawing import (
-    engines_line,
     figure,
     iteration_axis,
+    opening,
     semilog,
     status_text,
 )
@@ -105,15 +105,16 @@ def measure(runs: dict, quick: bool = False) -> dict:
 def render(tables: dict) -> tuple[list[str], list]:
     """The report lines and figures, from :func:`measure`'s tables only."""
     runs, st, claims = tables["runs"], tables["setting"], tables["claims"]
-    L = [f"Setting: {st['iterations']} iterations of {st['duration']:g} s at dt = "
-         f"{st['dt']:g} s on the Pinocchio engine (ABA/CRBA of each robot's URDF from "
-         "example-robot-data; the Panda's fingers locked). q_d: one sinusoid per joint inside "
-         "the URDF's position and velocity limits (amplitude <= 0.5 rad, frequency <= 0.5 Hz, "
-         "peak acceleration <= 10 rad/s^2). Gains: the paper's Kp = Kd = 10 and Gamma = 15 "
-         "for every controller; the regressor ILC at its default rate on a robot, 100 1/s, and "
-         "at 20 1/s (the paper arm's default). The plants 'masses +-20 %' "
-         "scale every link's mass and inertia; the controllers keep the nominal model.", ""]
-    L += [engines_line(tables["engines"]), ""]
+    setting = (
+        f"Setting: {st['iterations']} iterations of {st['duration']:g} s at dt = "
+        f"{st['dt']:g} s on the Pinocchio engine (ABA/CRBA of each robot's URDF from "
+        "example-robot-data; the Panda's fingers locked). q_d: one sinusoid per joint inside "
+        "the URDF's position and velocity limits (amplitude <= 0.5 rad, frequency <= 0.5 Hz, "
+        "peak acceleration <= 10 rad/s^2). Gains: the paper's Kp = Kd = 10 and Gamma = 15 "
+        "for every controller; the regressor ILC at its default rate on a robot, 100 1/s, and "
+        "at 20 1/s (the paper arm's default). The plants 'masses +-20 %' "
+        "scale every link's mass and inertia; the controllers keep the nominal model.")
+    L = opening(setting, tables["engines"])
     L += ["The integration floor (dt/2 times the spread of q'_d, the error the semi-implicit "
           "Euler position update leaves for a velocity that tracks exactly) per joint: "]
     for r in ROBOTS:

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 from pinilc.experiments.studies.drawing import (
-    engines_line,
     figure,
     iteration_axis,
+    opening,
     semilog,
     status_text,
 )
@@ -121,18 +121,19 @@ def measure(runs: dict, quick: bool = False) -> dict:
 def render(tables: dict) -> tuple[list[str], list]:
     """The report lines and ``[(name, figure, caption)]``, from :func:`measure`'s tables."""
     runs, n_it = tables["runs"], tables["iterations"]
-    L = [f"Setting: the paper's experiment for {n_it} iterations with its disturbance "
-         "(d_m ~ U[-1, 1] drawn per iteration, seed 0), Kp = Kd = 10, Gamma = 15 I5, in two "
-         "discretisations of the same law: **continuous** — the paper's continuous-time law "
-         "as the project simulates it (implicit step, exact sgn, `screw_angle`); **sampled** — "
-         f"a digital controller at {SAMPLED_RATE / 1000:g} kHz with zero-order hold in "
-         "`nut_position` (the law and the theta update evaluated from the measured e' at "
-         "each sample; `screw_angle` cannot be sampled at this rate, see the study "
-         "`actuator`). The variants (`adaptation` key, laws in "
-         "`pinilc.control.robust_adaptive_ilc`): projection of theta onto the box "
-         "|theta_j| <= b, leakage theta_i = (1 - gamma_l) theta_{i-1} + Gamma phi^T e', dead "
-         "zone (no update while every |e'_j| is below the width, rad/s or m/s).", ""]
-    L += [engines_line(tables["engines"]), ""]
+    setting = (
+        f"Setting: the paper's experiment for {n_it} iterations with its disturbance "
+        "(d_m ~ U[-1, 1] drawn per iteration, seed 0), Kp = Kd = 10, Gamma = 15 I5, in two "
+        "discretisations of the same law: **continuous** — the paper's continuous-time law "
+        "as the project simulates it (implicit step, exact sgn, `screw_angle`); **sampled** — "
+        f"a digital controller at {SAMPLED_RATE / 1000:g} kHz with zero-order hold in "
+        "`nut_position` (the law and the theta update evaluated from the measured e' at "
+        "each sample; `screw_angle` cannot be sampled at this rate, see the study "
+        "`actuator`). The variants (`adaptation` key, laws in "
+        "`pinilc.control.robust_adaptive_ilc`): projection of theta onto the box "
+        "|theta_j| <= b, leakage theta_i = (1 - gamma_l) theta_{i-1} + Gamma phi^T e', dead "
+        "zone (no update while every |e'_j| is below the width, rad/s or m/s).")
+    L = opening(setting, tables["engines"])
     for setting in ROBUST_SETTINGS:
         rows = []
         for label, t in runs.items():

@@ -21,7 +21,12 @@ import importlib.util
 
 import numpy as np
 
-from pinilc.experiments.studies.drawing import engines_line, figure, iteration_axis, semilog
+from pinilc.experiments.studies.drawing import (
+    figure,
+    iteration_axis,
+    opening,
+    semilog,
+)
 from pinilc.experiments.studies.running import engine_counts, metric_array
 from pinilc.output.markdown import fmt, table, verdict
 from pinilc.sim.scenario import Scenario
@@ -171,13 +176,14 @@ def measure(runs: dict, quick: bool = False) -> dict:
 def render(tables: dict) -> tuple[list[str], list]:
     """The report lines and figures, from :func:`measure`'s tables only."""
     st, runs = tables["setting"], tables["runs"]
-    L = [f"Setting: {st['iterations']} trials of {st['duration']:g} s, the controller at "
-         f"{st['control_rate']:g} Hz with a {st['delay']}-sample delay (implicit servo law), "
-         f"no disturbance; plants stepped at dt = {st['dt']:g} s by "
-         f"{' and '.join(st['engines_here'])} (pinilc.ServoController in an outer loop; the "
-         "controller knows only its nominal model). The unknown plant's keys: "
-         "plant_mass_scale, plant_damping, plant_coulomb, plant_payload_mass.", ""]
-    L += [engines_line(tables["engines"]), ""]
+    setting = (
+        f"Setting: {st['iterations']} trials of {st['duration']:g} s, the controller at "
+        f"{st['control_rate']:g} Hz with a {st['delay']}-sample delay (implicit servo law), "
+        f"no disturbance; plants stepped at dt = {st['dt']:g} s by "
+        f"{' and '.join(st['engines_here'])} (pinilc.ServoController in an outer loop; the "
+        "controller knows only its nominal model). The unknown plant's keys: "
+        "plant_mass_scale, plant_damping, plant_coulomb, plant_payload_mass.")
+    L = opening(setting, tables["engines"])
     L += [f"Rule per joint: trial {st['trial']} ends at <= {st['ratio']:g}x trial 1's max|e_j|, "
           f"or within {st['nominal_factor']:g}x what the same law reaches on the nominal plant "
           "(plant = the model) at the same rate, delay and engine.", ""]
