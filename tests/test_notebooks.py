@@ -32,12 +32,13 @@ NOTEBOOK_TIMEOUT = 300
 TOTAL_BUDGET = 180
 #: The notebooks pinilc ships (a missing one is a failure, not a silently smaller suite).
 EXPECTED = ("01_model_and_errata", "02_screw_nut_transmission", "03_reproduce_the_paper",
-            "04_lambda_and_friction", "05_viewer", "06_your_robot", "07_your_loop")
+            "04_lambda_and_friction", "05_viewer", "06_your_robot", "07_your_loop",
+            "08_unknown_plant")
 #: Least number of inline figures each notebook draws (a figure that silently stops rendering,
 #: e.g. a matplotlib Figure shown as text, fails the test).
 MIN_FIGURES = {"01_model_and_errata": 1, "02_screw_nut_transmission": 3,
                "03_reproduce_the_paper": 14, "04_lambda_and_friction": 2, "06_your_robot": 2,
-               "07_your_loop": 1}
+               "07_your_loop": 1, "08_unknown_plant": 1}
 #: A code line that defines a function or a class (logic belongs in the package).
 DEFINITION = re.compile(r"^\s*(async\s+def|def|class)\s+\w")
 QUICK_LINE = 'QUICK = os.environ.get("PINILC_NOTEBOOK_QUICK") == "1"'

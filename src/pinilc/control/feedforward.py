@@ -42,10 +42,11 @@ dR/dq = (M - M^) s^2 + d(b - b^)/dq. Under the implicit law S_cl is small (the s
 corrects a velocity error within a sample), so the second term is small and the condition is
 g < 2; under a PD-like loop (``"zoh"``, S_cl = (M^ s^2 + Kd s + Kp)^-1 with the joint's nominal
 m_jj) the term tends to ||(M - M^) M^-1|| at high frequency, so for mass errors up to +-30 %
-(||Delta|| <= 0.3) it holds for every g <= 1 below the Q-filter's cut-off. The default
-g = 0.5 halves the noise of r (the second difference of the measured positions over T) from
-trial to trial. The cut-off bounds what Q passes of that noise: 20 Hz at 1 kHz keeps r's
-quantisation noise (about dq / T^2 per sample) down by the filter's sqrt(f_Q T).
+(||Delta|| <= 0.3) it holds for every g <= 1 below the Q-filter's cut-off. With the default
+g = 0.5, f is a geometric average of the trials' r (weights 1/2, 1/4, ...; the update test
+checks the arithmetic), which matters because one trial's r carries the noise of a second
+difference of the measured positions over T (with an encoder of step dq, about dq / T^2); the
+default cut-off, 20 Hz, keeps Q's band far below a 1 kHz control rate.
 
 Where it lives: the residual r is measured in :func:`pinilc.sim.servo.sample` (the sampled
 controller, which has the nominal model's M^, b^ at every sample), f is added to the command

@@ -376,11 +376,6 @@ class DrakePlant(ExternalPlant):
             or solver.
         """
         _drake()
-        if not scenario.paper_robot and tuple(scenario.plant_length_scale) != (1.0, 1.0):
-            raise InvalidParameterError(
-                "plant_length_scale", list(scenario.plant_length_scale), "1 with plant = "
-                "'drake' on a robot from a URDF (Drake reads the URDF text, whose geometry "
-                "pinilc does not rewrite); the built-in plant scales it", "DrakePlant")
         if timestep is None:
             timestep = getattr(scenario, "drake_timestep", None) or scenario.dt
         plant, args = cls._scenario_plant(scenario)

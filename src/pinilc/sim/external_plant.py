@@ -99,13 +99,19 @@ class ExternalPlant:
                     damping=plant.extra_viscous, coulomb=plant.extra_coulomb,
                     payload=plant.payload)
 
-    @staticmethod
-    def _scenario_plant(scenario):
+    @classmethod
+    def _scenario_plant(cls, scenario):
         """(the scenario's true plant, ``{mass_scale, torque_limit}`` for :meth:`from_plant`):
         a robot from a URDF takes ``plant_mass_scale`` in the engine (the paper's arm has it in
-        its generated URDF)."""
+        its generated URDF); ``plant_length_scale`` refused on a robot from a URDF."""
         from pinilc.sim.plants import build_plant
 
+        if not scenario.paper_robot and tuple(scenario.plant_length_scale) != (1.0, 1.0):
+            raise InvalidParameterError(
+                "plant_length_scale", list(scenario.plant_length_scale),
+                f"1 for the {cls.ENGINE} plant of a robot from a URDF (it reads the URDF text, "
+                "whose geometry pinilc does not rewrite); the built-in plant scales it",
+                cls.__name__)
         plant = build_plant(scenario)
         mass_scale = None
         if scenario.mismatched and not scenario.paper_robot:

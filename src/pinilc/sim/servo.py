@@ -316,10 +316,7 @@ def _observe(S, X, k, nom, mem_prev):
         steady = hist[2] >= 2 and hist[0] == hist[1] and hist[0] == (1 if up else 0)
         turned = hist[0] != (1 if up else 0)
         for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += X.sv_My1[i, j] * (X.sv_vm[j] - X.sv_vm1[j])
-            est = (acc / S.hc - X.sv_u[slot, i] + X.sv_b1[i]
+            est = (_model_error(S, X, slot, i)
                    + feedforward.value(S, mem_prev, k - S.hold, i))
             if turned and S.transmission and i == tj:
                 # the screw turned over the last sample: its Lambda switched inside it, the
@@ -334,6 +331,17 @@ def _observe(S, X, k, nom, mem_prev):
     hist[0] = 1 if up else 0
     hist[2] = hist[2] + 1 if k > 0 else 1
     _keep_model(S, X, nom, up)
+
+
+@jit_inline
+def _model_error(S, X, slot, i):
+    """Joint i's prediction error of the nominal model over the last sample, M^ (v_k -
+    v_{k-1}) / T - (u_{k-1} - b^) (M^, b^ kept from the last sample, u_{k-1} the command of
+    queue ``slot``): what the observer estimates, minus what the learned feedforward learns."""
+    acc = 0.0
+    for j in range(S.n):
+        acc += X.sv_My1[i, j] * (X.sv_vm[j] - X.sv_vm1[j])
+    return acc / S.hc - X.sv_u[slot, i] + X.sv_b1[i]
 
 
 @jit_inline
@@ -369,10 +377,7 @@ def _learn_residual(S, X, k, nom, mem):
         slot = (k // S.hold - 1) % SLOTS
         turned = tj >= 0 and S.transmission and (X.sv_vm1[tj] >= 0.0) != up
         for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += X.sv_My1[i, j] * (X.sv_vm[j] - X.sv_vm1[j])
-            r = X.sv_u[slot, i] - X.sv_b1[i] - acc / S.hc
+            r = -_model_error(S, X, slot, i)
             if turned and i == tj:
                 r = mem[row - S.hold, c0 + n + i] if row > 0 else 0.0
             mem[row, c0 + n + i] = r

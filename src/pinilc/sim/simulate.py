@@ -21,6 +21,7 @@ from pinilc.sim.engines import build, codegen, select_engine
 from pinilc.sim.engines.pinocchio import Dynamics
 from pinilc.sim.plants import build_plant
 from pinilc.sim.results import Experiment
+from pinilc.sim.scenario.tables import EXTERNAL_PLANTS
 from pinilc.sim.trial import Q_LIMIT, V_LIMIT, TrialSetup
 
 
@@ -48,8 +49,8 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
         records (once per machine: :func:`pinilc.sim.engines.build.ensure_built`), e.g.
         :func:`~pinilc.sim.engines.build.print_note`.
     """
-    if getattr(scenario, "plant", "builtin") in ("mujoco", "drake"):
-        return _run_on_mujoco(scenario, plant, nominal, controller, progress, on_build)
+    if scenario.plant in EXTERNAL_PLANTS:
+        return _run_on_external(scenario, plant, nominal, controller, progress, on_build)
     t0 = time.perf_counter()
     plant = build_plant(scenario) if plant is None else plant
     if nominal is None and scenario.mismatched:
@@ -82,7 +83,7 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
                       seed=scenario.seed, wall_time=time.perf_counter() - t0, engine=engine)
 
 
-def _run_on_mujoco(scenario, plant, nominal, controller, progress, on_build=None) -> Experiment:
+def _run_on_external(scenario, plant, nominal, controller, progress, on_build=None) -> Experiment:
     """``plant = "mujoco"`` or ``"drake"``: the scenario's controller (:class:`pinilc.sim.
     runtime.ServoController`, its nominal model only) in an outer loop over an external
     simulator of the scenario's true plant: MuJoCo's ``mj_step``

@@ -15,6 +15,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from pinilc.sim.scenario import Scenario
+from pinilc.sim.scenario.tables import EXTERNAL_PLANTS
 
 #: joint-1 position unit by coordinate
 J1_UNIT = {"screw_angle": "rad", "nut_position": "m", "direct": "m"}
@@ -103,7 +104,7 @@ def _run_task(task) -> tuple[str, dict]:
     from pinilc.sim.simulate import build_plant, run_experiment
 
     sc = Scenario.from_dict(scenario_dict)
-    if sc.plant in ("mujoco", "drake"):  # the controller and the plant both come from the scenario
+    if sc.plant in EXTERNAL_PLANTS:  # the controller and the plant both come from the scenario
         exp = run_experiment(sc)
         return label, summarise(exp, None, keep)
     plant = build_plant(sc)

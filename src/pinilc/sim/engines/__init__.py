@@ -54,16 +54,12 @@ def compiled_refusal(scenario, plant=None, nominal=None) -> str | None:
             return (f"the {label} has gears (armature, friction and efficiency are not in the "
                     "generated dynamics), so it runs on engine = 'pinocchio'")
     if plant is None:
-        keys = list(getattr(scenario, "plant_only", ()))
+        keys = list(scenario.plant_only)
     else:
-        keys = []
-        if np.any(getattr(plant, "extra_viscous", 0.0)):
-            keys.append("plant_damping")
-        if np.any(getattr(plant, "extra_coulomb", 0.0)):
-            keys.append("plant_coulomb")
-        if getattr(plant, "payload", None) is not None:
-            keys.append("plant_payload_mass")
-        if not keys and getattr(plant, "has_friction", False):
+        keys = [key for key, has in (("plant_damping", np.any(plant.extra_viscous)),
+                                     ("plant_coulomb", np.any(plant.extra_coulomb)),
+                                     ("plant_payload_mass", plant.payload is not None)) if has]
+        if not keys and plant.has_friction:
             keys = ["joint friction"]
     if keys:
         return (f"the plant has {', '.join(keys)} (joint friction and a payload are not in "

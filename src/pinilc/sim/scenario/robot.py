@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pinilc.errors import ModelError, OptionalDependencyError, ScenarioError
 from pinilc.model.robots import ROBOTS
-from pinilc.sim.scenario.tables import SCENARIO_KEYS
+from pinilc.sim.scenario.tables import EXTERNAL_PLANTS, SCENARIO_KEYS
 
 #: The values of ``trajectory`` that are not files.
 TRAJECTORY_WORDS = ("auto", "paper", "sine", "exciting")
@@ -97,11 +97,11 @@ def check_robot(s) -> None:
             raise ScenarioError("plant_length_scale", list(ls), "one number for a robot from a "
                                 "URDF (every length of the robot is scaled by it; the two "
                                 "entries are the paper arm's l1, l2)")
-        if ls[0] != 1.0 and s.plant == "mujoco":
-            raise ScenarioError("plant_length_scale", list(ls), "1 with plant = 'mujoco' on a "
-                                "robot from a URDF (MuJoCo reads the URDF file itself, whose "
-                                "geometry pinilc does not rewrite); the built-in plant scales "
-                                "it")
+        if ls[0] != 1.0 and s.plant in EXTERNAL_PLANTS:
+            raise ScenarioError("plant_length_scale", list(ls), f"1 with plant = {s.plant!r} "
+                                "on a robot from a URDF (the simulator reads the URDF file "
+                                "itself, whose geometry pinilc does not rewrite); the built-in "
+                                "plant scales it")
     for spec in SCENARIO_KEYS.values():
         if spec.kind == "joints":
             s.per_joint(spec.name, n)

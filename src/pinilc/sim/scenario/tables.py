@@ -25,6 +25,8 @@ from pinilc.sim.step import SCHEMES, SIGNS
 CONTROLLERS = tuple(_CONTROLLER_CLASSES)
 #: Which simulator runs the plant (key ``plant``): pinilc's step, MuJoCo, or Drake.
 PLANTS = ("builtin", "mujoco", "drake")
+#: The plants another simulator steps (pinilc.ServoController in an outer loop).
+EXTERNAL_PLANTS = ("mujoco", "drake")
 #: MuJoCo's integrators (``mjtIntegrator``), key ``mujoco_integrator``.
 MUJOCO_INTEGRATORS = ("Euler", "implicitfast", "implicit", "RK4")
 #: Largest seed: what a TOML integer (64-bit signed) holds.
@@ -345,6 +347,6 @@ TABLE_CLASSES = {"experiment": ExperimentKeys, "controller": ControllerKeys, "pl
 SCENARIO_KEYS: dict[str, KeySpec] = {name: spec for table, cls in TABLE_CLASSES.items()
                                      for name, spec in specs_of(cls, table).items()}
 
-__all__ = ["CONTROLLERS", "ENCODER_COUNTS_MAX", "MUJOCO_INTEGRATORS", "PLANTS", "SCENARIO_KEYS",
-           "SEED_MAX", "TABLE_CLASSES", "ArmKeys", "ControllerKeys", "DisturbanceKeys",
-           "ExperimentKeys", "PlantKeys", "RobotKeys", "ScrewKeys"]
+__all__ = ["CONTROLLERS", "ENCODER_COUNTS_MAX", "EXTERNAL_PLANTS", "MUJOCO_INTEGRATORS", "PLANTS",
+           "SCENARIO_KEYS", "SEED_MAX", "TABLE_CLASSES", "ArmKeys", "ControllerKeys",
+           "DisturbanceKeys", "ExperimentKeys", "PlantKeys", "RobotKeys", "ScrewKeys"]
