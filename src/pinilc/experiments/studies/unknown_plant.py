@@ -88,7 +88,7 @@ def engines() -> tuple[str, ...]:
 
 
 def _base(quick: bool) -> Scenario:
-    base = Scenario.paper().replace(iterations=TRIALS, dt=1e-4, duration=2.0,
+    base = Scenario.paper().replace(iterations=TRIALS, dt=1e-4, duration=1.0,
                                     output_rate=100.0, control_rate=1000.0,
                                     servo_law="implicit", control_delay=1,
                                     disturbance_amplitude=0.0)
