@@ -128,3 +128,17 @@ def test_ur5_with_wrong_masses_learns_to_its_nominal_floor():
     first, last = wrong.trials[0].max_abs_e, wrong.trials[-1].max_abs_e
     floor = nominal.trials[-1].max_abs_e
     assert np.all((last <= 0.05 * first) | (last <= 3.0 * floor)), (first, last, floor)
+
+
+def test_auto_is_on_for_a_sampled_controller_on_a_urdf_robot_only():
+    from pinilc.control.feedforward import form_of
+
+    paper = Scenario.paper()
+    assert paper.learned_feedforward == "auto" and form_of(paper) == "off"
+    assert form_of(paper.replace(control_rate=1000.0)) == "off"  # the paper's arm: its law
+    assert form_of(paper.replace(learned_feedforward="model", control_rate=1000.0)) == "model"
+    if available_robots().get("ur5") is not None:
+        ur5 = paper.replace(robot="ur5")
+        assert form_of(ur5) == "off"  # continuous control
+        assert form_of(ur5.replace(control_rate=1000.0)) == "model"
+        assert form_of(ur5.replace(control_rate=1000.0, learned_feedforward="off")) == "off"

@@ -43,9 +43,14 @@ def test_the_paper_arm_learns_on_mujoco_through_the_screw():
 
 @pytest.mark.skipif(available_robots().get("ur5") is None, reason="example-robot-data missing")
 def test_the_ur5_learns_on_mujoco_with_heavier_links():
+    # eq. (7) alone (the learned feedforward, on by default here, ends every joint on the
+    # nominal plant's floor at this coarse step, 1.6e-3 rad on joints 1, 3, 5: below 2x the
+    # first trial's 2.2e-3 on joint 5 is not reachable; tests/test_unknown_plant_loop.py
+    # covers it at dt = 0.1 ms)
     sc = Scenario.paper().replace(robot="ur5", duration=2.0, dt=1e-3, iterations=4,
                                   control_rate=1000.0, servo_law="implicit",
-                                  disturbance_amplitude=0.0, plant_mass_scale=1.2)
+                                  disturbance_amplitude=0.0, plant_mass_scale=1.2,
+                                  learned_feedforward="off")
     _learns(sc, list(range(6)), 2.0)
 
 

@@ -64,8 +64,19 @@ import numpy as np
 
 from pinilc.jit import jit_inline
 
-#: the learned feedforward's forms (scenario key ``learned_feedforward``)
-FEEDFORWARD_FORMS = ("off", "model")
+#: the learned feedforward's forms (scenario key ``learned_feedforward``): "auto" is "model" for
+#: a sampled controller (a ``control_rate``) on a robot from a URDF, "off" on the paper's arm
+#: (which keeps the paper's law) and under continuous control
+FEEDFORWARD_FORMS = ("auto", "off", "model")
+
+
+def form_of(scenario) -> str:
+    """The scenario's learned feedforward, "model" or "off" ("auto" resolved)."""
+    form = scenario.learned_feedforward
+    if form == "auto":
+        on = scenario.control_rate is not None and not scenario.paper_robot
+        return "model" if on else "off"
+    return form
 
 
 @jit_inline
@@ -177,7 +188,7 @@ class LearnedFeedforward:
         """The scenario's learned feedforward beside controller ``ctrl`` (its memory columns
         follow the law's), for trials of ``n_steps`` steps of ``h`` sampled every ``hold``."""
         stride = max(1, int(hold))
-        return cls(scenario.learned_feedforward, n, ctrl.memory_width, stride, n_steps,
+        return cls(form_of(scenario), n, ctrl.memory_width, stride, n_steps,
                    stride * h, scenario.feedforward_gain, scenario.feedforward_cutoff)
 
     def rows(self) -> np.ndarray:
@@ -211,5 +222,5 @@ class LearnedFeedforward:
         return mem[self.rows(), c:c + self.n].copy()
 
 
-__all__ = ["FEEDFORWARD_FORMS", "LearnedFeedforward", "add", "q_pole", "remove", "value",
-           "zero_phase"]
+__all__ = ["FEEDFORWARD_FORMS", "LearnedFeedforward", "add", "form_of", "q_pole", "remove",
+           "value", "zero_phase"]

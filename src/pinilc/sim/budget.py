@@ -88,9 +88,10 @@ def _learning_floats(scenario) -> int:
     """Floats the scenario's controller allocates for its memory and state (the registry's
     ``memory_floats``)."""
     from pinilc.control import CONTROLLERS
+    from pinilc.control.feedforward import form_of
 
     floats = int(CONTROLLERS[scenario.controller].memory_floats(scenario.n_steps, scenario))
-    if scenario.learned_feedforward != "off":
+    if form_of(scenario) != "off":
         # the learned feedforward's f and r per joint, in mem_prev and mem
         floats += 2 * scenario.n_steps * 2 * scenario.n_joints
     return floats

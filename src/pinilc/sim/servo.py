@@ -131,7 +131,7 @@ def needs(scenario) -> int:
     """What the implicit servo law and the learned feedforward need from the nominal model (M
     and the bias), else 0."""
     if scenario.control_rate is not None and (scenario.servo_law == "implicit"
-                                              or scenario.learned_feedforward != "off"):
+                                              or feedforward.form_of(scenario) != "off"):
         return NEED_MASS | NEED_BIAS
     return 0
 

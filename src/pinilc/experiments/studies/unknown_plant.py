@@ -59,11 +59,11 @@ PLANTS = {
 LAWS = {
     "eq. (7) + learned feedforward": dict(controller="adaptive_ilc",
                                           learned_feedforward="model"),
-    "eq. (7)": dict(controller="adaptive_ilc"),
+    "eq. (7)": dict(controller="adaptive_ilc", learned_feedforward="off"),
     "regressor ILC + learned feedforward": dict(controller="regressor_ilc",
                                                 learned_feedforward="model"),
     "PD+ + learned feedforward": dict(controller="pd_plus", learned_feedforward="model"),
-    "PD+": dict(controller="pd_plus"),
+    "PD+": dict(controller="pd_plus", learned_feedforward="off"),
 }
 DEFAULT_LAW = next(iter(LAWS))
 #: the laws that also run on Drake

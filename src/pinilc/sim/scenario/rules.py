@@ -89,11 +89,15 @@ def check_extensions(s) -> None:
             "(here 1/(control_rate dt) = {m!r}), or none")
     if s.control_rate is None:
         for key, off in (("servo_law", "zoh"), ("control_delay", 0),
-                         ("encoder_counts", 0), ("learned_feedforward", "off")):
+                         ("encoder_counts", 0)):
             if getattr(s, key) != off:
                 raise ScenarioError(key, getattr(s, key),
                                     f"{off!r} without a control_rate (the setting belongs "
                                     "to the sampled-data controller; set control_rate)")
+    if s.learned_feedforward == "model" and s.control_rate is None:
+        raise ScenarioError("learned_feedforward", s.learned_feedforward,
+                            "'off' or 'auto' without a control_rate (it learns on the sampled "
+                            "controller's grid; set control_rate, e.g. 1/dt for every step)")
     if s.disturbance_observer > 0.0 and (s.control_rate is None
                                          or s.servo_law != "implicit"):
         raise ScenarioError("disturbance_observer", s.disturbance_observer,

@@ -124,11 +124,13 @@ class ControllerKeys:
         "memory between trials (forward-backward, unit DC gain); 0 = no filter", unit="Hz",
         **NONNEG)
     learned_feedforward: str = key(
-        "off", "str", "a learned feedforward beside the law: the torque the nominal model "
+        "auto", "str", "a learned feedforward beside the law: the torque the nominal model "
         "lacked over each sample, r = u - b^ - M^ (v_(j+1) - v_j) / T, learnt from trial to "
         "trial, f_(i+1) = Q[(1 - g) f_i + g r_i], added to the command and kept out of the "
-        "servo law's prediction (pinilc.control.feedforward); 'model' = on, 'off' = none",
-        note="needs control_rate", choices=FEEDFORWARD_FORMS)
+        "servo law's prediction (pinilc.control.feedforward); 'model' = on, 'off' = none, "
+        "'auto' = on for a sampled controller on a robot from a URDF, off on the paper's arm "
+        "(the paper's law) and under continuous control", note="'model' needs control_rate",
+        choices=FEEDFORWARD_FORMS)
     feedforward_gain: float = key(
         0.5, "float", "learning gain g of the learned feedforward", low=0.0, high=2.0,
         low_open=True, high_open=True)
