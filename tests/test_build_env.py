@@ -299,3 +299,25 @@ def test_the_waiting_note_names_the_builder_when_known(tmp_path, monkeypatch):
                            f"(pid 4242, started {clock}, 12 s ago; a build takes about 75 s"), note
     assert build.wait_note("pinocchio", {}).startswith(
         "waiting for another process's build of the pinocchio engine (a build takes about 70 s)")
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="a POSIX uid")
+def test_a_tilde_path_without_home_or_passwd_entry_is_refused_naming_it(tmp_path):
+    """``pinilc simulate ... --out ~/runs`` in a container without a home directory: a refusal
+    naming the option and the path, not a traceback."""
+    code = NO_PASSWD + textwrap.dedent("""\
+        from pinilc.errors import InvalidParameterError
+        from pinilc.files import check_new_file, check_output_dir, output_lock
+        for call in (lambda: check_output_dir("~/runs", name="--out"),
+                     lambda: check_new_file("~/arm.html", name="--html"),
+                     lambda: output_lock("~/runs").__enter__()):
+            try:
+                call()
+            except InvalidParameterError as e:
+                print("refused:", e)
+        """)
+    done = _run(code, _env_without_places(TMPDIR=str(tmp_path)))
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    lines = done.stdout.strip().splitlines()
+    assert len(lines) == 3 and all(line.startswith("refused:") for line in lines), lines
+    assert "--out" in lines[0] and "~/runs" in lines[0] and "home directory" in lines[0]

@@ -239,6 +239,19 @@ def _probe(directory: Path) -> OSError | None:
     return None
 
 
+
+def user_path(path, name: str = "path") -> Path:
+    """A path the user gave, ``~`` expanded; a ``~`` path without a known home directory (no
+    ``HOME`` and no passwd entry, as in a container run with ``--user``) is refused naming it,
+    not a traceback."""
+    try:
+        return Path(os.fsdecode(path)).expanduser()
+    except RuntimeError as e:  # Path.expanduser: "Could not determine home directory."
+        raise InvalidParameterError(name, os.fsdecode(path), "a path without '~' (the home "
+                                    "directory is unknown here: HOME is not set and the user "
+                                    "has no passwd entry)") from e
+
+
 def check_output_dir(path, *, name: str = "out", need_bytes: int = 0,
                      beside: bool = False) -> Path:
     """Check an output directory before any work is done; return it as a Path.
@@ -270,7 +283,7 @@ def check_output_dir(path, *, name: str = "out", need_bytes: int = 0,
     if path is None or (isinstance(path, (str, bytes)) and not str(path).strip()):
         raise InvalidParameterError(name, path, "a directory path (an empty path would write "
                                     "into the current directory; write . for that)")
-    p = Path(os.fsdecode(path)).expanduser()
+    p = user_path(path, name)
     check_path_usable(p, temp=beside)
     if p.exists() and not p.is_dir():
         raise OutputError(p, "exists and is not a directory")
@@ -364,7 +377,7 @@ def check_new_file(path, *, overwrite: bool = False, name: str = "path") -> Path
     """
     if path is None or not str(path).strip():
         raise InvalidParameterError(name, path, "a file path")
-    p = Path(os.fsdecode(path)).expanduser()
+    p = user_path(path, name)
     check_path_usable(p)
     if p.is_dir():
         raise OutputError(p, f"is a directory; give a file name for {name}")
@@ -390,7 +403,7 @@ def output_lock(path, *, name: str = "out"):
         If another process holds the lock (another pinilc writing there), or the directory
         cannot be created or opened.
     """
-    p = Path(os.fsdecode(path)).expanduser()
+    p = user_path(path, name)
     created = not p.exists()
     try:
         p.mkdir(parents=True, exist_ok=True)
@@ -428,4 +441,4 @@ def output_lock(path, *, name: str = "out"):
 __all__ = ["DISK_ERRNOS", "TEMP_NAME_EXTRA", "atomic_open", "atomic_write", "bytes_text",
            "check_new_file", "check_output_dir", "check_path_usable", "is_temp_name",
            "name_max", "output_lock", "remove_stale", "replace_dir", "temp_dir_beside",
-           "temp_name"]
+           "temp_name", "user_path"]
