@@ -709,12 +709,17 @@ def test_cli_view_serves_until_signalled_and_leaves_no_server(experiment, tmp_pa
                                    "and nobody interrupted it"
         with urllib.request.urlopen(url, timeout=10) as page:
             assert page.status == 200
+        assert "?token=" in url, f"the printed URL has no token: {url}"
+        assert _http_status(_without_token(url))[0] == 403, "the page without the token"
         servers = _children(cli.pid)
         assert len(servers) == 1, f"children of `pinilc view`: {servers}"
         _assert_loopback_only(servers[0], url)
         cli.send_signal(sig)
         rc = cli.wait(timeout=30)
-        assert rc == (0 if sig == signal.SIGTERM else -signal.SIGKILL), f"exit code {rc}"
+        assert rc == (143 if sig == signal.SIGTERM else -signal.SIGKILL), f"exit code {rc}"
+        if sig == signal.SIGTERM:
+            err = cli.stderr.read()
+            assert "pinilc view: terminated" in err and "Traceback" not in err, err[-2000:]
         waited = _seconds_until_exit(servers[0])
         assert waited is not None, \
             f"meshcat server still runs {SERVER_EXIT_TIMEOUT} s after {sig.name} of pinilc view"
@@ -790,9 +795,10 @@ def test_only_loopback_host_headers_are_answered(arm, host, status):
 
     with viz.Viewer(arm) as viewer:
         port = urllib.parse.urlsplit(viewer.url).port
+        query = "?" + urllib.parse.urlsplit(viewer.url).query  # the token
         for path, headers, ok in (
-                ("/static/", {}, 200),
-                ("/", {"Upgrade": "websocket", "Connection": "Upgrade",
+                ("/static/" + query, {}, 200),
+                ("/" + query, {"Upgrade": "websocket", "Connection": "Upgrade",
                        "Sec-WebSocket-Version": "13", "Sec-WebSocket-Key": "dGhlIHNhbXBsZQ==",
                        "Origin": f"http://{host}:{port}"}, 101)):
             conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
@@ -800,3 +806,111 @@ def test_only_loopback_host_headers_are_answered(arm, host, status):
             got = conn.getresponse().status
             conn.close()
             assert got == (ok if status == 200 else 403), (path, host, got)
+
+
+def _without_token(url: str) -> str:
+    parts = urllib.parse.urlsplit(url)
+    return urllib.parse.urlunsplit(parts._replace(query=""))
+
+
+def _http_status(url: str, headers=None) -> tuple[int, dict]:
+    """(status, headers) of a GET of ``url`` (no redirect followed)."""
+    import http.client
+
+    parts = urllib.parse.urlsplit(url)
+    conn = http.client.HTTPConnection(parts.hostname, parts.port, timeout=10)
+    try:
+        path = parts.path + (f"?{parts.query}" if parts.query else "")
+        conn.request("GET", path, headers=headers or {})
+        response = conn.getresponse()
+        response.read()
+        return response.status, dict(response.getheaders())
+    finally:
+        conn.close()
+
+
+def _websocket(url: str, headers=None, timeout: float = 10.0):
+    """(handshake status, the first message the server sends or None) of a WebSocket client
+    of ``url`` (ws://...)."""
+    import asyncio
+
+    from tornado.httpclient import HTTPClientError, HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    async def talk():
+        try:
+            conn = await asyncio.wait_for(
+                websocket_connect(HTTPRequest(url, headers=headers or {})), timeout)
+        except HTTPClientError as e:
+            return e.code, None
+        try:
+            return 101, await asyncio.wait_for(conn.read_message(), timeout)
+        finally:
+            conn.close()
+
+    return asyncio.run(talk())
+
+
+@needs_meshcat
+def test_viewer_page_and_websocket_answer_only_with_the_token(arm):
+    """The viewer's URL carries a per-run token: without it (or with another) the page, its
+    script and the WebSocket answer 403; with it the page is served and sets a cookie that
+    the page's own requests then carry; the WebSocket with it receives the scene."""
+    with viz.Viewer(arm) as viewer:
+        url = viewer.url
+        query = urllib.parse.parse_qs(urllib.parse.urlsplit(url).query)
+        (token,) = query["token"]
+        assert len(token) >= 40, f"a short token: {token!r}"
+        port = urllib.parse.urlsplit(url).port
+        bare = _without_token(url)
+        assert _http_status(bare)[0] == 403, "the page without the token"
+        assert _http_status(bare + "?token=" + token[:-1] + "x")[0] == 403, "a wrong token"
+        assert _http_status(bare + "main.min.js")[0] == 403, "the script without the token"
+        status, headers = _http_status(url)
+        assert status == 200, f"the page with its token: {status}"
+        cookie = headers.get("Set-Cookie", "").split(";", 1)[0]
+        assert cookie.endswith("=" + token) and "HttpOnly" in headers["Set-Cookie"], headers
+        assert _http_status(bare, {"Cookie": cookie})[0] == 200, "the page with the cookie"
+        assert _http_status(bare + "main.min.js", {"Cookie": cookie})[0] == 200
+        with urllib.request.urlopen(url, timeout=10) as page:
+            text = page.read().decode("utf-8")
+        assert f"main.min.js?token={token}" in text and f'"/?token={token}"' in text, \
+            "the page does not pass the token on to its script and its WebSocket"
+        ws = f"ws://127.0.0.1:{port}/"
+        assert _websocket(ws) == (403, None), "a WebSocket without the token was accepted"
+        assert _websocket(ws + "?token=" + token[::-1])[0] == 403
+        status, message = _websocket(ws + "?token=" + token)
+        assert status == 101 and isinstance(message, bytes) and message, (status, message)
+        status, message = _websocket(ws, {"Cookie": cookie})
+        assert status == 101 and message, "the WebSocket with the page's cookie"
+        server = viewer.server.pid
+        for what in ("cmdline", "environ"):
+            with open(f"/proc/{server}/{what}", "rb") as f:
+                assert token.encode() not in f.read(), f"the token is in the server's {what}"
+
+
+@needs_meshcat
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to become another user")
+def test_another_user_cannot_read_the_viewer(arm):
+    """As ``nobody``, knowing the port but not the token: the page is refused and a WebSocket
+    client gets no scene."""
+    import http.client
+
+    with viz.Viewer(arm) as viewer:
+        port = urllib.parse.urlsplit(viewer.url).port
+
+        def read_page() -> bool:  # True: refused
+            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            conn.request("GET", "/static/")
+            return conn.getresponse().status == 403
+
+        def read_scene() -> bool:
+            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            conn.request("GET", "/", headers={
+                "Upgrade": "websocket", "Connection": "Upgrade", "Sec-WebSocket-Version": "13",
+                "Sec-WebSocket-Key": "dGhlIHNhbXBsZQ=="})
+            return conn.getresponse().status == 403
+
+        assert _as_nobody(read_page) == 0, "uid nobody read the viewer page"
+        assert _as_nobody(read_scene) == 0, "uid nobody opened the viewer's WebSocket"
+        assert _http_status(viewer.url)[0] == 200, "the owner's URL is still answered"

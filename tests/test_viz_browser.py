@@ -391,3 +391,46 @@ def test_ur5_meshes_load_and_are_drawn_where_pinocchio_puts_the_joints(ur5_expor
         assert window.sum() >= MIN_LINK_PIXELS, \
             f"{robot.model.names[j]}: {window.sum()} drawn pixels within {PIXEL_TOL} px " \
             f"of ({col}, {row})"
+
+
+# ----------------------------------------------------------------------------- the live viewer
+def _server_log(viewer) -> str:
+    """What the viewer's meshcat server printed on stderr so far (it notes each WebSocket)."""
+    log = viewer.server._stderr
+    log.flush()
+    log.seek(0)
+    return log.read().decode("utf-8", "replace")
+
+
+def test_live_viewer_renders_from_the_url_with_its_token(tmp_path):
+    """The live viewer in Chromium: the URL with its token draws the arm (the page, its script
+    and its WebSocket are let in); the same URL without the token draws nothing and opens no
+    WebSocket."""
+    import matplotlib.image
+
+    _chromium()
+    experiment = run_experiment(Scenario.paper().replace(iterations=1, duration=0.2, dt=1e-3,
+                                                         output_rate=100))
+    with viz.Viewer(Arm.paper()) as viewer:
+        viewer.animate(experiment, fps=FPS, play=False)
+        assert "?token=" in viewer.url, viewer.url
+        shots = {}
+        for name, url in (("without", viewer.url.split("?", 1)[0]), ("with", viewer.url)):
+            png = tmp_path / f"{name}.png"
+            cmd = [_chromium(), *CHROMIUM_FLAGS, "--virtual-time-budget=8000",
+                   f"--user-data-dir={tmp_path / ('profile-' + name)}", f"--screenshot={png}",
+                   url]
+            out = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+            assert out.returncode == 0, f"chromium failed:\n{out.stderr[-3000:]}"
+            shots[name] = matplotlib.image.imread(png)[..., :3]
+            if name == "without":
+                assert "opened:" not in _server_log(viewer), "a WebSocket without the token"
+        assert "opened:" in _server_log(viewer), "the page with the token opened no WebSocket"
+    with_token, without = shots["with"], shots["without"]
+    corner = with_token[HEIGHT - 5, 5]
+    np.testing.assert_allclose(corner, viz.BACKGROUND[1], atol=COLOR_TOL,
+                               err_msg="the live page with its token did not render the scene")
+    drawn = np.abs(with_token - corner).max(axis=2) > COLOR_TOL
+    assert drawn.mean() > 0.01, f"only {drawn.mean():.2%} of the pixels show the scene"
+    assert not np.allclose(without[HEIGHT - 5, 5], viz.BACKGROUND[1], atol=COLOR_TOL), \
+        "the page without the token rendered the scene"

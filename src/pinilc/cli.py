@@ -73,10 +73,35 @@ def _on_sigterm(signum, frame):
     raise _Terminated
 
 
+#: the commands that run simulations, and so build or load the engines from their cache
+SIMULATING = ("simulate", "reproduce", "sweep", "study")
+
+
 def _started(args) -> None:
     """Every check before the work has passed: from here an output error is "ran, but could
-    not save" (exit 3), not a refusal (exit 2)."""
+    not save" (exit 3), not a refusal (exit 2).
+
+    The last check, for a command that simulates here (:data:`SIMULATING`; a sweep on a Dask
+    cluster simulates there): the engine cache takes a build
+    (:func:`pinilc.sim.engines.build.check_cache`), so a read-only or full cache is a refusal.
+    """
+    if args.command in SIMULATING and getattr(args, "scheduler", None) is None:
+        from pinilc.sim.engines.build import check_cache
+
+        check_cache()
     args.started = True
+
+
+def _check_motion(scenario) -> None:
+    """Refuse, before any work, a desired motion the run would refuse only once it runs: a
+    trajectory file that cannot be read, covers less than ``duration`` or leaves the joint
+    limits, or a sine motion outside them (an ``exciting`` one is built inside them)."""
+    if scenario.trajectory_form in ("paper", "exciting"):
+        return
+    from pinilc.sim.plants import build_plant
+    from pinilc.sim.trajectory import trajectory_of
+
+    trajectory_of(scenario, build_plant(scenario, nominal=True))
 
 
 def _progress_enabled(args) -> bool:
@@ -156,15 +181,77 @@ def cmd_robots(args) -> int:
 
 
 def cmd_learn(args) -> int:
+    """Learn one logged trial into a state. Every output is checked against every input and
+    against each other before any work (``--out`` equal to ``--state`` is the in-place update;
+    ``--table`` equal to an input or to ``--out`` is refused, and so is an existing output other
+    than the state unless ``--overwrite``); a log already learnt into the state is refused. The
+    learning is computed in memory; then the table is written, and the state last, atomically."""
     import csv
+    import inspect
+    import io
+    import math
 
+    from pinilc.errors import OutputError, ResultFormatError
+    from pinilc.files import atomic_write, check_new_file, remove_stale, user_path
+    from pinilc.sim import learned_state
     from pinilc.sim.log_learning import learn_from_log, memory_table, read_log
     from pinilc.sim.runtime import ServoController
     from pinilc.sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, args.set or []) if args.scenario else None
-    state = Path(args.state)
-    out = Path(args.out) if args.out else state
+    def same(a: Path, b: Path) -> bool:
+        if os.path.realpath(a) == os.path.realpath(b):
+            return True
+        try:
+            return os.path.samefile(a, b)
+        except (OSError, ValueError):
+            return False
+
+    log = user_path(args.log, "log")
+    state = user_path(args.state, "--state")
+    out = user_path(args.out, "--out") if args.out else state
+    table = user_path(args.table, "--table") if args.table else None
+    if args.set and not args.scenario:
+        raise InvalidParameterError("--set", args.set, "--set together with --scenario (without "
+                                    "one the state's own scenario is used)")
+    if not log.is_file():
+        raise InvalidParameterError("log", str(args.log), "an existing CSV or NPZ file")
+    inputs = {"the log": log, "--state": state}
+    scenario = None
+    if args.scenario:
+        if Path(args.scenario).is_file():
+            inputs["--scenario"] = Path(args.scenario)
+        scenario = load_scenario(args.scenario, args.set or [])
+        for key in ("robot", "trajectory"):
+            value = getattr(scenario, key)
+            if isinstance(value, str) and Path(value).is_file():
+                inputs[f"the scenario's {key} file"] = Path(value)
+    if state.exists() and not state.is_file():
+        raise InvalidParameterError("--state", str(state), "a state file (.npz), not a "
+                                    "directory")
+    # the outputs against the inputs and each other, before any work
+    for what, path in inputs.items():
+        if what != "--state" and same(out, path):
+            raise InvalidParameterError("--out", str(out), f"a path other than {what}'s "
+                                        "(an input is never written)")
+        if table is not None and same(table, path):
+            raise InvalidParameterError("--table", str(table), f"a path other than {what}'s "
+                                        "(an input is never written)")
+    if table is not None and same(table, out):
+        raise InvalidParameterError("--table", str(table), "a path other than --out's (the new "
+                                    "state)")
+    for name, path in (("--out", out), ("--table", table)):
+        if path is None:
+            continue
+        folder = path.parent if str(path.parent) else Path(".")
+        if not folder.is_dir():
+            raise OutputError(path, f"its folder {folder} does not exist (or is not a folder); "
+                              f"create it first or give another {name}")
+        check_new_file(path, overwrite=args.overwrite or (name == "--out" and same(out, state)),
+                       name=name)
+    if args.units_factor is not None and not (math.isfinite(args.units_factor)
+                                              and args.units_factor > 0):
+        raise InvalidParameterError("--units-factor", args.units_factor, "a finite number > 0")
+    # the state and the log
     if state.exists():
         ctrl = ServoController.load(state, scenario)
     elif scenario is not None:
@@ -172,27 +259,58 @@ def cmd_learn(args) -> int:
     else:
         raise InvalidParameterError("--state", str(state), "an existing state file, or a "
                                     "--scenario to start learning from")
-    for path in (out, Path(args.table) if args.table else None):
-        if path is not None and path.exists() and path != state and not args.overwrite:
-            raise InvalidParameterError("output", str(path), "a path that does not exist "
-                                        "(or --overwrite)")
-    res = learn_from_log(ctrl, read_log(args.log), source=args.log)
-    ctrl.save(out)
-    if args.table:
+    accepts = inspect.signature(read_log).parameters
+    try:
+        trial_log = read_log(log, ctrl) if "ctrl" in accepts else read_log(log)
+    except (OSError, ValueError, UnicodeDecodeError, csv.Error) as e:
+        if isinstance(e, PinilcError):
+            raise
+        raise ResultFormatError(f"{log}: not a readable log ({type(e).__name__}: {e})") from e
+    sha = learned_state.log_sha256(trial_log)
+    before = ctrl.learnt_as(sha)
+    if before is not None:
+        raise InvalidParameterError("log", str(args.log), "a log not yet learnt into this state",
+                                    f"{state}: this log (data SHA-256 {sha[:16]}...) was "
+                                    f"already learnt as trial {before}")
+    # the learning, in memory
+    accepts = inspect.signature(learn_from_log).parameters
+    options = {}
+    if "force" in accepts:
+        options["force"] = bool(args.force)
+    if "units_factor" in accepts and args.units_factor is not None:
+        options["units_factor"] = float(args.units_factor)
+    res = learn_from_log(ctrl, trial_log, source=str(args.log), **options)
+    ctrl.record_log(sha, log.name)
+    state_data = ctrl.state_bytes()
+    table_text = None
+    if table is not None:
         names, rows = memory_table(ctrl)
-        from pinilc.files import atomic_open
-
-        with atomic_open(Path(args.table), "w", newline="", encoding="utf-8") as f:
-            w = csv.writer(f)
-            w.writerow(names)
-            w.writerows([[repr(float(x)) for x in r] for r in rows])
+        buf = io.StringIO(newline="")
+        w = csv.writer(buf)
+        w.writerow(names)
+        w.writerows([[repr(float(x)) for x in r] for r in rows])
+        table_text = buf.getvalue()
+    # the writes: the table first, the state last (atomically)
+    written = []
+    _started(args)
+    try:
+        if table is not None:
+            remove_stale(table.parent if str(table.parent) else Path("."), table.name)
+            atomic_write(table, table_text)
+            written.append(str(table))
+        learned_state.write(out, state_data)
+        written.append(str(out))
+    except BaseException:
+        if written:  # the table, before the state could not be written
+            print("wrote " + " and ".join(written), flush=True)
+        raise
     rep = res["report"]
     print(f"learnt trial {rep.iteration} from {args.log}: {rep.samples} samples "
           f"({rep.missed} missed); max|e| = "
           + ", ".join(f"{x:.3g}" for x in rep.max_abs_e)
           + "; max |u_log - u_controller| = "
           + ", ".join(f"{x:.3g}" for x in res["max_command_difference"]))
-    print(f"wrote {out}" + (f" and {args.table}" if args.table else ""))
+    print("wrote " + " and ".join(written))
     return 0
 
 
@@ -205,6 +323,7 @@ def cmd_simulate(args) -> int:
 
     scenario = load_scenario(args.scenario, args.set or [])
     est = budget.check(scenario, allow_long=args.yes)
+    _check_motion(scenario)
     from pinilc.files import output_lock
 
     out = check_result_dir(args.out, overwrite=args.overwrite, need_bytes=est.output_bytes,
@@ -276,12 +395,12 @@ def cmd_view(args) -> int:
     how = "automatic; set it with --lift-scale" if args.lift_scale is None else "--lift-scale"
     lifted = exp.scenario.screw_index >= 0  # a screw joint whose travel is drawn scaled
     if args.html is None:
-        def stop(signum, frame):  # SIGTERM/SIGHUP end the serving loop like Ctrl-C
+        def stop(signum, frame):  # SIGHUP ends the serving loop like Ctrl-C
             raise KeyboardInterrupt
 
-        for name in ("SIGTERM", "SIGHUP"):
-            if hasattr(signal, name):
-                signal.signal(getattr(signal, name), stop)
+        # SIGTERM: main's handler, so that the command ends with 143 once the server is stopped
+        if hasattr(signal, "SIGHUP"):
+            signal.signal(signal.SIGHUP, stop)
         try:
             with Viewer(arm, lift_scale=scale, tool_frame=args.tool_frame) as viewer:
                 viewer.animate(exp, iteration=args.iteration, fps=args.fps)
@@ -292,8 +411,9 @@ def cmd_view(args) -> int:
                 if not viewer.serve():
                     print("the meshcat server stopped", file=sys.stderr)
                     return 1
-        except KeyboardInterrupt:
-            pass
+        except KeyboardInterrupt as e:  # Ctrl-C or SIGHUP: the end of serving
+            if isinstance(e, _Terminated):
+                raise  # SIGTERM: the viewer is closed; main reports it, exit 143
         return 0
     from pinilc.files import check_new_file
 
@@ -509,7 +629,13 @@ def build_parser() -> argparse.ArgumentParser:
     lr.add_argument("--out", help="where to write the new state (default: --state itself)")
     lr.add_argument("--table", help="also write the next trial's memory on the sample grid "
                     "(CSV)")
-    lr.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    lr.add_argument("--overwrite", action="store_true", help="replace an existing --out (other "
+                    "than the state) or --table")
+    lr.add_argument("--force", action="store_true", help="learn a log whose commands look like "
+                    "other units than the controller's (refused otherwise)")
+    lr.add_argument("--units-factor", type=float, default=None, metavar="F",
+                    help="the refusal's threshold: median |u_log - u_controller| above F times the "
+                    "median |u_controller| (default 10)")
 
     t = _command(sub, "study", cmd_study, "run a study beyond the paper (see docs/studies.md)",
                  epilog_factory=_study_epilog)

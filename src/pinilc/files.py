@@ -11,7 +11,8 @@
 * :func:`remove_stale`: temporary files and directories left by an interrupted write (by a
   process that no longer runs) are deleted.
 * :func:`output_lock`: one writer per output directory (``fcntl.flock`` on the directory);
-  a second is refused with an :class:`OutputError`.
+  a second is refused with an :class:`OutputError`; the lock ends with its process (forked
+  children do not keep it).
 
 Temporary names are ``.<name>.pinilc-<pid>-<token>.part`` (files) and
 ``.<name>.pinilc-<pid>-<token>.tmp`` / ``.old`` (directories), ``<token>`` 16 random hex
@@ -391,11 +392,29 @@ def check_new_file(path, *, overwrite: bool = False, name: str = "path") -> Path
 _HELD: dict = {}
 
 
+def _forget_locks_in_child() -> None:
+    """In a child forked while this process holds output locks: close its copies of their
+    descriptors (never unlock: that would free the parent's lock), so that a child outliving
+    its parent does not keep the directory locked."""
+    for fd in _HELD.values():
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _HELD.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_locks_in_child)
+
+
 @contextlib.contextmanager
 def output_lock(path, *, name: str = "out"):
     """Hold an exclusive lock on the output directory ``path`` (``fcntl.flock`` on the
     directory itself, created if absent and removed again on exit if left empty) while a
     command writes there; a lock already held by this process is re-entered.
+
+    The lock belongs to this process alone: its descriptor is close-on-exec, and a child
+    forked meanwhile (a process pool's worker) closes its copy at once, so the kernel frees
+    the lock when this process ends, however it ends, and the next writer takes it.
 
     Raises
     ------
@@ -431,11 +450,14 @@ def output_lock(path, *, name: str = "out"):
     try:
         yield p
     finally:
-        del _HELD[key]
-        if created:
+        # False in a child forked meanwhile that unwinds here: its copy is closed already,
+        # and the directory is the parent's
+        mine = _HELD.pop(key, None) == fd
+        if created and mine:
             with contextlib.suppress(OSError):
                 os.rmdir(p)  # only succeeds while empty: nothing was written
-        os.close(fd)
+        if mine:
+            os.close(fd)
 
 
 __all__ = ["DISK_ERRNOS", "TEMP_NAME_EXTRA", "atomic_open", "atomic_write", "bytes_text",

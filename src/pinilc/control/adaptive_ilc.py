@@ -22,7 +22,9 @@ key ``psi``):
     row is a nut force, divided by F / u (command units). The linear relations that make a
     column of Y dependent hold at every (q, q', q''), hence for Y_c, so C q'_d + G = Y_cb p
     exactly; on the paper's arm the five base parameters (M, ZZ2R, MX3, MY3, ZZ3) play the
-    role of zeta's constant factors.
+    role of zeta's constant factors. With ``friction_columns`` (the scenario key) psi gains
+    the joints' viscous and Coulomb columns after Y_cb
+    (:mod:`pinilc.control.joint_friction`), which the rigid-body regressor does not span.
 
 (*) Read literally, theta_i(t) in the control law already contains the current error e'_i(t)
 (Tayebi's 2004 current-iteration law). Substituting it, the command is
@@ -59,11 +61,17 @@ from pinilc.control.base import (
     base_parameters_of,
     command_gain,
 )
+from pinilc.control.joint_friction import (
+    fill_friction_columns,
+    friction_columns_of,
+    friction_count,
+    friction_flags,
+)
 from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit, jit_inline
 from pinilc.model import paper
 from pinilc.model.paper import psi_entries
-from pinilc.validation import as_vector
+from pinilc.validation import as_vector, check_positive
 
 #: the updates of theta (the scenario's ``adaptation``; ``P.variant`` is the index)
 ADAPTATIONS = ("plain", "projection", "leakage", "deadzone")
@@ -120,14 +128,18 @@ def paper_psi(P, W, up, n, m, y):
 
 
 @jit_inline
-def regressor_psi(P, lam, nom, n, m, y):
+def regressor_psi(P, W, lam, nom, n, m, y):
     """Y_cb of the nominal model (``nom.Y``) in command units (row tj / (F / u)), row-major
-    n x m into ``y``."""
+    n x m into ``y``, then the joint friction columns of the measured velocity, if any
+    (:mod:`pinilc.control.joint_friction`: the last of the m columns)."""
     g = command_gain(P, lam)
+    mb = m - friction_columns_of(P.fric, n)
     for i in range(n):
-        for j in range(m):
+        for j in range(mb):
             v = nom.Y[i, j]
             y[i * m + j] = v / g if i == P.tj else v
+    if P.fric != 0:
+        fill_friction_columns(P, W.v, n, m, y)
 
 
 @jit
@@ -145,7 +157,7 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
     if printed:
         paper_psi(P, W, up, n, m, ls)
     else:
-        regressor_psi(P, lam, nom, n, m, ls)
+        regressor_psi(P, W, lam, nom, n, m, ls)
     inside = in_dead_zone(P, ed, n)
     ls[n * m] = 1.0 if inside else 0.0
     for i in range(n):
@@ -250,6 +262,12 @@ class AdaptiveILC(Controller):
         The psi provider (the closed form needs the paper's arm).
     base : pinilc.model.regressor.BaseParameters, optional
         Precomputed base parameters of Y_c (regressor form).
+    friction_columns : {"none", "viscous", "coulomb", "both"}
+        Joint friction columns appended to psi (regressor form only;
+        :mod:`pinilc.control.joint_friction`): theta gains one entry per column, and gamma
+        and theta_bound one entry each.
+    friction_width : float
+        The Coulomb column's smooth-sign width w > 0 [coordinate units/s].
     """
 
     name = "adaptive_ilc"
@@ -260,7 +278,8 @@ class AdaptiveILC(Controller):
     psi_fixed = None
 
     def __init__(self, kp, kd, gamma, model, adaptation: str = "plain", theta_bound=100.0,
-                 leakage: float = 0.0, deadzone=0.0, psi: str | None = None, base=None):
+                 leakage: float = 0.0, deadzone=0.0, psi: str | None = None, base=None,
+                 friction_columns: str = "none", friction_width: float = 0.01):
         psi = (self.psi_fixed or "paper") if psi is None else psi
         if psi not in PSI_FORMS:
             raise InvalidParameterError("psi", psi, "one of " + ", ".join(PSI_FORMS), self.name)
@@ -271,12 +290,21 @@ class AdaptiveILC(Controller):
         self.psi = PSI_FORMS.index(psi)
         self._set_pd_gains(kp, kd, model.n)
         self.model = model
+        self.fric = friction_flags(friction_columns)
+        if self.fric and psi == "paper":
+            raise InvalidParameterError("friction_columns", friction_columns, "'none' with the "
+                                        "paper's closed-form psi (the columns extend the "
+                                        "regressor: psi = 'regressor')", self.name)
+        self.friction_columns = friction_columns
+        self.friction_width = check_positive("friction_width", friction_width,
+                                             context=self.name)
         if psi == "paper":
             self.base = None
             self.n_params = PAPER_COLUMNS
         else:
             self.base = base_parameters_of(model) if base is None else base
-            self.n_params = self.base.rank
+            #: the base parameters, then the friction columns (joint_friction)
+            self.n_params = self.base.rank + friction_count(friction_columns, model.n)
             #: true base parameters of the nominal model (the constant factors theta learns)
             self.nominal_parameters = self.base.project(model.arm.inertial_parameters())
         p1 = self.n_params + 1
@@ -310,13 +338,17 @@ class AdaptiveILC(Controller):
         return cls(scenario.per_joint("kp", n), scenario.per_joint("kd", n), scenario.gamma,
                    model, scenario.adaptation, theta_bound=scenario.theta_bound,
                    leakage=scenario.leakage, deadzone=scenario.per_joint("deadzone", n),
-                   psi=cls.psi_fixed or scenario.psi_form)
+                   psi=cls.psi_fixed or scenario.psi_form,
+                   friction_columns=scenario.friction_columns,
+                   friction_width=scenario.friction_width)
 
     @classmethod
     def memory_floats(cls, n_steps: int, scenario) -> int:
         """theta_{i-1}(t) and theta_i(t) on the grid (m + 1 entries each) and the state."""
         form = cls.psi_fixed or scenario.psi_form
-        m = PAPER_COLUMNS if form == "paper" else base_parameter_count(scenario)
+        m = PAPER_COLUMNS if form == "paper" else (
+            base_parameter_count(scenario)
+            + friction_count(scenario.friction_columns, scenario.n_joints))
         return allocated_floats(n_steps, m + 1, cls.state_size)
 
     @classmethod
@@ -369,7 +401,8 @@ class AdaptiveILC(Controller):
         bound = np.zeros(max(5, p1))
         bound[:p1] = self.theta_bound
         fields.update(gp=self.gamma, variant=self.variant, psi=self.psi, bound=bound,
-                      leak=self.leakage, dz=self.deadzone)
+                      leak=self.leakage, dz=self.deadzone, fric=self.fric,
+                      fwidth=self.friction_width)
         if self.psi == PSI_PAPER:
             # psi13 for the nominal model's Lambda of each direction (the law is told the
             # direction; it never sees the simulated plant's Lambdas)

@@ -88,8 +88,10 @@ def law_params_dtype(n: int) -> np.dtype:
                  "psi",          # eq. (7)'s psi provider (index in adaptive_ilc.PSI_FORMS)
                  "n",            # number of joints
                  "p",            # the law's parameters: columns of psi / base parameters
-                 "tj"):          # the screw-driven joint (0-based), -1 for none
+                 "tj",           # the screw-driven joint (0-based), -1 for none
+                 "fric"):        # friction columns of a regressor law (joint_friction flags)
         f.add(name, "i8")
+    f.add("fwidth", "f8")        # their smooth sign's width w: tanh(q' / w)
     f.add("nscale", "f8")        # y_tj = nscale * x_tj of the nominal model's coordinate
     f.add("nradius", "f8")       # the nominal screw radius r [m] (F = T / (r Lambda)); 0: none
     f.add("kp", "f8", (n,), (w,)).add("kd", "f8", (n,), (w,))  # diagonal PD gains

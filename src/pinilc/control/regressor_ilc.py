@@ -69,6 +69,13 @@ from pinilc.control.base import (
     command_gain,
     diagonal_gain,
 )
+from pinilc.control.joint_friction import (
+    fill_friction_columns,
+    friction_columns_of,
+    friction_count,
+    friction_flags,
+    friction_regressor,
+)
 from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit
 from pinilc.sim.trajectory import PaperTrajectory
@@ -177,10 +184,13 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
     for j in range(npar):
         state[npar + j] = state[j]
         mem[k, 1 + j] = state[j]
+    nb = npar - friction_columns_of(P.fric, n)
     for i in range(n):
-        for j in range(npar):
+        for j in range(nb):
             y = nom.Y[i, j]
             ls[i * npar + j] = y / g if i == P.tj else y
+    if P.fric != 0:
+        fill_friction_columns(P, W.v, n, npar, ls)
     off = n * npar
     for i in range(n):
         acc = 0.0
@@ -275,6 +285,11 @@ class RegressorILC(Controller):
     rcond : float, optional
         Fbar's directions below ``rcond`` x its largest eigenvalue are not adapted (default
         ``FBAR_RCOND``; in (0, 1)).
+    friction_columns : {"none", "viscous", "coulomb", "both"}
+        Joint friction columns appended to Y_b (:mod:`pinilc.control.joint_friction`): the
+        estimate p gains the joints' viscous and Coulomb coefficients in command units.
+    friction_width : float
+        The Coulomb column's smooth-sign width w > 0 [coordinate units/s].
     """
 
     name = "regressor_ilc"
@@ -282,7 +297,8 @@ class RegressorILC(Controller):
     needs = NEED_REGRESSOR
 
     def __init__(self, kp, kd, gamma_sign, rate, model, dt, duration, trajectory=None,
-                 base=None, initial=None, rcond=FBAR_RCOND):
+                 base=None, initial=None, rcond=FBAR_RCOND, friction_columns: str = "none",
+                 friction_width: float = 0.01):
         n = model.n
         self.n = n
         self.kp = [float(x) for x in as_vector("kp", kp, n)]
@@ -307,9 +323,16 @@ class RegressorILC(Controller):
         self._cols = list(self.base.independent)
         self._pin_model = model.model
         self._pin_data = model.model.createData()
-        self.n_params = self.base.rank
-        #: true base parameters of the nominal model (for reports), shape (n_params,)
-        self.nominal_parameters = self.base.project(model.arm.inertial_parameters())
+        self.fric = friction_flags(friction_columns)
+        self.friction_columns = friction_columns
+        self.friction_width = check_positive("friction_width", friction_width,
+                                             context="regressor_ilc")
+        nf = friction_count(friction_columns, n)
+        self.n_params = self.base.rank + nf
+        #: true base parameters of the nominal model (for reports), shape (n_params,): the
+        #: rigid body's, then the nominal model's joint friction in the friction columns
+        self.nominal_parameters = np.concatenate(
+            [self.base.project(model.arm.inertial_parameters()), self._nominal_friction()])
         self.gain = self._gain_matrix()
         self.initial = (np.zeros(self.n_params) if initial is None else
                         as_vector("initial", initial, self.n_params).copy())
@@ -326,7 +349,9 @@ class RegressorILC(Controller):
         n = model.n
         return cls(scenario.per_joint("kp", n), scenario.per_joint("kd", n), scenario.gamma[-1],
                    default_rate(scenario), model, period, scenario.duration,
-                   trajectory=trajectory_of(scenario, model))
+                   trajectory=trajectory_of(scenario, model),
+                   friction_columns=scenario.friction_columns,
+                   friction_width=scenario.friction_width)
 
     @property
     def setup_note(self) -> str:
@@ -360,7 +385,33 @@ class RegressorILC(Controller):
         Yb = Y[:, self._cols]
         if m.tj >= 0:
             Yb[m.tj] /= m.force_gain(lam)
+        if self.fric:
+            Yb = np.hstack([Yb, friction_regressor(v, self.friction_columns,
+                                                   self.friction_width)])
         return Yb
+
+    def _nominal_friction(self) -> np.ndarray:
+        """The nominal model's joint friction in the friction columns' order (its viscous
+        and Coulomb coefficients of the joints, 0 where it models none)."""
+        n, kind = self.n, self.friction_columns
+        out = []
+        if self.fric & 1:
+            out.append(np.broadcast_to(np.asarray(getattr(self.model, "viscous", 0.0),
+                                                  dtype=float), (n,)))
+        if self.fric & 2:
+            out.append(np.broadcast_to(np.asarray(getattr(self.model, "coulomb", 0.0),
+                                                  dtype=float), (n,)))
+        assert sum(a.size for a in out) == friction_count(kind, n)
+        return np.concatenate(out) if out else np.zeros(0)
+
+    @property
+    def parameter_names(self) -> list[str]:
+        """Names of p's entries: the base parameters, then the friction columns'."""
+        from pinilc.control.joint_friction import friction_names
+
+        joints = getattr(self.model.arm, "joint_names", None) or [
+            f"joint{j + 1}" for j in range(self.n)]
+        return list(self.base.names) + friction_names(self.friction_columns, joints)
 
     def _samples(self) -> list[np.ndarray]:
         """Y_b at the ``GAIN_SAMPLES`` samples of [0, T) along the desired motion (q = q_d,
@@ -420,7 +471,8 @@ class RegressorILC(Controller):
     def memory_floats(cls, n_steps, scenario):
         """theta_s and p_i(t_k) on the grid (1 + p each), the state p and p_i(t_k) and the
         count of normalised steps."""
-        p = base_parameter_count(scenario)
+        p = (base_parameter_count(scenario)
+             + friction_count(scenario.friction_columns, scenario.n_joints))
         return allocated_floats(n_steps, 1 + p, 2 * p + 1)
 
     @property
@@ -472,4 +524,4 @@ class RegressorILC(Controller):
     def _fill(self, fields, plant):
         super()._fill(fields, plant)
         fields.update(gam=[0.0, 0.0, 0.0, 0.0, self.gamma_sign], gmat=self.gain, hc=self.h,
-                      rho_max=STEP_RHO_MAX)
+                      rho_max=STEP_RHO_MAX, fric=self.fric, fwidth=self.friction_width)

@@ -17,7 +17,8 @@ class RegressorPsiILC(AdaptiveILC):
 
     Parameters
     ----------
-    kp, kd, gamma, model, adaptation, theta_bound, leakage, deadzone, base
+    kp, kd, gamma, model, adaptation, theta_bound, leakage, deadzone, base, friction_columns,
+    friction_width
         As in :class:`~pinilc.control.adaptive_ilc.AdaptiveILC` (p + 1 entries of gamma and
         theta_bound, p the number of base parameters; n dead-zone widths).
     """
@@ -27,7 +28,8 @@ class RegressorPsiILC(AdaptiveILC):
     law_module = "pinilc.control.adaptive_ilc"  # the one eq. (7)
 
     def __init__(self, kp, kd, gamma, model, adaptation: str = "plain", theta_bound=100.0,
-                 leakage: float = 0.0, deadzone=0.0, base=None, psi: str = "regressor"):
+                 leakage: float = 0.0, deadzone=0.0, base=None, psi: str = "regressor",
+                 friction_columns: str = "none", friction_width: float = 0.01):
         if psi != "regressor":
             from pinilc.errors import InvalidParameterError
 
@@ -35,7 +37,8 @@ class RegressorPsiILC(AdaptiveILC):
                                         "'adaptive_ilc_regressor' is eq. (7) with the "
                                         "regressor psi)")
         super().__init__(kp, kd, gamma, model, adaptation, theta_bound=theta_bound,
-                         leakage=leakage, deadzone=deadzone, psi="regressor", base=base)
+                         leakage=leakage, deadzone=deadzone, psi="regressor", base=base,
+                         friction_columns=friction_columns, friction_width=friction_width)
 
 
 __all__ = ["RegressorPsiILC"]

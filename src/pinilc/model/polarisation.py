@@ -24,4 +24,12 @@ def polarised(yp, ym, y0):
     return 0.25 * (yp - ym) + y0
 
 
-__all__ = ["polarised"]
+#: the same expression evaluated by NumPy, for callers in Python with arrays (the Pinocchio
+#: engine's callback, :func:`pinilc.model.robot.coriolis_regressor`): calling the numba
+#: function with arrays from Python would compile an array signature in every process (2 s on
+#: the first sample of a URDF robot); elementwise IEEE arithmetic without contraction gives
+#: the same bits (tested)
+polarised_arrays = polarised.py_func
+
+
+__all__ = ["polarised", "polarised_arrays"]

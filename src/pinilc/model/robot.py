@@ -39,7 +39,7 @@ import numpy as np
 import pinocchio as pin
 
 from pinilc.errors import InvalidParameterError, ModelError
-from pinilc.model.polarisation import polarised
+from pinilc.model.polarisation import polarised_arrays
 from pinilc.validation import as_vector
 
 #: Pinocchio joint models pinilc accepts, by kind
@@ -571,7 +571,7 @@ def coriolis_regressor(model, data, q, v, w) -> np.ndarray:
     yp = pin.computeJointTorqueRegressor(model, data, q, v + w, z).copy()
     ym = pin.computeJointTorqueRegressor(model, data, q, v - w, z).copy()
     y0 = pin.computeJointTorqueRegressor(model, data, q, z, z)
-    return polarised(yp, ym, y0)
+    return polarised_arrays(yp, ym, y0)
 
 
 def build_visual_model(robot):

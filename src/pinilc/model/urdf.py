@@ -67,9 +67,11 @@ LIFT_LIMITS = (-1.5, 1.5)
 #: Position limits [rad] of shoulder and elbow. Revolute, not "continuous": a continuous joint
 #: would have nq = 2 (cos, sin) in Pinocchio.
 REVOLUTE_LIMITS = (-2.0 * math.pi, 2.0 * math.pi)
-#: Nominal effort [N] and velocity [m/s] limits of the lift (documentation only, not enforced).
+#: Nominal effort [N] and velocity [m/s] limits of the lift: the simulation does not enforce
+#: them; the efforts bound the run-time controller's safe command (and, under
+#: ``on_fault = "hold"``, every command); the velocities are not enforced on the paper's arm.
 LIFT_EFFORT, LIFT_VELOCITY = 2000.0, 5.0
-#: Nominal effort [N m] and velocity [rad/s] limits of shoulder and elbow (not enforced).
+#: Nominal effort [N m] and velocity [rad/s] limits of shoulder and elbow (as the lift's).
 REVOLUTE_EFFORT, REVOLUTE_VELOCITY = 500.0, 50.0
 
 # Nut body used for the nominal inertia of the nut (a solid cylinder around the screw) [m].

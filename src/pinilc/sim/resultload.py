@@ -1,7 +1,9 @@
 """What loading a saved result checks before it hands the data out: the summary's
 fields and format version, the scenario read from the result's own folder (a missing robot
 named as such), step and row counts, every array's ``.npy`` header before its data, and the
-values (time grid, finiteness, e = q_d - q, bounds, metrics). Every refusal is one
+values (time grid, finiteness, e = q_d - q, bounds, metrics), and ``metrics.json`` and
+``metrics.csv`` against the trials they summarise (their rows equal to the last bit to the
+metrics in ``trials.npz``, and the statuses, run id, coordinate and units). Every refusal is one
 :class:`~pinilc.errors.ResultFormatError` line. :meth:`pinilc.sim.results.Experiment.load`
 calls these; the layout on disk is :mod:`pinilc.sim.resultfiles`.
 """
@@ -215,6 +217,164 @@ def _check_counts(path: Path, summary: dict, scenario) -> None:
         if steps > want:
             raise _bad(path, f"trial {meta['iteration']} ran {steps} steps, more than the "
                        f"scenario's {want}")
+    _note_metrics(path.parent, summary, scenario)
+
+
+#: the metric files of the results being loaded, {(folder, id(scenario)): entry}: noted by
+#: _check_counts (the trials listed, the run id), read at the first trial _check_values
+#: compares, dropped after the last trial (those of loads refused midway: at most
+#: _METRIC_FILES_KEPT kept)
+_METRIC_FILES: dict = {}
+_METRIC_FILES_KEPT = 16
+_METRIC_ROW_KEYS = ("iteration", "joint", *METRIC_NAMES, "status")
+
+
+def _note_metrics(d: Path, summary: dict, scenario) -> None:
+    """Note what ``metrics.json`` / ``metrics.csv`` of result ``d`` must list (compared with
+    the trials by :func:`_check_metrics`); a result without trials: no rows, checked here."""
+    key = (str(d), id(scenario))
+    _METRIC_FILES.pop(key, None)
+    while len(_METRIC_FILES) >= _METRIC_FILES_KEPT:
+        try:
+            _METRIC_FILES.pop(next(iter(_METRIC_FILES)), None)
+        except (StopIteration, RuntimeError):  # emptied or changed by another load
+            break
+    entry = {"trials": len(summary["trial_meta"]), "run_id": summary.get("run_id"),
+             "rows": None}
+    _METRIC_FILES[key] = entry
+    if entry["trials"] == 0:
+        _metric_rows(d, entry, scenario)
+
+
+def _metric_rows(d: Path, entry: dict, scenario) -> dict:
+    """{file name: rows} of the metric files there, each row (iteration, joint, the metrics,
+    status), their layout checked (schema, run id, coordinate and units, the keys, one row
+    per trial and joint in order)."""
+    if entry["rows"] is not None:
+        return entry["rows"]
+    nj = scenario.n_joints
+    out = {}
+    for name in ("metrics.json", "metrics.csv"):
+        path = d / name
+        if not path.is_file():
+            continue
+        try:
+            text = path.read_text(encoding="utf-8")
+            raw = _json_rows(path, text, entry, scenario) if name.endswith(".json") \
+                else _csv_rows(path, text)
+        except (OSError, UnicodeDecodeError, ValueError, OverflowError, RecursionError) as e:
+            raise ResultFormatError(f"{path} cannot be read: {e}") from e
+        rows = []
+        for k, row in enumerate(raw):
+            it, joint = k // nj + 1, k % nj + 1
+            if row[0] != it or row[1] != joint:
+                raise _bad(path, f"row {k + 1} is of iteration {row[0]!r}, joint {row[1]!r}; "
+                           f"expected iteration {it}, joint {joint} (one row per trial and "
+                           f"joint, {nj} joints, in order)")
+            rows.append(row)
+        if len(rows) != entry["trials"] * nj:
+            raise _bad(path, f"holds {len(rows)} rows; the result's {entry['trials']} trial(s) "
+                       f"of {nj} joints have {entry['trials'] * nj}")
+        out[name] = rows
+    entry["rows"] = out
+    return out
+
+
+def _json_rows(path: Path, text: str, entry: dict, scenario) -> list:
+    from pinilc.model.plant import joint1_units
+
+    doc = json.loads(text)
+    if not isinstance(doc, dict) or doc.get("schema") != METRICS_SCHEMA:
+        raise _bad(path, f"is not a metrics file of schema {METRICS_SCHEMA!r}")
+    if entry["run_id"] is not None and doc.get("run_id") != entry["run_id"]:
+        raise _bad(path, f"is of run {doc.get('run_id')!r}, the summary of run "
+                   f"{entry['run_id']}: the files do not belong together")
+    coordinate = getattr(scenario, "coordinate", "screw_angle")
+    pos, vel = joint1_units(coordinate)
+    units = {"joint1": {"e": pos, "edot": vel}, "joint2": {"e": "rad", "edot": "rad/s"},
+             "joint3": {"e": "rad", "edot": "rad/s"}}
+    for field, want in (("coordinate", coordinate), ("units", units)):
+        if doc.get(field) != want:
+            raise _bad(path, f"{field} is {_short(doc.get(field))}, the scenario's is "
+                       f"{_short(want)}")
+    rows = doc.get("rows")
+    if not isinstance(rows, list):
+        raise _bad(path, f"rows is {_short(rows)}, expected a list")
+    out = []
+    for k, row in enumerate(rows):
+        if not isinstance(row, dict) or tuple(row) != _METRIC_ROW_KEYS:
+            raise _bad(path, f"row {k + 1} is {_short(row)}, expected an object with the keys "
+                       + ", ".join(_METRIC_ROW_KEYS))
+        out.append(_row(path, k, [row[c] for c in _METRIC_ROW_KEYS]))
+    return out
+
+
+def _csv_rows(path: Path, text: str) -> list:
+    import csv
+    import io
+
+    lines = list(csv.reader(io.StringIO(text)))
+    if not lines:
+        return []
+    if tuple(lines[0]) != _METRIC_ROW_KEYS:
+        raise _bad(path, f"has the columns {_short(lines[0])}, expected "
+                   + ", ".join(_METRIC_ROW_KEYS))
+    out = []
+    for k, cells in enumerate(lines[1:]):
+        if len(cells) != len(_METRIC_ROW_KEYS):
+            raise _bad(path, f"row {k + 1} has {len(cells)} cells, expected "
+                       f"{len(_METRIC_ROW_KEYS)}")
+        try:
+            values = [int(cells[0]), int(cells[1]), *(float(c) for c in cells[2:-1]),
+                      cells[-1]]
+        except ValueError:
+            raise _bad(path, f"row {k + 1} is {_short(cells)}, expected two integers, four "
+                       "numbers and a status") from None
+        out.append(_row(path, k, values))
+    return out
+
+
+def _row(path: Path, k: int, values: list) -> tuple:
+    """(iteration, joint, max_abs_e, max_abs_edot, rms_e, rms_edot, status), types checked."""
+    it, joint, *metrics, status = values
+    ok = (all(isinstance(v, int) and not isinstance(v, bool) for v in (it, joint))
+          and all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in metrics)
+          and status in STATUSES)
+    if not ok:
+        raise _bad(path, f"row {k + 1} is {_short(values)}, expected integer iteration and "
+                   "joint, numbers for " + ", ".join(METRIC_NAMES) + " and a status (one of "
+                   + ", ".join(map(repr, STATUSES)) + ")")
+    return (it, joint, *(float(v) for v in metrics), status)
+
+
+def _short(x) -> str:
+    import reprlib
+
+    return reprlib.repr(x)
+
+
+def _check_metrics(d: Path, i: int, status: str, kw: dict, scenario) -> None:
+    """The rows of trial ``i`` in ``metrics.json`` and ``metrics.csv`` are its metrics as
+    trials.npz holds them, equal to the last bit (both are written from the same arrays), and
+    its status."""
+    key = (str(d), id(scenario))
+    entry = _METRIC_FILES.get(key)
+    if entry is None:  # not within Experiment.load
+        return
+    nj = scenario.n_joints
+    for name, rows in _metric_rows(d, entry, scenario).items():
+        for j, row in enumerate(rows[(i - 1) * nj:i * nj]):
+            if row[-1] != status:
+                raise _bad(d / name, f"gives trial {i} the status {row[-1]!r}, summary.json "
+                           f"{status!r}: the metrics do not match the trials they summarise")
+            for m, metric in enumerate(METRIC_NAMES):
+                have, want = row[2 + m], float(kw[metric][j])
+                if not (have == want or (math.isnan(have) and math.isnan(want))):
+                    raise _bad(d / name, f"{metric} of trial {i}, joint {j + 1} is {have!r}, "
+                               f"trials.npz holds {want!r}: the metrics do not match the "
+                               "trials they summarise")
+    if i >= entry["trials"]:
+        _METRIC_FILES.pop(key, None)
 
 
 def _hold(scenario) -> int:
@@ -301,7 +461,16 @@ def _trial_arrays(path: Path, data: dict, i: int, status: str, n_out: int,
 
 
 def _check_values(path: Path, i: int, status: str, kw: dict, scenario) -> None:
-    """The numbers of trial ``i`` are what a simulation writes (see :meth:`Experiment.load`)."""
+    """The numbers of trial ``i`` are what a simulation writes (see :meth:`Experiment.load`),
+    and ``metrics.json`` / ``metrics.csv`` hold its metrics and status (:func:`_check_metrics`)."""
+    _check_arrays(path, i, status, kw, scenario)
+    _check_metrics(path.parent, i, status, kw, scenario)
+
+
+def _check_arrays(path: Path, i: int, status: str, kw: dict, scenario) -> None:
+    """The arrays of trial ``i``: the output grid, and for a trial that ran to its end finite
+    values inside the simulator's bounds, e = q_d - q and the stored errors within the
+    metrics."""
     t = kw["t"]
     if t.size:
         grid = np.arange(t.size) * (scenario.output_stride * scenario.dt)

@@ -300,7 +300,8 @@ class Experiment:
         unlisted trials; the time increasing on the output grid; for trials with status "ok"
         finite arrays (:data:`FINITE_FIELDS`), e = q_d - q and e' = q'_d - q' to round-off,
         the state inside the simulator's divergence bounds and the stored max |e|, max |e'|
-        within the full-rate metrics.
+        within the full-rate metrics; ``metrics.json`` and ``metrics.csv`` equal to the
+        trials' metrics and statuses, to the last bit.
 
         Results of format ``pinilc.experiment/1`` (before the manifest) load with the same
         data checks when their scenario names no file; otherwise they are refused.

@@ -45,20 +45,25 @@ nearest grid point j = round(t / T):
 * after the trial's end (j >= samples): a fault ``"ended"``;
 * a non-finite or non-number ``t``: a fault ``"time"``.
 
-**Safety.** A NaN or infinite measurement, a wrong shape, a joint outside its URDF limits (in
-the coordinate), and a law whose command is not finite are faults too. What a fault does is
-the user's choice (``on_fault``): ``"raise"`` (default) raises :class:`ControllerFault`
-(nothing is computed or learned); ``"hold"`` returns the *safe command* -- the last command
-applied, saturated at the scenario's ``torque_limit`` where it is set and else at the URDF's
-effort limit (converted to command units; zero before the first command) -- and records the
-fault in the trial's report. Calling :meth:`step` outside a trial always raises.
+**Safety.** A NaN or infinite measurement, a wrong shape or a measurement that is not real
+numbers (complex, strings), a joint outside its URDF position limits or above its velocity
+limit (in the coordinate; the simulator's divergence bound |q'| < 1e6 on the paper's arm, whose
+URDF limits are nominal values, and where the URDF gives none), and a law whose command is not
+finite are faults too. What a fault does is the user's choice (``on_fault``): ``"raise"``
+(default) raises :class:`ControllerFault` (nothing is computed or learned); ``"hold"`` returns
+the *safe command* -- the last command applied, saturated at the scenario's ``torque_limit``
+where it is set and else at the URDF's effort limit (converted to command units; zero before
+the first command) -- records the fault in the trial's report, and saturates every computed
+command at the same limits. Calling :meth:`step` outside a trial always raises.
 
 **What is learned is kept safe.** :meth:`end_trial` commits the trial's memory (and the law's
 state); a trial abandoned (:meth:`abort_trial`, or a new :meth:`start_trial`) commits nothing.
 :meth:`save` writes the last committed state atomically (never a half trial), with the
-scenario, the robot's identity (SHA-256 of its URDF and its locked joints), the trajectory's
-hash, the control rate, the law and a schema version; :meth:`load` refuses a file made for
-another robot, trajectory, rate or law, naming the difference, and a damaged file
+scenario and the controller's identity (:mod:`pinilc.sim.learned_state`: the robot, the desired
+motion at the control instants, the law and every scenario key that changes what the controller
+computes; not ``dt`` nor the plant's keys), the logs learnt into it and a digest over all of it;
+:meth:`load` refuses a file made for another controller, naming each difference with both
+values, and a damaged, edited or older-schema file in one line
 (:class:`~pinilc.errors.ResultFormatError`).
 """
 
@@ -66,11 +71,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import io
-import json
 import math
 import weakref
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -78,16 +80,13 @@ import numpy as np
 from pinilc import status
 from pinilc.control import make_controller
 from pinilc.errors import InvalidParameterError, PinilcError, ResultFormatError
-from pinilc.files import atomic_open
-from pinilc.sim import servo
+from pinilc.sim import learned_state, servo
 from pinilc.sim.engines import codegen, select_engine
 from pinilc.sim.entries import array_entries, measurement
+from pinilc.sim.learned_state import STATE_FORMAT, STATE_SCHEMA
 from pinilc.sim.plants import build_plant
 from pinilc.sim.trial import TrialSetup, status_message
 
-#: the state file's format name and schema version
-STATE_FORMAT = "pinilc-learned-state"
-STATE_SCHEMA = 1
 #: what a fault does (``on_fault``)
 FAULT_POLICIES = ("raise", "hold")
 
@@ -144,7 +143,8 @@ class ServoController:
     it runs, with its control rate), :attr:`units` (the command units per joint).
     """
 
-    def __init__(self, scenario, *, on_fault: str = "raise", on_build=None):
+    def __init__(self, scenario, *, on_fault: str = "raise", on_build=None,
+                 warm_up: bool = True):
         from pinilc.model.plant import coordinate_units
         if on_fault not in FAULT_POLICIES:
             raise InvalidParameterError("on_fault", on_fault, "one of 'raise', 'hold'")
@@ -177,7 +177,19 @@ class ServoController:
             lo[nominal.tj] *= nominal.scale
             hi[nominal.tj] *= nominal.scale
         self.lower, self.upper = lo, hi
+        from pinilc.sim.trial import V_LIMIT
+        vel = np.asarray(nominal.arm.velocity_limit, dtype=float).copy()
+        if scenario.paper_robot:
+            # the paper's arm: its URDF's velocity limits are nominal values, documentation
+            # only (pinilc.model.urdf), not a rating to enforce
+            vel[:] = np.inf
+        if nominal.tj >= 0:
+            vel[nominal.tj] *= abs(nominal.scale)
+        # a joint without a velocity limit: the simulator's divergence bound |q'| < V_LIMIT
+        self.velocity_limit = np.where(np.isfinite(vel), vel, V_LIMIT)
         self.safe_limit = self._safe_limits()
+        # under "hold" every command returned is saturated at the safe command's limits
+        self._bounded = on_fault == "hold" and bool(np.isfinite(self.safe_limit).any())
         self._callback = None
         if self.engine == "pinocchio":
             from pinilc.sim.engines.pinocchio import Dynamics
@@ -198,28 +210,33 @@ class ServoController:
         self._last_u = np.zeros(self.n)
         self._q = np.zeros(self.n)
         self._v = np.zeros(self.n)
+        if warm_up:
+            self.warm_up()
 
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_scenario(cls, scenario, *, on_fault: str = "raise",
-                      on_build=None) -> ServoController:
+                      on_build=None, warm_up: bool = True) -> ServoController:
         """The controller of ``scenario`` (a :class:`~pinilc.sim.scenario.Scenario`, a path
         or a shipped name), at its ``control_rate`` (1 / dt when it has none).
 
         ``on_build(engine)`` is called before the engine's sample is compiled on this machine
-        (once; about a minute), at the first :meth:`start_trial`: e.g.
-        :func:`pinilc.sim.engines.build.print_note`, which says so on stderr. Default: silent,
-        like :func:`~pinilc.sim.simulate.run_experiment`."""
+        (once; about a minute): e.g. :func:`pinilc.sim.engines.build.print_note`, which says so
+        on stderr. Default: silent, like :func:`~pinilc.sim.simulate.run_experiment`. With
+        ``warm_up`` (the default) :meth:`warm_up` runs here, so the first step of a trial does
+        no work the others do not; without it the build happens at the first
+        :meth:`start_trial`."""
         from pinilc.sim.scenario import Scenario, load_scenario
 
         if not isinstance(scenario, Scenario):
             scenario = load_scenario(scenario)
-        return cls(scenario, on_fault=on_fault, on_build=on_build)
+        return cls(scenario, on_fault=on_fault, on_build=on_build, warm_up=warm_up)
 
     def _safe_limits(self) -> np.ndarray:
-        """Per joint, the saturation of the safe command [command units]: the scenario's
-        torque_limit where set, else the URDF's effort limit (the screw joint's nut force
-        through the screw: T = F r max(Lambda_u, Lambda_d)); inf where neither is given."""
+        """Per joint, the saturation of the safe command, and under ``on_fault = "hold"`` of
+        every command [command units]: the scenario's torque_limit where set, else the URDF's
+        effort limit (the screw joint's nut force through the screw: T = F r max(Lambda_u,
+        Lambda_d) in ``screw_angle`` and ``nut_position``); inf where neither is given."""
         nom = self.nominal
         lim = np.array(self.scenario.per_joint("torque_limit", self.n), dtype=float)
         eff = np.asarray(nom.arm.effort_limit, dtype=float).copy()
@@ -265,6 +282,42 @@ class ServoController:
         build.ensure_built(self._module, args, self._on_build, entry="control_sample_array")
         self._built = True
 
+    def warm_up(self) -> None:
+        """All the work of a first step, done now: the engine's sample built or loaded (under
+        the build lock), and one throw-away sample at q_d(0), q'_d(0) through :meth:`step`,
+        its every effect undone (the records, the memory, the law's state and the iteration
+        restored byte for byte), so that the first step of a trial costs what the others do.
+        Called by the constructor unless ``warm_up=False``; idempotent."""
+        if self._in_trial:
+            raise TrialStateError("warm_up() inside a trial: call it before start_trial()")
+        if not self._built:
+            self._build()
+        ctrl = self.law
+        S, P, X, nom = self._args
+        kept = [(a, a.copy()) for a in (S, P, X, nom, self._q, self._v, self._last_u)]
+        mem_prev, mem, state = ctrl.mem_prev.copy(), ctrl.mem.copy(), ctrl.state.copy()
+        iteration, law_iteration = self.iteration, getattr(ctrl, "iteration", None)
+        committed = self._committed
+        try:
+            self.start_trial()
+            q0, v0 = self.desired(0.0)[:2]
+            self.step(0.0, q0, v0)
+        except PinilcError:
+            pass  # a fault of the throw-away sample is the first real step's to report
+        finally:
+            self._in_trial = False
+            for a, copy in kept:
+                a[...] = copy
+            ctrl.mem_prev[...] = mem_prev
+            ctrl.mem[...] = mem
+            ctrl.state[...] = state
+            self.iteration = iteration
+            if law_iteration is None:
+                ctrl.__dict__.pop("iteration", None)
+            else:
+                ctrl.iteration = law_iteration
+            self._committed = committed
+
     def abort_trial(self) -> None:
         """Abandon the open trial: the memory and the law's state return to the last committed
         ones."""
@@ -279,7 +332,17 @@ class ServoController:
     def step(self, t, q, qdot) -> np.ndarray:
         """The command for the measurement (q, q') at time ``t`` since the trial started (see
         the module docstring for units, timing and faults). Returns a new array of n
-        commands."""
+        commands.
+
+        Checked before the compiled sample (a command inside the limits is the simulator's,
+        bit for bit): ``q`` and ``qdot`` n real numbers (a complex, string or other array is a
+        fault "shape", never cast); finite (fault "finite"); q inside the URDF's position
+        limits and |qdot| <= :attr:`velocity_limit` (fault "limits"): the URDF's velocity
+        limits in the controller's coordinate (the screw joint's nut speed times 1 /
+        (r tan(delta)) in ``screw_angle``), or the simulator's divergence bound
+        :data:`~pinilc.sim.trial.V_LIMIT` on a joint without one and on the paper's arm (its
+        URDF's limits are nominal values). Under ``on_fault = "hold"`` every command returned
+        is saturated at :attr:`safe_limit`, the bound of the safe command."""
         if not self._in_trial:
             raise TrialStateError("step() outside a trial: call start_trial() first")
         try:
@@ -302,6 +365,10 @@ class ServoController:
         qa, va = self._array(q, "q"), self._array(qdot, "qdot")
         if isinstance(qa, tuple) or isinstance(va, tuple):
             return self._fault(*(qa if isinstance(qa, tuple) else va))
+        over = np.abs(va) > self.velocity_limit
+        if over.any() and np.isfinite(va).all() and np.isfinite(qa).all():
+            return self._fault(*self._measurement_fault(3 + self.n + int(np.argmax(over)),
+                                                        qa, va))
         bad = measurement(qa, va, self.lower, self.upper, self._q, self._v)
         if bad:
             return self._fault(*self._measurement_fault(bad, qa, va))
@@ -320,19 +387,38 @@ class ServoController:
         u = self._u_hold.copy()
         if not finite:
             return self._fault("law", f"t = {t:.9g} s: the law's command {u} is not finite")
+        if self._bounded:
+            np.clip(u, -self.safe_limit, self.safe_limit, out=u)
         self._last_j = j
         self._computed += 1
         self._last_u[:] = u
         return u
 
     def _array(self, x, name):
-        """x as a float array of n, or the fault (kind, message)."""
+        """x as a float array of n, or the fault (kind, message): real numbers only (a complex,
+        string or other array is refused, never cast)."""
         try:
-            a = np.asarray(x, dtype=float)
+            a = np.asarray(x)
         except (TypeError, ValueError):
             return "shape", f"{name} = {x!r} is not an array of {self.n} numbers"
         if a.shape != (self.n,):
             return "shape", f"{name} has shape {a.shape}; expected ({self.n},)"
+        kind = a.dtype.kind
+        if kind == "c":
+            shown = np.array2string(a, max_line_width=1 << 30, threshold=16)[:200]  # one line
+            return "shape", f"{name} = {shown} is complex: expected {self.n} real numbers"
+        if kind == "O":
+            import numbers
+            real = all(isinstance(e, numbers.Real) for e in a.flat)
+        else:
+            real = kind in "biuf"
+        try:
+            if not real:
+                raise TypeError
+            a = a.astype(float, copy=False)
+        except (TypeError, ValueError, OverflowError):
+            shown = np.array2string(a, max_line_width=1 << 30, threshold=16)[:200]
+            return "shape", f"{name} = {shown} is not an array of {self.n} real numbers"
         return a
 
     def _measurement_fault(self, bad, qa, va):
@@ -341,6 +427,11 @@ class ServoController:
         if bad == 2:
             return "finite", f"qdot = {va} is not finite"
         i = bad - 3
+        if i >= self.n:  # 3 + n + j: joint j's velocity above its limit (step)
+            i -= self.n
+            unit = self.units["vel"][i]
+            return "limits", (f"joint {i + 1} at qdot = {va[i]:.6g} {unit} is outside its "
+                              f"velocity limit |qdot| <= {self.velocity_limit[i]:.6g} {unit}")
         return "limits", (f"joint {i + 1} at q = {qa[i]:.6g} is outside its limits "
                           f"[{self.lower[i]:.6g}, {self.upper[i]:.6g}]")
 
@@ -382,15 +473,18 @@ class ServoController:
 
     # ------------------------------------------------------------------ learned state
     def identity(self) -> dict:
-        """What a state file must match: robot, trajectory, control rate, law."""
-        sc = self.scenario
-        return dict(robot=robot_identity(self.nominal),
-                    trajectory_sha256=hashlib.sha256(
-                        np.ascontiguousarray(self._setup.table).tobytes()).hexdigest(),
-                    control_rate=float(sc.control_rate), dt=float(sc.dt),
-                    duration=float(sc.duration), law=type(self.law).__name__,
-                    controller=sc.controller, memory_shape=list(self.law.mem.shape),
-                    state_size=int(self.law.state.size))
+        """What a state file must match (:func:`pinilc.sim.learned_state.identity`): the robot,
+        the desired motion at the control instants, the samples, the law, the shapes of the
+        memory (on the control grid) and the state, and every scenario key of role
+        ``"controller"``; never ``dt`` or a key of the plant's."""
+        return learned_state.identity(
+            self.scenario, robot_identity(self.nominal), self._setup.trajectory, self.n,
+            self.samples, type(self.law).__name__,
+            (self._grid_rows().size, self.law.mem.shape[1]), int(self.law.state.size))
+
+    def _grid_rows(self) -> np.ndarray:
+        """The memory's rows at the control instants (what a state file holds)."""
+        return learned_state.grid_rows(self.law.mem.shape[0], self.samples, self.hold)
 
     def committed(self):
         """(memory, state) of the last committed trial (copies)."""
@@ -399,90 +493,102 @@ class ServoController:
             return mem.copy(), state.copy()
         return self.law.mem.copy(), self.law.state.copy()
 
-    def save(self, path) -> Path:
-        """Write the last committed learning state to ``path`` (``.npz``) atomically."""
+    @property
+    def learnt_logs(self) -> tuple:
+        """The logs learnt into this state (``pinilc learn``, :meth:`record_log`), in order:
+        dicts of ``trial`` (the trial each was learnt as), ``sha256``
+        (:func:`~pinilc.sim.learned_state.log_sha256`) and ``name``; saved and loaded with the
+        state."""
+        return tuple(dict(e) for e in self.__dict__.get("_logs", ()))
+
+    def learnt_as(self, sha256: str) -> int | None:
+        """The trial the log of this SHA-256 was learnt as, or None."""
+        for entry in self.__dict__.get("_logs", ()):
+            if entry["sha256"] == sha256:
+                return entry["trial"]
+        return None
+
+    def record_log(self, sha256: str, name: str = "") -> None:
+        """Record that the trial last committed (:attr:`iteration`) was learnt from the log
+        of this SHA-256 (:func:`~pinilc.sim.learned_state.log_sha256`); ``name`` is the log's
+        file name. A log already recorded, or a trial that already has a log, is refused."""
+        logs = self.__dict__.setdefault("_logs", [])
+        if self._in_trial or self.iteration < 1:
+            raise TrialStateError("record_log() needs a committed trial and no trial open")
+        if not learned_state.is_sha256(sha256):
+            raise InvalidParameterError("sha256", sha256, "64 lowercase hex digits")
+        before = self.learnt_as(sha256)
+        if before is not None:
+            raise InvalidParameterError("log", name or sha256, "a log not yet learnt into "
+                                        f"this state (it was learnt as trial {before})")
+        if logs and logs[-1]["trial"] >= self.iteration:
+            raise InvalidParameterError("log", name or sha256, "one log per trial (trial "
+                                        f"{self.iteration} already has one)")
+        name = "".join(c for c in str(name) if c.isprintable())[:255]
+        logs.append(dict(trial=int(self.iteration), sha256=sha256, name=name))
+
+    def state_bytes(self) -> bytes:
+        """The bytes of the state file :meth:`save` writes: the last committed memory on the
+        control grid and the law's state, checked as :meth:`load` checks them.
+
+        Raises
+        ------
+        InvalidParameterError
+            For a memory or state that is not finite (nothing is written)."""
         mem, state = self.committed()
-        meta = dict(format=STATE_FORMAT, schema=STATE_SCHEMA, iteration=self.iteration,
-                    identity=self.identity(), scenario=self.scenario.to_toml(),
-                    digest=_digest(mem, state))
-        buf = io.BytesIO()
-        np.savez_compressed(buf, meta=np.frombuffer(json.dumps(meta).encode(), np.uint8),
-                            mem=mem, state=state)
-        path = Path(path)
-        with atomic_open(path, "wb") as f:
-            f.write(buf.getvalue())
-        return path
+        return learned_state.encode(iteration=self.iteration, identity=self.identity(),
+                                    scenario=self.scenario.to_toml(), logs=self.learnt_logs,
+                                    mem=mem[self._grid_rows()], state=state)
+
+    def save(self, path) -> Path:
+        """Write the last committed learning state to ``path`` (``.npz``) atomically, after
+        removing the temporaries a killed save left there (:func:`pinilc.sim.learned_state.
+        write`)."""
+        return learned_state.write(path, self.state_bytes())
 
     @classmethod
     def load(cls, path, scenario=None, *, on_fault: str = "raise") -> ServoController:
         """A controller from a state file written by :meth:`save`, resuming after its last
-        committed trial. With ``scenario`` the file must have been made for it (same robot,
-        trajectory, control rate and law), else it is refused, naming the difference."""
+        committed trial. With ``scenario`` the file must have been made for it (the identity of
+        :meth:`identity`: same robot, trajectory, control rate, law and controller settings;
+        the plant's keys and ``dt`` may differ), else it is refused, naming each difference."""
         from pinilc.sim.scenario import Scenario
 
         meta, mem, state = read_state(path)
         try:
             saved = Scenario.from_toml_string(meta["scenario"], source=f"{path} (scenario)")
-        except PinilcError as e:
+        except (PinilcError, ValueError, TypeError, OSError, RecursionError) as e:
             raise ResultFormatError(f"{path}: its scenario cannot be read ({e})") from e
         ctrl = cls(saved if scenario is None else scenario, on_fault=on_fault)
-        mine, theirs = ctrl.identity(), meta["identity"]
-        diff = _differences(mine, theirs)
+        diff = learned_state.differences(ctrl.identity(), meta["identity"])
         if diff:
+            shown = "; ".join(diff[:8]) + (f"; and {len(diff) - 8} more" if len(diff) > 8 else "")
             raise InvalidParameterError(
                 "state file", str(path), "a state made for this controller's robot, "
-                "trajectory, control rate and law", "; ".join(diff))
-        ctrl.law.mem[:] = mem
-        ctrl.law.mem_prev[:] = mem
+                "trajectory, control rate, law and settings", shown)
+        rows = ctrl._grid_rows()
+        if mem.shape != (rows.size, ctrl.law.mem.shape[1]) or state.shape != ctrl.law.state.shape:
+            raise ResultFormatError(f"{path}: its arrays have shapes {mem.shape}, {state.shape}; "
+                                    f"this controller's are {(rows.size, ctrl.law.mem.shape[1])}, "
+                                    f"{ctrl.law.state.shape}")
+        ctrl.law.mem[rows] = mem
+        ctrl.law.mem_prev[rows] = mem
         ctrl.law.state[:] = state
         ctrl.iteration = int(meta["iteration"])
+        ctrl._logs = [dict(e) for e in meta["logs"]]
         return ctrl
 
 
-def _digest(mem, state) -> str:
-    h = hashlib.sha256(np.ascontiguousarray(mem).tobytes())
-    h.update(np.ascontiguousarray(state).tobytes())
-    return h.hexdigest()
-
-
-def _differences(mine: dict, theirs: dict, prefix: str = "") -> list[str]:
-    out = []
-    for key in sorted(set(mine) | set(theirs)):
-        a, b = mine.get(key), theirs.get(key)
-        if isinstance(a, dict) and isinstance(b, dict):
-            out += _differences(a, b, f"{prefix}{key}.")
-        elif a != b:
-            out.append(f"{prefix}{key}: the file has {b!r}, this controller {a!r}")
-    return out
+#: the digest and the identity comparison of a state file (:mod:`pinilc.sim.learned_state`)
+_digest = learned_state.digest
+_differences = learned_state.differences
 
 
 def read_state(path):
-    """(meta, memory, state) of a state file, checked (format, schema, digest); raises
+    """(meta, memory on the control grid, state) of a state file, every field checked
+    (:func:`pinilc.sim.learned_state.read_state`); raises
     :class:`~pinilc.errors.ResultFormatError` for anything else."""
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            names = set(f.files)
-            if not {"meta", "mem", "state"} <= names:
-                raise ResultFormatError(f"{path}: not a pinilc learned state (it holds "
-                                        f"{sorted(names)})")
-            meta = json.loads(f["meta"].tobytes().decode("utf-8"))
-            mem, state = f["mem"], f["state"]
-    except ResultFormatError:
-        raise
-    except FileNotFoundError as e:
-        raise ResultFormatError(f"{path}: no such state file") from e
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile,
-            UnicodeDecodeError) as e:
-        raise ResultFormatError(f"{path}: a damaged or foreign state file ({e})") from e
-    if not isinstance(meta, dict) or meta.get("format") != STATE_FORMAT:
-        raise ResultFormatError(f"{path}: not a pinilc learned state")
-    if meta.get("schema") != STATE_SCHEMA:
-        raise ResultFormatError(f"{path}: schema {meta.get('schema')!r}; this pinilc reads "
-                                f"schema {STATE_SCHEMA}")
-    if meta.get("digest") != _digest(mem, state):
-        raise ResultFormatError(f"{path}: its arrays do not match their digest (damaged)")
-    return meta, mem, state
+    return learned_state.read_state(path)
 
 
 __all__ = ["ControllerFault", "FAULT_POLICIES", "STATE_FORMAT", "STATE_SCHEMA",

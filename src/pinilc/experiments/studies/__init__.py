@@ -21,6 +21,9 @@ brings its own sweep) -> measure -> render -> write, under ``out``:
     The tables, with the wall time, machine and figure paths.
 ``out/figures/*.png``, ``*.svg``
     The figures.
+``out/.pinilc-study-started.json``
+    Only while the study runs, or after it was interrupted (:data:`STARTED_MARKER`): it tells
+    that the folder's partial output is the study's own, so its rerun is not refused.
 
 =============  ===================================================================
 name           what
@@ -52,6 +55,7 @@ to seconds, for the test suite; its numbers are not the study's findings.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from dataclasses import dataclass, field
@@ -129,26 +133,51 @@ def run(name: str, out, quick: bool = False, progress: bool = False,
 
 #: what :func:`run_study` writes into its directory (``figures`` is a folder)
 STUDY_ENTRIES = ("report.md", "measurements.json", "figures", "STUDIES.md")
+#: the file :func:`run_study` writes into its directory before anything else and deletes once
+#: the report is written: a directory holding it is a study's output that was interrupted
+STARTED_MARKER = ".pinilc-study-started.json"
+
+
+def _started_study(d: Path) -> bool:
+    """``d`` holds the marker of a study pinilc started there (:data:`STARTED_MARKER`)."""
+    try:
+        doc = json.loads((d / STARTED_MARKER).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and doc.get("study") in STUDIES
 
 
 def _is_study_output(d: Path) -> bool:
-    """``d`` holds a study pinilc wrote: a measurements.json naming a study, or the index
-    STUDIES.md of ``all`` with such subdirectories."""
+    """``d`` holds a study pinilc wrote: a measurements.json naming a study, the marker of a
+    study started there (an interrupted one), or the index STUDIES.md of ``all`` with such
+    subdirectories."""
     try:
         doc = json.loads((d / "measurements.json").read_text(encoding="utf-8"))
-        return isinstance(doc, dict) and doc.get("study") in STUDIES and "tables" in doc
+        if isinstance(doc, dict) and doc.get("study") in STUDIES and "tables" in doc:
+            return True
     except (OSError, UnicodeDecodeError, ValueError):
         pass
+    if _started_study(d):
+        return True
     index = d / "STUDIES.md"
     return index.is_file() and index.read_text(encoding="utf-8", errors="replace").startswith(
         "# Studies") and any(_is_study_output(d / n) for n in STUDIES)
 
 
+def _empty_dir(p: Path) -> bool:
+    """``p`` is a folder (not a link to one) with nothing in it."""
+    try:
+        return p.is_dir() and not p.is_symlink() and not any(p.iterdir())
+    except OSError:
+        return False
+
+
 def check_study_dir(out, name: str, *, overwrite: bool = False) -> Path:
     """Check, before any work, that study ``name`` may write into ``out``: an existing
     ``report.md``, ``measurements.json``, ``figures/`` or ``STUDIES.md`` there (or in
-    ``out/<study>/`` for ``"all"``) is refused unless pinilc wrote it for a study, or
-    ``overwrite``.
+    ``out/<study>/`` for ``"all"``) is refused unless pinilc wrote it for a study (a finished
+    study, or one interrupted there: :data:`STARTED_MARKER`), or ``overwrite``; an empty
+    ``figures/`` folder is in nobody's way.
 
     Raises
     ------
@@ -161,7 +190,8 @@ def check_study_dir(out, name: str, *, overwrite: bool = False) -> Path:
     out = check_output_dir(out, name="--out")
     dirs = [out] + ([out / n for n in STUDIES] if name == "all" else [])
     for d in dirs:
-        clash = [e for e in STUDY_ENTRIES if (d / e).exists() or (d / e).is_symlink()]
+        clash = [e for e in STUDY_ENTRIES if ((d / e).exists() or (d / e).is_symlink())
+                 and not _empty_dir(d / e)]
         if clash and not overwrite and not _is_study_output(d):
             raise OutputError(d, f"holds {', '.join(clash)}, which pinilc did not write for a "
                               "study; choose another directory, or pass --overwrite to replace "
@@ -172,6 +202,11 @@ def check_study_dir(out, name: str, *, overwrite: bool = False) -> Path:
 def run_study(name: str, out, quick: bool = False, progress: bool = False,
               workers: int | None = None) -> Path:
     """Run study ``name`` and write its report, measurements and figures under ``out``.
+
+    Before anything else it writes :data:`STARTED_MARKER` into ``out`` (deleted once the report
+    is written), so that the output of an interrupted run is recognised as a study's by
+    :func:`check_study_dir`; an interruption or an error takes back the empty ``figures/`` it
+    made and, when nothing else was written, the marker.
 
     Parameters
     ----------
@@ -210,10 +245,23 @@ def run_study(name: str, out, quick: bool = False, progress: bool = False,
         return index
     if name not in STUDIES:
         raise InvalidParameterError("name", name, "one of " + ", ".join(STUDIES) + ", or 'all'")
-    (out / "figures").mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    res = run(name, out, quick=quick, progress=progress, workers=workers)
-    wall = time.perf_counter() - t0
+    figures = out / "figures"
+    made_figures = not figures.exists()
+    marker = out / STARTED_MARKER
+    out.mkdir(parents=True, exist_ok=True)
+    _atomic_write(marker, json.dumps({"study": name}) + "\n")
+    try:
+        figures.mkdir(exist_ok=True)
+        t0 = time.perf_counter()
+        res = run(name, out, quick=quick, progress=progress, workers=workers)
+        wall = time.perf_counter() - t0
+    except BaseException:  # interrupted or failed: take back what this run left empty
+        if made_figures and _empty_dir(figures):
+            with contextlib.suppress(OSError):
+                figures.rmdir()
+        if not any((out / e).exists() for e in STUDY_ENTRIES):
+            marker.unlink(missing_ok=True)
+        raise
     head = [f"# {res.title}", "",
             f"Generated by `pinilc study {name}{' --quick' if quick else ''}` in {wall:.0f} s "
             f"on {machine()}. Every number below was measured by this run; the raw values "
@@ -229,11 +277,12 @@ def run_study(name: str, out, quick: bool = False, progress: bool = False,
     _atomic_write(out / "measurements.json",
                   json.dumps(meas, indent=1, default=_json_default).encode())
     _atomic_write(report, text.encode())
+    marker.unlink(missing_ok=True)  # finished: measurements.json tells it is a study's
     return report
 
 
-__all__ = ["MISMATCH_CASES", "STUDY_ENTRIES", "check_study_dir", "MISMATCH_CONTROLLERS",
-           "RECOMMENDED", "ROBUST_SETTINGS",
+__all__ = ["MISMATCH_CASES", "STARTED_MARKER", "STUDY_ENTRIES", "check_study_dir",
+           "MISMATCH_CONTROLLERS", "RECOMMENDED", "ROBUST_SETTINGS",
            "STUDIES", "StudyResult", "actuator", "default_workers", "long_run", "mismatch",
            "monte_carlo", "regressor", "robots", "robust", "run", "run_many", "run_study",
            "sampled_gain_bound", "servo_rate", "summarise", "torque_need", "with_engine"]

@@ -90,7 +90,7 @@ def summarise(exp, ctrl=None, keep=(1, -1)) -> dict:
         if getattr(ctrl, "history", None) is not None:
             out["estimates"] = [np.asarray(p).tolist() for p in ctrl.history]
             out["nominal_parameters"] = np.asarray(ctrl.nominal_parameters).tolist()
-            out["parameter_names"] = list(ctrl.base.names)
+            out["parameter_names"] = list(ctrl.parameter_names)
         if hasattr(ctrl, "steps_inside"):
             out["steps_inside_last"] = int(ctrl.steps_inside)
     return out
@@ -129,7 +129,9 @@ def run_many(scenarios: dict[str, Scenario], *, keep=(1, -1), workers: int | Non
     keep : tuple of int
         Iterations whose time series are kept (1-based; negative counts from the end).
     workers : int, optional
-        Processes (default :func:`default_workers`); 1 runs in this process.
+        Processes (default :func:`default_workers`); 1 runs in this process. The workers die
+        with this process, and an interruption (Ctrl-C, SIGTERM) or a failed task stops them
+        before it propagates.
     progress : bool
         Show a tqdm bar over the experiments, and a note before an engine build
         (:func:`pinilc.sim.engines.build.print_note`).
@@ -156,15 +158,47 @@ def run_many(scenarios: dict[str, Scenario], *, keep=(1, -1), workers: int | Non
                 if bar is not None:
                     bar.update(1)
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                for label, summary in pool.map(_run_task, tasks):
+            pool = _pool(workers)
+            try:
+                with _signals_held():  # every task submitted, every worker launched
+                    summaries = pool.map(_run_task, tasks)
+                for label, summary in summaries:
                     results[label] = summary
                     if bar is not None:
                         bar.update(1)
+            except BaseException:  # Ctrl-C, SIGTERM, a failed task: stop the workers now
+                _terminate(pool)
+                raise
+            pool.shutdown(wait=True)
     finally:
         if bar is not None:
             bar.close()
     return {label: results[label] for label in scenarios}
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    """The study's process pool: the sweep's local pool (a ``forkserver``, each worker tied to
+    this process by :func:`pinilc.experiments.sweep.worker._worker_init`: it dies when this
+    process is gone, and leaves SIGINT and SIGTERM to it)."""
+    from pinilc.experiments.sweep.run import _mp_context
+    from pinilc.experiments.sweep.run import _pool as sweep_pool
+
+    return sweep_pool(workers, _mp_context())
+
+
+def _signals_held():
+    """SIGINT and SIGTERM held back while the pool launches its workers
+    (:func:`pinilc.experiments.sweep.run._signals_held`)."""
+    from pinilc.experiments.sweep.run import _signals_held as held
+
+    return held()
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Stop ``pool`` now: its workers are terminated, its queued tasks cancelled."""
+    from pinilc.experiments.sweep.run import _terminate as stop
+
+    stop(pool)
 
 
 def _cost(d: dict) -> float:

@@ -6,9 +6,10 @@ one-sample computation delay (the implicit servo law) on an engine that is not p
 one factor at a time (masses x0.7 and x1.3; joint damping 0.2 and 1 N m s/rad; Coulomb
 friction 0.1 and 0.5 N m; a 1 kg and a 2 kg payload at the last link) and in two
 combinations, plus the nominal plant (plant = the controller's model) as the reference. Every
-law of the table runs on MuJoCo; the default law (eq. (7) with the learned feedforward,
-:mod:`pinilc.control.feedforward`) and eq. (7) alone run on Drake too, and the default law
-also for 100 trials on the nominal plant and the heaviest combination.
+law of the table runs on MuJoCo; the study's law (eq. (7) with the learned feedforward,
+:mod:`pinilc.control.feedforward`, and theta Q-filtered at :data:`Q_THETA`), the same without
+the Q-filter and eq. (7) alone run on Drake too, and the study's law also for 100 trials on
+the nominal plant and the heaviest combination.
 
 The rule (per joint): trial 20 ends at <= 0.05x trial 1's max|e_j|, or within 3x what the same
 law reaches in 20 trials on the nominal plant with the same rate, delay and engine; over the
@@ -55,8 +56,17 @@ PLANTS = {
     "combination B": dict(plant_mass_scale=[1.25], plant_damping=[0.8], plant_coulomb=[0.4],
                           plant_payload_mass=2.0),
 }
-#: the laws: name -> scenario keys (the first is the default law)
+#: the zero-phase Q-filter on eq. (7)'s theta of the first law [Hz] (``q_filter_cutoff``):
+#: without it the paper's arm's joint 2 rises to 1.6-1.7x its trial-20 error by trial 50 (eq.
+#: (7)'s own non-monotone convergence); at 100 Hz the rise is <= 1.12x and the floor lower,
+#: and the URDF robots' errors do not change measurably (docs/studies.md, finding 12)
+Q_THETA = 100.0
+#: the laws: name -> scenario keys (the first is the study's law: the learned feedforward, the
+#: package's default on a URDF robot under sampled control, with Q_THETA)
 LAWS = {
+    "eq. (7) + learned feedforward, Q 100 Hz": dict(controller="adaptive_ilc",
+                                                    learned_feedforward="model",
+                                                    q_filter_cutoff=Q_THETA),
     "eq. (7) + learned feedforward": dict(controller="adaptive_ilc",
                                           learned_feedforward="model"),
     "eq. (7)": dict(controller="adaptive_ilc", learned_feedforward="off"),
@@ -67,7 +77,7 @@ LAWS = {
 }
 DEFAULT_LAW = next(iter(LAWS))
 #: the laws that also run on Drake
-DRAKE_LAWS = (DEFAULT_LAW, "eq. (7)")
+DRAKE_LAWS = (DEFAULT_LAW, "eq. (7) + learned feedforward", "eq. (7)")
 TRIALS = 20
 LONG_TRIALS = 100
 LONG_PLANTS = ("nominal", "combination B")
@@ -198,9 +208,9 @@ def render(tables: dict) -> tuple[list[str], list]:
                     f"trial {st['trial']} max|e_j|", "nominal plant", "rule"], rows))
     L.append("")
     if tables["long"]:
-        L.append(f"Long runs of the default law ({LONG_TRIALS} trials): the largest max|e_j| "
-                 f"after trial {TRIALS} over its trial-{TRIALS} value (rule: <= "
-                 f"{st['long_factor']:g}).")
+        L.append(f"Long runs of the study's law, {DEFAULT_LAW} ({LONG_TRIALS} trials): "
+                 f"the largest max|e_j| after trial {TRIALS} over its trial-{TRIALS} value "
+                 f"(rule: <= {st['long_factor']:g}).")
         L.append("")
         L.append(table(["run", "status", "worst / trial 20, per joint", "rule"],
                        [[k_, v["status"], " ".join(fmt(x, 3) for x in v["worst_after_20"]),
@@ -227,7 +237,8 @@ def render(tables: dict) -> tuple[list[str], list]:
     axes[0].set_ylabel("max over joints of max |e_j|")
     axes[0].legend(fontsize=5)
     return L, [("unknown_plant_convergence", fig, "the largest joint error per trial on MuJoCo, "
-                "the default law (solid) and eq. (7) alone (dotted), every unknown plant")]
+                "the study's law (solid), the same without the Q-filter and eq. (7) alone "
+                "(dotted), every unknown plant")]
 
 
 __all__ = ["CASES", "DEFAULT_LAW", "DESCRIPTION", "KEEP", "LAWS", "PLANTS", "TITLE",

@@ -2,7 +2,9 @@
 
 Reliability
 -----------
-* Every point's scenario is built before anything runs, so a bad grid value fails at once.
+* Every point's scenario is built before anything runs, so a bad grid value fails at once;
+  so is each distinct desired motion read from a file or a sine (:func:`_check_motions`): a
+  trajectory file that cannot be read, is too short or leaves the joint limits is refused.
 * Resume: a rerun skips each planned point whose file exists with status ok or diverged
   (results are deterministic: same scenario, same seed, same result); failed points run again.
 * A worker process that dies mid-point loses only the points in flight on it (every finished
@@ -29,6 +31,8 @@ Reliability
   polling) from a thread and exits when it is gone, so a driver killed by SIGKILL or SIGTERM
   leaves no worker, forkserver or resource tracker behind. Workers ignore SIGINT: Ctrl-C
   reaches the driver, which stops the pool (the command line prints a message, no traceback).
+  A SIGINT or SIGTERM that arrives while a worker is being launched takes effect once the
+  launch is done, so that the pool it stops holds every worker.
 * ``experiment``: the function each worker runs on a point's scenario (default
   :func:`pinilc.sim.simulate.run_experiment`), e.g. to wrap or replace it; it must be
   picklable (a module-level function or an instance of a module-level class).
@@ -174,6 +178,7 @@ def _run_sweep(base, grid, seeds, out: Path, workers, scheduler, quiet, retries,
     keys = list(grid)
     grid_values = {k: _check_values(k, grid[k], f"grid {k}") for k in keys}
     _check_budget(points, int(workers) if scheduler is None else 1, allow_long)
+    _check_motions(points)
     _check_sweep_dir(out, overwrite)
     if on_start is not None:
         on_start()
@@ -244,6 +249,37 @@ def _run_sweep(base, grid, seeds, out: Path, workers, scheduler, quiet, retries,
                        seeds=info["seeds"], points=len(points), ran=len(todo), wall_time=wall)
 
 
+#: the scenario keys a desired motion depends on (beside the robot's limits)
+_MOTION_KEYS = ("trajectory_form", "duration", "robot", "coordinate", "trajectory_center",
+                "trajectory_amplitude", "trajectory_frequency", "trajectory_phase")
+
+
+def _check_motions(points: list[SweepPoint]) -> None:
+    """Build, before any point runs, each distinct desired motion of the points that is read
+    from a file or is a sine (``paper`` needs no check, ``exciting`` is built inside the
+    limits): what the run would refuse once started is refused here.
+
+    Raises
+    ------
+    InvalidParameterError
+        From :func:`pinilc.sim.trajectory.trajectory_of`: the file cannot be read, covers less
+        than ``duration``, or the motion leaves a joint's limits.
+    """
+    seen = set()
+    for p in points:
+        sc = p.scenario
+        if sc.trajectory_form in ("paper", "exciting"):
+            continue
+        key = repr(tuple(getattr(sc, k) for k in _MOTION_KEYS))
+        if key in seen:
+            continue
+        seen.add(key)
+        from pinilc.sim.plants import build_plant
+        from pinilc.sim.trajectory import trajectory_of
+
+        trajectory_of(sc, build_plant(sc, nominal=True))
+
+
 def _scheduler_text(scheduler) -> str:
     if isinstance(scheduler, str):
         return scheduler
@@ -262,6 +298,41 @@ def _terminate(executor) -> None:
         if proc.is_alive():
             proc.terminate()
     executor.shutdown(wait=False, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM that arrive inside the block take effect when it ends.
+
+    Around a pool's ``submit``: a submit may launch a worker, and a launch interrupted half-way
+    leaves a worker the pool does not know (a forkserver child, forked after this process
+    stopped waiting for it), which :func:`_terminate` cannot stop and which fails noisily once
+    this process has exited. Held back until the launch is done, the signal finds every worker
+    in the pool. Only in the main thread (elsewhere Python delivers no signal anyway).
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+    signums = [s for s in (signal.SIGINT, getattr(signal, "SIGTERM", None)) if s is not None]
+    previous = {s: signal.signal(s, lambda signum, frame: got.append(signum)) for s in signums}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if got:
+            signal.raise_signal(got[0])  # now, to the handler in place before the block
+
+
+def _submit(executor, fn, *args):
+    """``executor.submit(fn, *args)`` with SIGINT and SIGTERM held back while it may launch a
+    worker (:func:`_signals_held`)."""
+    with _signals_held():
+        return executor.submit(fn, *args)
 
 
 def _mp_context():
@@ -309,7 +380,7 @@ def _run_local(todo: list[SweepPoint], workers: int, retries: int, experiment,
                     if isolated is None:
                         isolated = _pool(1, ctx)
                     attempts[p.point_id] += 1
-                    fut = isolated.submit(_run_point, *_task_args(p, experiment))
+                    fut = _submit(isolated, _run_point, *_task_args(p, experiment))
                     try:
                         payload = fut.result()
                     except BrokenProcessPool:
@@ -353,7 +424,7 @@ def _pool_phase(queue: deque, workers: int, attempts: dict, experiment, deliver,
                 p = queue.popleft()
                 attempts[p.point_id] += 1
                 try:
-                    fut = ex.submit(_run_point, *_task_args(p, experiment))
+                    fut = _submit(ex, _run_point, *_task_args(p, experiment))
                 except BrokenProcessPool:
                     attempts[p.point_id] -= 1
                     queue.appendleft(p)

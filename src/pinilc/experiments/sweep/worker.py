@@ -1,8 +1,9 @@
 """The worker side of a sweep: what runs in each worker process of the local pool or on Dask.
 
-:func:`_worker_init` ties a local-pool worker to its driver (PDEATHSIG, a driver watch, SIGINT
-left to the driver); :func:`_run_point` runs one point's experiment and returns a plain payload
-dict, never an exception.
+:func:`_worker_init` ties a local-pool worker (a sweep's or a study's) to its driver
+(PDEATHSIG, a driver watch, SIGINT left to the driver, SIGTERM's default action);
+:func:`_run_point` runs one point's experiment and returns a plain payload dict, never an
+exception.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ _PR_SET_PDEATHSIG = 1
 
 
 def _worker_init(driver_pid: int) -> None:
-    """Initializer of the local pool's workers: die with the driver, leave Ctrl-C to it.
+    """Initializer of the local pool's workers: die with the driver, leave Ctrl-C to it, die
+    at once on SIGTERM (the driver's ``terminate``).
 
     On Linux ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` kills the worker when its parent dies (the
     driver, or the forkserver the worker was forked from); a daemon thread waits on a pidfd
@@ -38,6 +40,9 @@ def _worker_init(driver_pid: int) -> None:
     gone -- the forkserver, and then the resource tracker, exit once no worker holds them.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
+    # a worker forked from the driver (the fork fallback) has the command line's SIGTERM
+    # handler: the driver's terminate() must end it at once
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if sys.platform.startswith("linux"):
         try:
             ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL),

@@ -9,7 +9,12 @@ Who can reach it: the ZMQ channel (which reads and changes the whole scene) is a
 ``ipc://<dir>/zmq`` in a directory of mode 0700 (``tempfile.mkdtemp``), so only its owner's
 processes (and root) can connect; the WebSocket and the page answer only requests whose
 ``Host`` header names a loopback host (127.0.0.1, localhost, [::1]): a page of another site
-that a DNS rebinding points at 127.0.0.1 gets 403.
+that a DNS rebinding points at 127.0.0.1 gets 403. And, since any local user can reach a port
+on 127.0.0.1, every request to the page, its scripts or the WebSocket must carry the server's
+token (:data:`TOKEN_PARAMETER`, ``secrets.token_urlsafe``, made in the server process and
+known only to the process that started it): in the query of the URL the server reports
+(``.../static/?token=...``), or in the cookie the first request with it sets; the page served
+passes it on to its script and its WebSocket itself. Any other request gets 403.
 """
 
 from __future__ import annotations
@@ -17,8 +22,11 @@ from __future__ import annotations
 import argparse
 import atexit
 import contextlib
+import hmac
 import os
 import pathlib
+import re
+import secrets
 import shutil
 import subprocess
 import sys
@@ -29,8 +37,8 @@ import warnings
 from pinilc.errors import OptionalDependencyError, PinilcError
 from pinilc.validation import check_positive
 
-__all__ = ["LOOPBACK", "LOOPBACK_HOSTS", "SERVER_START_TIMEOUT", "WATCHDOG_PERIOD",
-           "MeshcatServer", "is_loopback_host"]
+__all__ = ["LOOPBACK", "LOOPBACK_HOSTS", "SERVER_START_TIMEOUT", "TOKEN_PARAMETER",
+           "WATCHDOG_PERIOD", "MeshcatServer", "is_loopback_host", "page_with_token"]
 
 #: The host names a request to the page or the WebSocket may give in its ``Host`` header.
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]", "::1")
@@ -47,11 +55,27 @@ def is_loopback_host(host: str) -> bool:
 
 #: The address every socket of a :class:`MeshcatServer` listens on.
 LOOPBACK = "127.0.0.1"
+#: The query parameter (and the prefix of the cookie's name) that carries the server's token.
+TOKEN_PARAMETER = "token"
+#: Characters of the token: ``secrets.token_urlsafe(TOKEN_BYTES)`` (256 random bits).
+TOKEN_BYTES = 32
 #: How often a :class:`MeshcatServer` checks that the process that started it is alive [s].
 WATCHDOG_PERIOD = 0.2
 #: How long :class:`MeshcatServer` waits for the server to report its addresses [s].
 SERVER_START_TIMEOUT = 60.0
 _SOCKET_DIR_PREFIX = "pinilc-meshcat-"
+
+
+def page_with_token(page: str, token: str) -> str:
+    """meshcat's viewer page (``index.html``) passing ``token`` on: to its script
+    (``main.min.js?token=...``) and to its WebSocket (``ws://<host>/?token=...``), so that it
+    works where the cookie is not sent (the page in another site's frame, as in a notebook).
+    A page without those two places is returned unchanged (the cookie then carries the token).
+    """
+    query = f"?{TOKEN_PARAMETER}={token}"
+    page = page.replace('src="main.min.js"', f'src="main.min.js{query}"')
+    return page.replace("viewer.connect();",
+                        f'viewer.connect("ws://" + location.host + "/{query}");')
 
 
 def _meshcat():
@@ -75,7 +99,8 @@ class MeshcatServer:
     meshcat 0.3.2's ``ZMQWebSocketBridge`` calls tornado's ``app.listen(port)`` without an
     address, which binds every interface. This runs ``python -m pinilc.output.viz --parent
     <pid>``: the same bridge with ``listen(port, address="127.0.0.1")``, only loopback
-    ``Host`` headers answered, and its ZMQ socket a Unix socket in a 0700 directory (module
+    ``Host`` headers with the server's token answered (:attr:`web_url` carries it), and its
+    ZMQ socket a Unix socket in a 0700 directory (module
     docstring), plus a watchdog that stops the server once its parent process is gone (checked
     every :data:`WATCHDOG_PERIOD` seconds; unlike a handler in the parent this also works when
     the parent is killed by SIGKILL). :meth:`stop` also runs at interpreter exit, so a parent
@@ -93,7 +118,9 @@ class MeshcatServer:
         Where :class:`meshcat.Visualizer` connects: ``"ipc:///tmp/pinilc-meshcat-XXXX/zmq"``,
         a Unix socket in a directory of mode 0700.
     web_url : str
-        The viewer page, e.g. ``"http://127.0.0.1:7000/static/"``.
+        The viewer page with the server's token, e.g.
+        ``"http://127.0.0.1:7000/static/?token=..."`` (the page, its script and its WebSocket
+        answer 403 without it).
 
     Raises
     ------
@@ -171,8 +198,9 @@ class MeshcatServer:
 def _server_main(argv=None) -> int:
     """``python -m pinilc.output.viz --parent PID``: the process :class:`MeshcatServer` starts.
 
-    Prints ``zmq_url=...`` and ``web_url=...`` on stdout, then serves until the process
-    ``PID`` is no longer its parent (it died and this process was re-parented).
+    Prints ``zmq_url=...`` and ``web_url=...?token=...`` on stdout (the only place the token
+    is told), then serves until the process ``PID`` is no longer its parent (it died and this
+    process was re-parented).
     """
     parser = argparse.ArgumentParser(
         prog="python -m pinilc.output.viz",
@@ -197,17 +225,65 @@ def _server_main(argv=None) -> int:
         WebSocketHandler,
     )
 
-    class LoopbackPage(StaticFileHandlerNoCache):
+    token = secrets.token_urlsafe(TOKEN_BYTES)
+    cookie = {"name": TOKEN_PARAMETER}  # made port-specific once the port is known
+    with open(os.path.join(VIEWER_ROOT, VIEWER_HTML), encoding="utf-8") as f:
+        page = page_with_token(f.read(), token)
+
+    def refusal(handler) -> str | None:
+        """Why ``handler``'s request is refused (None: answered); sets the cookie on the first
+        request that brings the token in its query."""
+        if not is_loopback_host(handler.request.host):  # DNS rebinding: a foreign Host
+            return "Host is not a loopback address"
+        given = handler.get_query_argument(TOKEN_PARAMETER, None)
+        if given is not None and hmac.compare_digest(given.encode("utf-8", "replace"),
+                                                     token.encode()):
+            handler.set_cookie(cookie["name"], token, httponly=True, samesite="Strict")
+            return None
+        kept = handler.get_cookie(cookie["name"])
+        if kept is not None and hmac.compare_digest(kept.encode("utf-8", "replace"),
+                                                    token.encode()):
+            return None
+        return "the viewer's token is missing or wrong: open the URL pinilc printed"
+
+    def refuse(handler) -> bool:
+        """Answer 403 with the reason when :func:`refusal` refuses the request (tornado then
+        calls no ``get``); False when it is let in."""
+        why = refusal(handler)
+        if why is None:
+            return False
+        handler.set_status(403)
+        handler.set_header("Content-Type", "text/plain; charset=UTF-8")
+        handler.finish(f"403 Forbidden: {why}\n")
+        return True
+
+    class LoopbackFiles(StaticFileHandlerNoCache):
+        """The page's files (its script), to requests with the token."""
+
         def prepare(self):
-            if not is_loopback_host(self.request.host):
-                raise tornado.web.HTTPError(403, "Host is not a loopback address")
+            if refuse(self):
+                return None
             return super().prepare()
+
+    class LoopbackPage(tornado.web.RequestHandler):
+        """The viewer page passing the token on (:func:`page_with_token`), to requests with
+        it."""
+
+        def prepare(self):
+            if refuse(self):
+                return
+            self.set_header("Cache-Control", "no-store, no-cache, must-revalidate, max-age=0")
+            self.set_header("Content-Type", "text/html; charset=UTF-8")
+
+        def get(self, path):
+            self.finish(page)
+
+        def head(self, path):
+            self.finish()
 
     class LoopbackWebSocket(WebSocketHandler):
         async def get(self, *args, **kwargs):
-            if not is_loopback_host(self.request.host):  # DNS rebinding: a foreign Host
-                self.set_status(403)
-                self.finish("Host is not a loopback address")
+            if refuse(self):
                 return
             await super().get(*args, **kwargs)
 
@@ -227,8 +303,9 @@ def _server_main(argv=None) -> int:
 
         def make_app(self):
             app = tornado.web.Application([
-                (r"/static/(.*)", LoopbackPage, {"path": VIEWER_ROOT,
-                                                 "default_filename": VIEWER_HTML}),
+                (rf"/static/(|{re.escape(VIEWER_HTML)})", LoopbackPage),
+                (r"/static/(.*)", LoopbackFiles, {"path": VIEWER_ROOT,
+                                                  "default_filename": VIEWER_HTML}),
                 (r"/", LoopbackWebSocket, {"bridge": self})])
             listen = app.listen
 
@@ -246,6 +323,9 @@ def _server_main(argv=None) -> int:
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise
+    cookie["name"] = f"pinilc_viewer_{TOKEN_PARAMETER}_{bridge.fileserver_port}"
+    # the URL the server reports (here and to meshcat's "url" request) carries the token
+    bridge.web_url = f"{bridge.web_url}?{TOKEN_PARAMETER}={token}"
 
     def watchdog():
         if os.getppid() != args.parent:

@@ -352,6 +352,50 @@ def ensure_built(driver, args, on_build=None, entry: str = ENTRY_POINT,
     return seconds
 
 
+#: bytes the cache check writes (and deletes again): more than pinilc's own files of a build
+#: (the generated dynamics and the engine modules, ~8 KB each)
+CACHE_PROBE_BYTES = 64 * 1024
+
+
+def check_cache() -> Path:
+    """Check, before any work, that the engine cache can take a build; return its directory.
+
+    The directory (:func:`pinilc.sim.engines.codegen.cache_dir`) must be a directory or
+    creatable, and a file of :data:`CACHE_PROBE_BYTES` must be writable there (so a read-only
+    file system, missing permissions and a full disk all count) along with its ``locks``
+    folder. Nothing is left behind.
+
+    Raises
+    ------
+    InvalidParameterError
+        The cache cannot be a directory, or is not writable (read-only, permissions): the
+        message names the directory and ``PINILC_CACHE_DIR``.
+    OutputError
+        The disk under the cache is full (or over its quota).
+    """
+    import errno
+    import tempfile
+
+    from pinilc.errors import InvalidParameterError, OutputError
+
+    path = codegen.cache_dir()
+    name = codegen.CACHE_ENV if os.environ.get(codegen.CACHE_ENV) else "engine cache directory"
+    try:
+        (path / "locks").mkdir(exist_ok=True)
+        with tempfile.TemporaryFile(dir=path, prefix=".pinilc-probe-") as f:
+            f.write(b"\0" * CACHE_PROBE_BYTES)
+            f.flush()
+    except OSError as e:
+        if e.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)):
+            raise OutputError(path, "has no room for the compiled engines (no space left on "
+                              f"the device); free some space, or set {codegen.CACHE_ENV} to a "
+                              "directory on another disk") from e
+        raise InvalidParameterError(name, str(path), f"a writable directory ({e.strerror or e}; "
+                                    f"set {codegen.CACHE_ENV} to one)",
+                                    "compiled engine cache") from e
+    return path
+
+
 def build_key(engine: str, entry: str = ENTRY_POINT) -> str:
     """The name a build's time is kept under: the engine, or ``engine:entry`` for an entry
     other than the continuous driver."""
@@ -427,7 +471,8 @@ def print_wait_note(engine: str, holder: dict | None = None, stream=None) -> Non
     tqdm.write(wait_note(engine, holder), file=sys.stderr if stream is None else stream)
 
 
-__all__ = ["DEFAULT_SECONDS", "ENTRY_POINT", "ENTRY_POINTS", "RECORD_NAME", "WAIT_GRACE",
-           "build_key", "build_note", "cached_signatures", "ensure_built", "expected_seconds",
+__all__ = ["CACHE_PROBE_BYTES", "DEFAULT_SECONDS", "ENTRY_POINT", "ENTRY_POINTS", "RECORD_NAME",
+           "WAIT_GRACE", "build_key", "build_note", "cached_signatures", "check_cache",
+           "ensure_built", "expected_seconds",
            "index_files", "is_built", "is_cached", "lock_holder", "lock_path", "print_note",
            "print_wait_note", "record_build", "signature", "wait_note"]

@@ -27,7 +27,7 @@ from numba.core.errors import NumbaWarning
 
 from pinilc.control.base import NEED_BIAS, NEED_CORIOLIS_VD, NEED_MASS, NEED_PSI, NEED_REGRESSOR
 from pinilc.jit import jit
-from pinilc.model.polarisation import polarised
+from pinilc.model.polarisation import polarised_arrays
 from pinilc.model.transmission import efficiency_gain
 
 # the driver is nogil for the compiled engine; the Pinocchio block holds the GIL by design
@@ -124,7 +124,7 @@ class Dynamics:
                 np.subtract(vn, vdn, out=vm)
                 ya[...] = reg(nmodel, ndata, x, vp, zero)
                 yb[...] = reg(nmodel, ndata, x, vm, zero)
-                yc = polarised(ya, yb, reg(nmodel, ndata, x, zero, zero))
+                yc = polarised_arrays(ya, yb, reg(nmodel, ndata, x, zero, zero))
                 nY[:, :len(cols)] = yc[:, cols]
 
         self.callback = with_nominal

@@ -61,6 +61,11 @@ class KeySpec:
         For a vector key: a single number is accepted and repeated ``length`` times.
     none_means : str
         For an optional key: what the value none (unset) means (docs and errors).
+    role : {"controller", "plant", "run"}
+        What the key changes (:data:`ROLES`): ``"controller"`` = what the controller computes
+        (its law and settings, its nominal model, the desired motion), ``"plant"`` = only the
+        simulated plant, ``"run"`` = only how an experiment is run and stored. Filled in by
+        :func:`specs_of` from :func:`role_of` unless the declaration gives one.
     """
 
     name: str
@@ -78,6 +83,7 @@ class KeySpec:
     default: object = None
     broadcast: bool = False
     none_means: str = "use eq. (4)"
+    role: str = ""
 
     @property
     def type_text(self) -> str:
@@ -271,16 +277,46 @@ def key(default, kind: str, doc: str, *, unit: str = "", **options):
     return dataclasses.field(default=default, metadata={"spec": spec})
 
 
+#: What a key changes (:attr:`KeySpec.role`): what the controller computes, only the simulated
+#: plant, or only how an experiment is run and stored.
+ROLES = ("controller", "plant", "run")
+#: The keys that change only the simulated plant, besides every ``plant_*`` key (the model
+#: mismatch and what only the plant has, :attr:`Scenario.plant_only
+#: <pinilc.sim.scenario.Scenario.plant_only>`): the simulator running it and its settings, the
+#: plant step's time discretisation, the rotor inertia the controllers do not know, and the
+#: disturbance of eq. (6) with its seed.
+PLANT_KEYS = frozenset({"plant", "mujoco_timestep", "mujoco_integrator", "scheme",
+                        "rotor_inertia", "disturbance_amplitude", "seed"})
+#: The keys that change only how an experiment is run and stored: its label, the number of
+#: trials, the integration step, the output rate and the engine.
+RUN_KEYS = frozenset({"name", "iterations", "dt", "output_rate", "engine"})
+
+
+def role_of(name: str) -> str:
+    """The role (:data:`ROLES`) of the key ``name``: ``"plant"`` for a ``plant_*`` key and
+    :data:`PLANT_KEYS`, ``"run"`` for :data:`RUN_KEYS`, else ``"controller"``."""
+    if name.startswith("plant_") or name in PLANT_KEYS:
+        return "plant"
+    return "run" if name in RUN_KEYS else "controller"
+
+
 def specs_of(cls, table: str) -> dict[str, KeySpec]:
     """``{name: KeySpec}`` of the fields of the table class ``cls``, with the field's name and
-    default and the ``table`` it is grouped in."""
-    return {f.name: dataclasses.replace(f.metadata["spec"], name=f.name, table=table,
-                                        default=f.default)
-            for f in dataclasses.fields(cls)}
+    default, the ``table`` it is grouped in and its role (:func:`role_of`, unless declared)."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        spec = f.metadata["spec"]
+        role = spec.role or role_of(f.name)
+        if role not in ROLES:
+            raise ValueError(f"key {f.name!r}: role {role!r} is not one of {ROLES}")
+        out[f.name] = dataclasses.replace(spec, name=f.name, table=table, default=f.default,
+                                          role=role)
+    return out
 
 
 #: Shorthands of the common bounds: ``>= 0`` and ``> 0``.
 NONNEG = {"low": 0.0}
 POS = {"low": 0.0, "low_open": True}
 
-__all__ = ["MAX_JOINTS", "NONNEG", "POS", "KeySpec", "key", "specs_of"]
+__all__ = ["MAX_JOINTS", "NONNEG", "PLANT_KEYS", "POS", "ROLES", "RUN_KEYS", "KeySpec",
+           "key", "role_of", "specs_of"]

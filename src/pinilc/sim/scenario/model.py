@@ -30,6 +30,7 @@ from pinilc.model.parameters import ArmParameters
 from pinilc.model.transmission import ScrewNut
 from pinilc.sim.scenario import robot as _robot
 from pinilc.sim.scenario import rules
+from pinilc.sim.scenario.keys import ROLES
 from pinilc.sim.scenario.robot import resolve_paths
 from pinilc.sim.scenario.tables import SCENARIO_KEYS, TABLE_CLASSES
 from pinilc.sim.scenario.toml import (
@@ -178,6 +179,15 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
         return {k: (list(v) if isinstance(v, tuple) else v)
                 for k, v in ((k, getattr(self, k)) for k in SCENARIO_KEYS)}
 
+    def role_values(self, role: str) -> dict:
+        """``{key: value}`` (plain values, as :meth:`to_dict`) of the keys whose
+        :attr:`~pinilc.sim.scenario.keys.KeySpec.role` is ``role``: ``"controller"`` (what the
+        controller computes), ``"plant"`` (only the simulated plant) or ``"run"``."""
+        if role not in ROLES:
+            raise ScenarioError("role", role, "one of " + ", ".join(map(repr, ROLES)))
+        flat = self.to_dict()
+        return {k: flat[k] for k, spec in SCENARIO_KEYS.items() if spec.role == role}
+
     def to_toml(self) -> str:
         """TOML text grouped in tables, one commented line per key; :meth:`from_toml` reads it
         back to an equal scenario. Unset optional keys are written as comments."""
@@ -221,7 +231,9 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
     def plant_only(self) -> tuple[str, ...]:
         """The keys of what only the simulated plant has, set away from zero
         (``plant_damping``, ``plant_coulomb``, ``plant_payload_mass``; the payload's
-        ``plant_payload_com`` counts with its mass): the nominal model has none of them."""
+        ``plant_payload_com`` counts with its mass): the nominal model has none of them. Each
+        is a key of role ``"plant"`` (:func:`~pinilc.sim.scenario.keys.role_of`), as every
+        ``plant_*`` key is."""
         keys = [k for k in ("plant_damping", "plant_coulomb") if any(getattr(self, k))]
         if self.plant_payload_mass > 0.0:
             keys.append("plant_payload_mass")

@@ -2,7 +2,9 @@
 
 :func:`check_steps`: ``dt`` divides ``duration``, ``1/output_rate`` is a multiple of ``dt``, at
 least 2 output samples. :func:`check_extensions`: the settings beyond the paper (all off by
-default) are consistent, and a key that does not apply to the chosen controller or plant is
+default) are consistent (the control period 1/control_rate a whole number of steps dt and at
+most the duration; the cutoffs and frequencies at most the Nyquist rate of the controller's
+grid, :func:`check_rates`), and a key that does not apply to the chosen controller or plant is
 refused with the reason, never ignored. The robot's rules are in
 :mod:`pinilc.sim.scenario.robot`. Each function takes the scenario and raises
 :class:`~pinilc.errors.ScenarioError` naming the key.
@@ -21,6 +23,9 @@ STEP_TOLERANCE = 1e-9
 #: The controllers whose theta update the key ``adaptation`` chooses (eq. (7) and its
 #: regressor form).
 ADAPTIVE_CONTROLLERS = ("adaptive_ilc", "adaptive_ilc_regressor")
+#: The controllers whose regressor ``friction_columns`` extends (adaptive_ilc with the
+#: regressor psi only).
+FRICTION_CONTROLLERS = ADAPTIVE_CONTROLLERS + ("regressor_ilc",)
 
 
 def steps_per_period(s, key: str, rate: float, allowed: str) -> int:
@@ -83,10 +88,17 @@ def check_models(s) -> None:
 def check_extensions(s) -> None:
     """Cross-key rules of the settings beyond the paper (all off by default)."""
     if s.control_rate is not None:
-        steps_per_period(
-            s, "control_rate", s.control_rate,
-            "a rate [Hz] whose period 1/control_rate is an integer multiple of dt = {dt!r} s "
-            "(here 1/(control_rate dt) = {m!r}), or none")
+        n = round(s.duration / s.dt)
+        allowed = (f"a rate [Hz] whose period 1/control_rate is a whole number of steps "
+                   f"dt = {s.dt!r} s and at most the trial's duration = {s.duration!r} s: "
+                   f"1/(control_rate dt) an integer in 1..{n}, so {1.0 / s.duration:.9g} Hz "
+                   f"<= control_rate <= {1.0 / s.dt:.9g} Hz"
+                   " (here 1/(control_rate dt) = {m!r}), or none")
+        k = steps_per_period(s, "control_rate", s.control_rate, allowed)
+        if k > n:
+            raise ScenarioError("control_rate", s.control_rate,
+                                allowed.format(m=1.0 / (s.control_rate * s.dt)))
+    check_rates(s)
     if s.control_rate is None:
         for key, off in (("servo_law", "zoh"), ("control_delay", 0),
                          ("encoder_counts", 0)):
@@ -114,6 +126,38 @@ def check_extensions(s) -> None:
                             "Lambda, so a friction perturbation would have no effect)")
 
 
+def control_period(s) -> float:
+    """The grid T [s] the controller runs on: 1/control_rate as a whole number of steps dt,
+    or dt under continuous control (no control_rate)."""
+    if s.control_rate is None:
+        return s.dt
+    return round(1.0 / (s.control_rate * s.dt)) * s.dt
+
+
+def check_rates(s) -> None:
+    """The cutoffs and frequencies at most the Nyquist rate 1/(2 T) of the controller's grid T
+    (:func:`control_period`): ``q_filter_cutoff`` (the learning memory on the samples),
+    ``feedforward_cutoff`` (where the learned feedforward is on), ``servo_bandwidth`` and
+    ``trajectory_frequency`` (q_d as the controller samples it)."""
+    period = control_period(s)
+    nyquist = 0.5 / period
+    grid = (f"the Nyquist rate 1/(2 T) = {nyquist:.9g} Hz of the controller's grid, T = "
+            + (f"1/control_rate = {period:.9g} s" if s.control_rate is not None
+               else f"dt = {period:.9g} s (continuous control)"))
+    ff_on = s.learned_feedforward == "model" or (
+        s.learned_feedforward == "auto" and s.control_rate is not None and not s.paper_robot)
+    for key, what, on in (("q_filter_cutoff", "0 (no filter) or a cutoff [Hz]", True),
+                          ("feedforward_cutoff", "0 (no filter) or a cutoff [Hz]", ff_on)):
+        value = getattr(s, key)
+        if on and value > nyquist:
+            raise ScenarioError(key, value, f"{what} at most {grid}")
+    for key, what in (("servo_bandwidth", "per joint 0 (use kp, kd) or a bandwidth [Hz]"),
+                      ("trajectory_frequency", "frequencies [Hz], each")):
+        values = getattr(s, key)
+        if any(f > nyquist for f in values):
+            raise ScenarioError(key, list(values), f"{what} at most {grid}")
+
+
 def check_mismatch(s) -> None:
     """The perturbed plant (plant_mass_scale, plant_friction_scale) is valid."""
     for key, build in (("plant_mass_scale", s.plant_arm_parameters),
@@ -134,6 +178,15 @@ def check_applies(s) -> None:
                             f"'plain' for controller {s.controller!r} (adaptation chooses the "
                             "theta update of " + " or ".join(map(repr, ADAPTIVE_CONTROLLERS))
                             + ", which this controller does not have)")
+    if s.friction_columns != "none":
+        regressor_law = (s.controller in FRICTION_CONTROLLERS
+                         and (s.controller != "adaptive_ilc" or s.psi_form == "regressor"))
+        if not regressor_law:
+            raise ScenarioError("friction_columns", s.friction_columns,
+                                "'none' unless the law has a regressor to extend: controller "
+                                "'regressor_ilc' or 'adaptive_ilc_regressor', or 'adaptive_ilc' "
+                                f"with psi = 'regressor' (here controller {s.controller!r}, psi "
+                                f"{s.psi_form!r})")
     if s.plant_payload_mass == 0.0 and any(s.plant_payload_com):
         raise ScenarioError("plant_payload_com", list(s.plant_payload_com),
                             "[0.0, 0.0, 0.0] (the default) while plant_payload_mass = 0: it is "
@@ -148,5 +201,6 @@ def check_applies(s) -> None:
                                     f"integration; plant = {s.plant!r} steps with dt)")
 
 
-__all__ = ["ADAPTIVE_CONTROLLERS", "STEP_TOLERANCE", "check_applies", "check_extensions",
-           "check_mismatch", "check_models", "check_steps", "steps_per_period"]
+__all__ = ["ADAPTIVE_CONTROLLERS", "FRICTION_CONTROLLERS", "STEP_TOLERANCE", "check_applies",
+           "check_extensions", "check_mismatch", "check_models", "check_rates", "check_steps",
+           "control_period", "steps_per_period"]

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pinilc.control import ADAPTATIONS
 from pinilc.control import CONTROLLERS as _CONTROLLER_CLASSES
 from pinilc.control.feedforward import FEEDFORWARD_FORMS
+from pinilc.control.joint_friction import FRICTION_COLUMNS
 from pinilc.model.parameters import PAPER_ARM
 from pinilc.model.plant import COORDINATES, LAMBDA_CONVENTIONS
 from pinilc.model.transmission import LEAD_ANGLE_MODES, PAPER_SCREW
@@ -99,10 +100,19 @@ class ControllerKeys:
         None, "optional_float", "mean decay rate of the base-parameter errors of controller = "
         "'regressor_ilc' (sets its adaptation gain; see pinilc.control.regressor_ilc)", unit="1/s",
         none_means="20 on the paper's arm, 100 on a URDF robot", **POS)
+    friction_columns: str = key(
+        "none", "str", "joint friction columns appended to the regressor of eq. (7) "
+        "generalised (psi = 'regressor') and of the regressor ILC: 'viscous' q'_j, 'coulomb' "
+        "tanh(q'_j / friction_width), or 'both', one per joint each, so the law learns the "
+        "joints' damping and dry friction (pinilc.control.joint_friction)",
+        choices=FRICTION_COLUMNS, note="needs psi = 'regressor' with adaptive_ilc")
+    friction_width: float = key(
+        0.01, "float", "width w of the Coulomb column's smooth sign tanh(q' / w)",
+        unit="coordinate units/s", **POS)
     control_rate: float | None = key(
         None, "optional_float", "sampled-data controller: the law evaluated from the measured e, "
         "e' at this rate and held (zero-order hold) in between; none = continuous-time law at "
-        "every step", unit="Hz", note="1/(control_rate dt) an integer >= 1",
+        "every step", unit="Hz", note="1/(control_rate dt) an integer in 1..duration/dt",
         none_means="law at every step", **POS)
     # servo-rate control (pinilc.sim.servo): the sampled controller's law and realism
     servo_law: str = key(
