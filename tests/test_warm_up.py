@@ -64,3 +64,22 @@ def test_warm_up_inside_a_trial_is_refused():
     ctrl.start_trial()
     with pytest.raises(TrialStateError, match="warm_up"):
         ctrl.warm_up()
+
+
+def test_the_report_carries_the_trials_step_times_and_deadline_misses():
+    """Every step of the trial is timed: the median <= the 99th percentile <= the maximum,
+    all positive; a deadline of 1 ns counts every step over it, none without one."""
+    s = load_scenario("paper", CASES["paper"])
+    for deadline, over in ((None, lambda n: 0), (1e-9, lambda n: n), (3600.0, lambda n: 0)):
+        ctrl = ServoController.from_scenario(s, deadline=deadline)
+        ctrl.start_trial()
+        for k in range(ctrl.samples):
+            t = k * ctrl.period
+            ctrl.step(t, *ctrl.desired(t)[:2])
+        rep = ctrl.end_trial()
+        assert 0.0 < rep.step_median <= rep.step_p99 <= rep.step_max
+        assert rep.over_deadline == over(ctrl.samples)
+    from pinilc.errors import InvalidParameterError
+
+    with pytest.raises(InvalidParameterError, match="deadline"):
+        ServoController.from_scenario(s, deadline=-1.0)

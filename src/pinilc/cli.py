@@ -187,7 +187,6 @@ def cmd_learn(args) -> int:
     than the state unless ``--overwrite``); a log already learnt into the state is refused. The
     learning is computed in memory; then the table is written, and the state last, atomically."""
     import csv
-    import inspect
     import io
     import math
 
@@ -259,9 +258,8 @@ def cmd_learn(args) -> int:
     else:
         raise InvalidParameterError("--state", str(state), "an existing state file, or a "
                                     "--scenario to start learning from")
-    accepts = inspect.signature(read_log).parameters
     try:
-        trial_log = read_log(log, ctrl) if "ctrl" in accepts else read_log(log)
+        trial_log = read_log(log, ctrl)
     except (OSError, ValueError, UnicodeDecodeError, csv.Error) as e:
         if isinstance(e, PinilcError):
             raise
@@ -273,13 +271,9 @@ def cmd_learn(args) -> int:
                                     f"{state}: this log (data SHA-256 {sha[:16]}...) was "
                                     f"already learnt as trial {before}")
     # the learning, in memory
-    accepts = inspect.signature(learn_from_log).parameters
-    options = {}
-    if "force" in accepts:
-        options["force"] = bool(args.force)
-    if "units_factor" in accepts and args.units_factor is not None:
-        options["units_factor"] = float(args.units_factor)
-    res = learn_from_log(ctrl, trial_log, source=str(args.log), **options)
+    options = {} if args.units_factor is None else {"units_factor": float(args.units_factor)}
+    res = learn_from_log(ctrl, trial_log, source=str(args.log), force=bool(args.force),
+                         **options)
     ctrl.record_log(sha, log.name)
     state_data = ctrl.state_bytes()
     table_text = None

@@ -74,6 +74,7 @@ import hashlib
 import math
 import weakref
 from pathlib import Path
+from time import perf_counter
 
 import numpy as np
 
@@ -86,6 +87,7 @@ from pinilc.sim.entries import array_entries, measurement
 from pinilc.sim.learned_state import STATE_FORMAT, STATE_SCHEMA
 from pinilc.sim.plants import build_plant
 from pinilc.sim.trial import TrialSetup, status_message
+from pinilc.validation import check_positive
 
 #: what a fault does (``on_fault``)
 FAULT_POLICIES = ("raise", "hold")
@@ -109,7 +111,9 @@ class TrialReport:
     """What :meth:`ServoController.end_trial` returns: the trial's metrics over the samples
     the controller saw (max|e|, max|e'|, RMS, per joint, as :class:`~pinilc.sim.results.Trial`
     has them over every plant step), and the samples computed, missed and repeated, and every
-    fault."""
+    fault; and the time :meth:`ServoController.step` took in this trial (wall clock,
+    ``time.perf_counter``, over every call): its median, 99th percentile and maximum [s], and
+    the calls longer than the controller's ``deadline`` (0 without one)."""
 
     iteration: int
     samples: int
@@ -120,6 +124,10 @@ class TrialReport:
     max_abs_edot: np.ndarray
     rms_e: np.ndarray
     rms_edot: np.ndarray
+    step_median: float = math.nan
+    step_p99: float = math.nan
+    step_max: float = math.nan
+    over_deadline: int = 0
 
 
 def robot_identity(plant) -> dict:
@@ -144,7 +152,7 @@ class ServoController:
     """
 
     def __init__(self, scenario, *, on_fault: str = "raise", on_build=None,
-                 warm_up: bool = True):
+                 warm_up: bool = True, deadline: float | None = None):
         from pinilc.model.plant import coordinate_units
         if on_fault not in FAULT_POLICIES:
             raise InvalidParameterError("on_fault", on_fault, "one of 'raise', 'hold'")
@@ -153,6 +161,11 @@ class ServoController:
             scenario = scenario.replace(control_rate=1.0 / scenario.dt)
         self.scenario = scenario
         self.on_fault = on_fault
+        if deadline is not None:
+            deadline = check_positive("deadline", deadline, context="ServoController")
+        #: the time a step may take [s] (``TrialReport.over_deadline`` counts those that took
+        #: longer), or None
+        self.deadline = deadline
         self._on_build = on_build
         self._built = False
         nominal = build_plant(scenario, nominal=True)
@@ -216,7 +229,8 @@ class ServoController:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_scenario(cls, scenario, *, on_fault: str = "raise",
-                      on_build=None, warm_up: bool = True) -> ServoController:
+                      on_build=None, warm_up: bool = True,
+                      deadline: float | None = None) -> ServoController:
         """The controller of ``scenario`` (a :class:`~pinilc.sim.scenario.Scenario`, a path
         or a shipped name), at its ``control_rate`` (1 / dt when it has none).
 
@@ -225,12 +239,14 @@ class ServoController:
         on stderr. Default: silent, like :func:`~pinilc.sim.simulate.run_experiment`. With
         ``warm_up`` (the default) :meth:`warm_up` runs here, so the first step of a trial does
         no work the others do not; without it the build happens at the first
-        :meth:`start_trial`."""
+        :meth:`start_trial`. ``deadline`` [s]: the time a step may take, counted in each
+        :class:`TrialReport` (``over_deadline``)."""
         from pinilc.sim.scenario import Scenario, load_scenario
 
         if not isinstance(scenario, Scenario):
             scenario = load_scenario(scenario)
-        return cls(scenario, on_fault=on_fault, on_build=on_build, warm_up=warm_up)
+        return cls(scenario, on_fault=on_fault, on_build=on_build, warm_up=warm_up,
+                   deadline=deadline)
 
     def _safe_limits(self) -> np.ndarray:
         """Per joint, the saturation of the safe command, and under ``on_fault = "hold"`` of
@@ -267,6 +283,7 @@ class ServoController:
         self._repeated = 0
         self._computed = 0
         self._faults: list[tuple] = []
+        self._times: list[float] = []
         self._last_u[:] = 0.0
         self._in_trial = True
 
@@ -345,6 +362,14 @@ class ServoController:
         is saturated at :attr:`safe_limit`, the bound of the safe command."""
         if not self._in_trial:
             raise TrialStateError("step() outside a trial: call start_trial() first")
+        start = perf_counter()
+        try:
+            return self._step(t, q, qdot)
+        finally:
+            self._times.append(perf_counter() - start)
+
+    def _step(self, t, q, qdot) -> np.ndarray:
+        """:meth:`step`'s work (timed by it)."""
         try:
             t = float(t)
         except (TypeError, ValueError):
@@ -465,11 +490,19 @@ class ServoController:
         self._committed = None
         m = self._X.metrics
         count = max(1, self._computed)
+        times = np.asarray(self._times)
+        timing = {}
+        if times.size:
+            timing = dict(step_median=float(np.median(times)),
+                          step_p99=float(np.percentile(times, 99.0)),
+                          step_max=float(times.max()),
+                          over_deadline=0 if self.deadline is None else
+                          int(np.count_nonzero(times > self.deadline)))
         return TrialReport(iteration=self.iteration, samples=self._computed,
                            missed=self._missed, repeated=self._repeated,
                            faults=tuple(self._faults), max_abs_e=m[0].copy(),
                            max_abs_edot=m[1].copy(), rms_e=np.sqrt(m[2] / count),
-                           rms_edot=np.sqrt(m[3] / count))
+                           rms_edot=np.sqrt(m[3] / count), **timing)
 
     # ------------------------------------------------------------------ learned state
     def identity(self) -> dict:
