@@ -130,6 +130,27 @@ def test_ur5_with_wrong_masses_learns_to_its_nominal_floor():
     assert np.all((last <= 0.05 * first) | (last <= 3.0 * floor)), (first, last, floor)
 
 
+@pytest.mark.skipif(available_robots().get("ur5") is None, reason="example-robot-data missing")
+@pytest.mark.parametrize("extra", [dict(encoder_counts=2 ** 20),
+                                   dict(disturbance_observer=0.5)])
+def test_it_learns_with_an_encoder_and_with_the_observer(extra):
+    """The UR5 at 1 kHz, masses 1.2x, with a 2^20-count encoder (the backward-difference
+    velocity) or the disturbance observer: 10 trials of 1 s end within 1.5x of the same
+    controller's nominal-plant floor (measured 1.09x with the encoder); with it, eq. (7) alone
+    ends 3x-9x above it on joints 2-3."""
+    base = dict(robot="ur5", duration=1.0, iterations=10, control_rate=1000.0,
+                servo_law="implicit", disturbance_amplitude=0.0, **extra)
+    nominal = run_experiment(Scenario.paper().replace(**base))
+    wrong = run_experiment(Scenario.paper().replace(**base, plant_mass_scale=[1.2]))
+    assert nominal.status == wrong.status == "ok"
+    floor, last = nominal.trials[-1].max_abs_e, wrong.trials[-1].max_abs_e
+    assert np.all(last <= 1.5 * floor), (last, floor)
+    if "encoder_counts" in extra:
+        alone = run_experiment(Scenario.paper().replace(**base, plant_mass_scale=[1.2],
+                                                        learned_feedforward="off"))
+        assert np.all(alone.trials[-1].max_abs_e[1:3] >= 2.0 * floor[1:3])
+
+
 def test_auto_is_on_for_a_sampled_controller_on_a_urdf_robot_only():
     from pinilc.control.feedforward import form_of
 
