@@ -38,9 +38,12 @@ def test_a_short_two_process_run_reports_every_field(robot, n):
     for tr in report["trials"]:
         assert tr["samples"] == 200
         assert 0 <= tr["misses"] <= tr["samples"]
-        for key in ("worst_lateness_s", "worst_wake_s", "round_trip_median_s",
-                    "round_trip_max_s"):
+        for key in ("worst_lateness_s", "worst_wake_s"):
             assert math.isfinite(tr[key]), (key, tr)
+        # the round trips are those of the commands in time: none (NaN) when a loaded machine
+        # made every sample miss its deadline
+        for key in ("round_trip_median_s", "round_trip_max_s"):
+            assert math.isfinite(tr[key]) == (tr["misses"] < tr["samples"]), (key, tr)
         ctrl = tr["controller"]
         assert ctrl["iteration"] == tr["trial"]
         assert ctrl["samples"] + ctrl["missed"] == tr["samples"]
