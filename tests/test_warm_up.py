@@ -83,3 +83,28 @@ def test_the_report_carries_the_trials_step_times_and_deadline_misses():
 
     with pytest.raises(InvalidParameterError, match="deadline"):
         ServoController.from_scenario(s, deadline=-1.0)
+
+
+@pytest.mark.parametrize("sets", [CASES["paper"], CASES["paper"] + ["coordinate=nut_position"],
+                                  CASES["ur5"], CASES["ur5"] + ["trajectory=exciting"]])
+def test_desired_on_the_grid_is_the_table_the_controller_tracks(sets):
+    """At t = j T desired(t) is a row of the controller's table, equal to the trajectory
+    evaluated at t to round-off (measured <= 1.1e-14 relative); off the grid it is the
+    evaluation itself; each call returns new arrays."""
+    ctrl = ServoController.from_scenario(load_scenario("paper", sets))
+    tr = ctrl._setup.trajectory
+
+    def evaluated(t):
+        ta = np.array([t])
+        return tr.position(ta)[0], tr.velocity(ta)[0], tr.acceleration(ta)[0]
+
+    for j in range(0, ctrl.samples, 7):
+        t = j * ctrl.period
+        for a, b in zip(ctrl.desired(t), evaluated(t), strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * max(1.0, np.abs(b).max()))
+    t = 0.37 * ctrl.period + 3 * ctrl.period
+    for a, b in zip(ctrl.desired(t), evaluated(t), strict=True):
+        np.testing.assert_array_equal(a, b)
+    q, v, acc = ctrl.desired(ctrl.period)
+    q[:] = 1e9
+    assert np.all(ctrl.desired(ctrl.period)[0] != 1e9)

@@ -218,6 +218,7 @@ class ServoController:
                       setup.nominal_arrays.buffer)
         self._X = setup.controller_work
         self._u_hold = setup.controller_work.u_hold  # a view, taken once
+        self._table = setup.table
         self._in_trial = False
         self._committed = None
         self._last_u = np.zeros(self.n)
@@ -262,9 +263,18 @@ class ServoController:
 
     # ------------------------------------------------------------------ the loop
     def desired(self, t):
-        """(q_d(t), q'_d(t), q''_d(t)) of the scenario's trajectory, in joint coordinates."""
+        """(q_d(t), q'_d(t), q''_d(t)) of the scenario's trajectory, in joint coordinates
+        (new arrays). At a sample instant of the trial (t = j T to within 1e-9 T) they are the
+        rows the controller itself tracks (its table at t_k = k dt, equal to the trajectory at
+        t to round-off), a look-up; elsewhere the trajectory evaluated at t."""
+        t = float(t)
+        j = round(t / self.period) if math.isfinite(t) else -1
+        if 0 <= j < self.samples and abs(t - j * self.period) <= 1e-9 * self.period:
+            row = self._table[j * self.hold]
+            n = self.n
+            return row[:n].copy(), row[n:2 * n].copy(), row[2 * n:3 * n].copy()
         tr = self._setup.trajectory
-        ta = np.array([float(t)])
+        ta = np.array([t])
         return tr.position(ta)[0], tr.velocity(ta)[0], tr.acceleration(ta)[0]
 
     def start_trial(self) -> None:
