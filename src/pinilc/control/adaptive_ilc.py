@@ -276,6 +276,12 @@ class AdaptiveILC(Controller):
     state_size = 1
     #: the provider this class always uses (None: the ``psi`` argument, default "paper")
     psi_fixed = None
+    adapts_theta = True
+
+    @classmethod
+    def extends_regressor(cls, scenario) -> bool:
+        """The regressor form has one (psi = Y_cb); the paper's closed form does not."""
+        return (cls.psi_fixed or scenario.psi_form) == "regressor"
 
     def __init__(self, kp, kd, gamma, model, adaptation: str = "plain", theta_bound=100.0,
                  leakage: float = 0.0, deadzone=0.0, psi: str | None = None, base=None,

@@ -240,6 +240,20 @@ class Controller(abc.ABC):
     kind = -1
     #: the module holding this controller's numba ``law`` and ``commit`` (None: the class's)
     law_module = None
+    #: True if the scenario's ``adaptation`` chooses this law's theta update (eq. (7))
+    adapts_theta = False
+    #: the psi provider the class always uses (eq. (7)'s forms; None: the scenario's ``psi``)
+    psi_fixed = None
+    #: columns of Pinocchio's joint-torque regressor the law uses (None: none)
+    columns = None
+    #: what a result's message says of the controller's set-up ("" : nothing)
+    setup_note = ""
+
+    @classmethod
+    def extends_regressor(cls, scenario) -> bool:
+        """True if the law has a regressor that ``friction_columns`` can extend
+        (:mod:`pinilc.control.joint_friction`) under ``scenario``."""
+        return False
 
     @classmethod
     @abc.abstractmethod

@@ -296,6 +296,11 @@ class RegressorILC(Controller):
     switching = True
     needs = NEED_REGRESSOR
 
+    @classmethod
+    def extends_regressor(cls, scenario) -> bool:
+        """Always: Y_b is the law's."""
+        return True
+
     def __init__(self, kp, kd, gamma_sign, rate, model, dt, duration, trajectory=None,
                  base=None, initial=None, rcond=FBAR_RCOND, friction_columns: str = "none",
                  friction_width: float = 0.01):

@@ -233,7 +233,7 @@ def _law_needs(scenario) -> int:
     cls = CONTROLLERS[scenario.controller]
     # eq. (7)'s needs are its instance's (a property: they follow its psi)
     needs = cls.needs if isinstance(cls.needs, int) else 0
-    if cls.records_theta and (getattr(cls, "psi_fixed", None) or scenario.psi_form) == "regressor":
+    if cls.records_theta and (cls.psi_fixed or scenario.psi_form) == "regressor":
         needs |= NEED_PSI
     return needs
 

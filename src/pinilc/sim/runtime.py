@@ -208,7 +208,7 @@ class ServoController:
             from pinilc.sim.engines.pinocchio import Dynamics
 
             cb = Dynamics(nominal, nominal, setup.settings.needs, setup.controller_work,
-                          setup.nominal_arrays, getattr(ctrl, "columns", None))
+                          setup.nominal_arrays, ctrl.columns)
             cb.__enter__()
             self._callback = weakref.finalize(self, cb.__exit__, None, None, None)
         S = setup.controller_settings

@@ -66,7 +66,7 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
     amps = draw_amplitudes(scenario.iterations, scenario.disturbance_amplitude, scenario.seed)
     callbacks = contextlib.ExitStack()
     if engine == "pinocchio":
-        cols = getattr(ctrl, "columns", None)
+        cols = ctrl.columns
         needs = setup.settings.needs
         callbacks.enter_context(Dynamics(plant, nominal, needs, setup.work,
                                          setup.nominal_arrays, cols))
@@ -78,7 +78,7 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
         trials, status, message = _run_trials(scenario, setup, ctrl, driver, amps, progress,
                                                on_build)
     # what the controller's setup reports (the regressor ILC's unadapted directions)
-    message = "; ".join(m for m in (message, getattr(ctrl, "setup_note", "")) if m)
+    message = "; ".join(m for m in (message, ctrl.setup_note) if m)
     return Experiment(scenario=scenario, trials=trials, status=status, message=message,
                       seed=scenario.seed, wall_time=time.perf_counter() - t0, engine=engine)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 
+from pinilc.control import CONTROLLERS
 from pinilc.errors import InvalidParameterError, ScenarioError
 from pinilc.sim.scenario.tables import SCENARIO_KEYS
 
@@ -21,11 +22,8 @@ from pinilc.sim.scenario.tables import SCENARIO_KEYS
 STEP_TOLERANCE = 1e-9
 
 #: The controllers whose theta update the key ``adaptation`` chooses (eq. (7) and its
-#: regressor form).
-ADAPTIVE_CONTROLLERS = ("adaptive_ilc", "adaptive_ilc_regressor")
-#: The controllers whose regressor ``friction_columns`` extends (adaptive_ilc with the
-#: regressor psi only).
-FRICTION_CONTROLLERS = ADAPTIVE_CONTROLLERS + ("regressor_ilc",)
+#: regressor form): those of the registry that declare ``adapts_theta``.
+ADAPTIVE_CONTROLLERS = tuple(n for n, c in CONTROLLERS.items() if c.adapts_theta)
 
 
 def steps_per_period(s, key: str, rate: float, allowed: str) -> int:
@@ -179,9 +177,8 @@ def check_applies(s) -> None:
                             "theta update of " + " or ".join(map(repr, ADAPTIVE_CONTROLLERS))
                             + ", which this controller does not have)")
     if s.friction_columns != "none":
-        regressor_law = (s.controller in FRICTION_CONTROLLERS
-                         and (s.controller != "adaptive_ilc" or s.psi_form == "regressor"))
-        if not regressor_law:
+        law = CONTROLLERS.get(s.controller)
+        if law is None or not law.extends_regressor(s):
             raise ScenarioError("friction_columns", s.friction_columns,
                                 "'none' unless the law has a regressor to extend: controller "
                                 "'regressor_ilc' or 'adaptive_ilc_regressor', or 'adaptive_ilc' "
@@ -201,6 +198,6 @@ def check_applies(s) -> None:
                                     f"integration; plant = {s.plant!r} steps with dt)")
 
 
-__all__ = ["ADAPTIVE_CONTROLLERS", "FRICTION_CONTROLLERS", "STEP_TOLERANCE", "check_applies",
+__all__ = ["ADAPTIVE_CONTROLLERS", "STEP_TOLERANCE", "check_applies",
            "check_extensions", "check_mismatch", "check_models", "check_rates", "check_steps",
            "control_period", "steps_per_period"]
