@@ -448,8 +448,21 @@ def test_keys_that_apply_are_accepted(planar_dir):
                                  trajectory_center=[0.1], lock=[])
     assert s.trajectory_center == (0.1,)
     assert Scenario.paper().replace(adaptation="leakage", leakage=0.1).adaptation == "leakage"
-    m = Scenario.paper().replace(plant="mujoco", mujoco_timestep=1e-4, mujoco_integrator="RK4")
-    assert (m.plant, m.mujoco_timestep, m.mujoco_integrator) == ("mujoco", 1e-4, "RK4")
+    m = Scenario.paper().replace(plant="mujoco", mujoco_timestep=2.5e-5,
+                                 mujoco_integrator="RK4")
+    assert (m.plant, m.mujoco_timestep, m.mujoco_integrator) == ("mujoco", 2.5e-5, "RK4")
+    m = Scenario.paper().replace(plant="mujoco", control_rate=1000.0, mujoco_timestep=1e-4)
+    assert m.mujoco_timestep == 1e-4
+
+
+@pytest.mark.parametrize("changes", [dict(mujoco_timestep=1e-4),  # 2 steps per dt = 5e-5 s
+                                     dict(control_rate=1000.0, mujoco_timestep=3e-4)])
+def test_a_mujoco_step_that_does_not_divide_the_control_period_is_refused(changes):
+    """The loop advances MuJoCo round(period / timestep) steps per control period: a step
+    that does not divide the period would run MuJoCo's clock away from the controller's."""
+    with pytest.raises(ScenarioError, match=r"`mujoco_timestep`.*dividing the control period"
+                       r".*drifts from the controller's"):
+        Scenario.paper().replace(plant="mujoco", **changes)
 
 
 # ----------------------------------------------------------------------------- integer bounds
@@ -508,8 +521,8 @@ def test_plant_keys_validate():
         Scenario(plant="mujoco", mujoco_timestep=0.0)
     with pytest.raises(ScenarioError, match=r"`mujoco_integrator` = 'rk4'.*did you mean 'RK4'"):
         Scenario(plant="mujoco", mujoco_integrator="rk4")
-    s = Scenario.from_toml_string('[plant]\nplant = "mujoco"\nmujoco_timestep = 2e-4\n')
-    assert (s.plant, s.mujoco_timestep) == ("mujoco", 2e-4)
+    s = Scenario.from_toml_string('[plant]\nplant = "mujoco"\nmujoco_timestep = 2.5e-5\n')
+    assert (s.plant, s.mujoco_timestep) == ("mujoco", 2.5e-5)
     assert Scenario.from_toml_string(s.to_toml()) == s
     with pytest.raises(ScenarioError, match=r"key `plant` and the table \[plant\] share a name"):
         Scenario.from_toml_string('plant = "mujoco"\n[plant]\ncoordinate = "direct"\n')

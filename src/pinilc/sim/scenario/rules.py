@@ -196,6 +196,17 @@ def check_applies(s) -> None:
                 raise ScenarioError(key, getattr(s, key),
                                     f"{shown} unless plant = 'mujoco' (a setting of MuJoCo's "
                                     f"integration; plant = {s.plant!r} steps with dt)")
+    elif s.mujoco_timestep is not None:
+        # the loop advances MuJoCo a whole number of its steps per control period
+        period = s.dt if s.control_rate is None else 1.0 / s.control_rate
+        m = period / s.mujoco_timestep
+        k = round(m)
+        if k < 1 or abs(m - k) > STEP_TOLERANCE * k:
+            raise ScenarioError("mujoco_timestep", s.mujoco_timestep,
+                                f"a step dividing the control period {period!r} s (1 / "
+                                "control_rate, or dt without one) into a whole number of "
+                                f"MuJoCo steps (here period / mujoco_timestep = {m!r}); "
+                                "otherwise MuJoCo's clock drifts from the controller's")
 
 
 __all__ = ["ADAPTIVE_CONTROLLERS", "STEP_TOLERANCE", "check_applies",
