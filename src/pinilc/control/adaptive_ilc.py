@@ -59,11 +59,9 @@ from pinilc.control.base import (
     allocated_floats,
     base_parameter_count,
     base_parameters_of,
-    command_gain,
+    regressor_rows,
 )
 from pinilc.control.joint_friction import (
-    fill_friction_columns,
-    friction_columns_of,
     friction_count,
     friction_flags,
 )
@@ -127,19 +125,9 @@ def paper_psi(P, W, up, n, m, y):
     y[2 * m] = p31
 
 
-@jit_inline
-def regressor_psi(P, W, lam, nom, n, m, y):
-    """Y_cb of the nominal model (``nom.Y``) in command units (row tj / (F / u)), row-major
-    n x m into ``y``, then the joint friction columns of the measured velocity, if any
-    (:mod:`pinilc.control.joint_friction`: the last of the m columns)."""
-    g = command_gain(P, lam)
-    mb = m - friction_columns_of(P.fric, n)
-    for i in range(n):
-        for j in range(mb):
-            v = nom.Y[i, j]
-            y[i * m + j] = v / g if i == P.tj else v
-    if P.fric != 0:
-        fill_friction_columns(P, W.v, n, m, y)
+#: Y_cb of the nominal model in command units, then the friction columns: the regressor
+#: laws' one definition (:func:`pinilc.control.base.regressor_rows`)
+regressor_psi = regressor_rows
 
 
 @jit

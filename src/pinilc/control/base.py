@@ -49,6 +49,7 @@ import abc
 import numpy as np
 
 from pinilc import status
+from pinilc.control.joint_friction import fill_friction_columns, friction_columns_of
 from pinilc.errors import ModelError
 from pinilc.jit import jit, jit_inline
 from pinilc.records import Fields, Record, width
@@ -143,6 +144,22 @@ def command_gain(P, lam):
     if P.tj < 0 or P.nradius == 0.0:
         return 1.0
     return 1.0 / (P.nradius * lam)
+
+
+@jit_inline
+def regressor_rows(P, W, lam, nom, n, m, y):
+    """The law's regressor, row-major n x m into ``y``: the nominal model's ``nom.Y`` in
+    command units (row tj / (F / u)), then the joint friction columns of the measured velocity,
+    if any (:mod:`pinilc.control.joint_friction`: the last of the m columns). Eq. (7)
+    generalised's psi and the regressor ILC's Y_b."""
+    g = command_gain(P, lam)
+    mb = m - friction_columns_of(P.fric, n)
+    for i in range(n):
+        for j in range(mb):
+            v = nom.Y[i, j]
+            y[i * m + j] = v / g if i == P.tj else v
+    if P.fric != 0:
+        fill_friction_columns(P, W.v, n, m, y)
 
 
 @jit_inline

@@ -66,12 +66,10 @@ from pinilc.control.base import (
     allocated_floats,
     base_parameter_count,
     base_parameters_of,
-    command_gain,
     diagonal_gain,
+    regressor_rows,
 )
 from pinilc.control.joint_friction import (
-    fill_friction_columns,
-    friction_columns_of,
     friction_count,
     friction_flags,
     friction_regressor,
@@ -180,17 +178,10 @@ def law(P, k, W, up, lam, mem_prev, mem, state, nom):
     e, tau0, K, s, ls = W.e, W.tau0, W.K, W.s, W.ls
     n = P.n
     npar = P.p
-    g = command_gain(P, lam)
     for j in range(npar):
         state[npar + j] = state[j]
         mem[k, 1 + j] = state[j]
-    nb = npar - friction_columns_of(P.fric, n)
-    for i in range(n):
-        for j in range(nb):
-            y = nom.Y[i, j]
-            ls[i * npar + j] = y / g if i == P.tj else y
-    if P.fric != 0:
-        fill_friction_columns(P, W.v, n, npar, ls)
+    regressor_rows(P, W, lam, nom, n, npar, ls)
     off = n * npar
     for i in range(n):
         acc = 0.0
