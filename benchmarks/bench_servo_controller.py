@@ -1,7 +1,10 @@
 """Cost of one ``ServoController.step`` from Python, its latency distribution per robot, and
 a MuJoCo loop's control period against the built-in engine's, measured in one run.
 
-    python benchmarks/bench_servo_controller.py
+    python benchmarks/bench_servo_controller.py [--engine ENGINE] [--latency-only]
+
+``--engine`` runs every controller on that engine (default ``auto``: the scenario's own
+choice); ``--latency-only`` runs the latency table alone.
 
 Targets: one step <= 20 us for the paper's arm, <= 50 us for the Panda with eq. (7)
 generalised. Each figure is the median over repeated blocks of calls after a warm-up (the
@@ -104,11 +107,11 @@ def latency(sc, trials: int = 10, freeze: bool = True) -> dict:
                 max=float(x.max()), desired=desired)
 
 
-def latency_table() -> None:
-    robots = [("paper arm", Scenario.paper())]
+def latency_table(engine: str = "auto") -> None:
+    robots = [("paper arm", Scenario.paper().replace(engine=engine))]
     for name in ("ur5", "panda"):
         if available_robots().get(name) is not None:
-            robots.append((name, Scenario.paper().replace(robot=name)))
+            robots.append((name, Scenario.paper().replace(robot=name, engine=engine)))
     print("latency of ServoController.step, eq. (7), 1 kHz, implicit servo law, 10 trials of "
           "1 s (x = ratio to one bare pin.aba of the robot):")
     for name, base in robots:
@@ -125,14 +128,17 @@ def latency_table() -> None:
                   f"{r['desired']:.2f} us ({r['desired'] / aba:.1f}x aba); aba {aba:.2f} us")
 
 
-def main() -> None:
-    base = Scenario.paper().replace(duration=1.0, control_rate=2000.0)
+def main(engine: str = "auto", latency_only: bool = False) -> None:
+    if latency_only:
+        latency_table(engine)
+        return
+    base = Scenario.paper().replace(duration=1.0, control_rate=2000.0, engine=engine)
     rows = [("paper arm, eq. (7), zoh, 2 kHz", per_step(base), 20.0),
             ("paper arm, eq. (7), implicit servo law", per_step(
                 base.replace(servo_law="implicit")), 20.0)]
     if available_robots().get("panda") is not None:
         panda = Scenario.paper().replace(robot="panda", duration=2.0, dt=1e-3,
-                                         control_rate=1000.0)
+                                         control_rate=1000.0, engine=engine)
         rows.append(("Panda, eq. (7) generalised, zoh", per_step(panda), 50.0))
         rows.append(("Panda, eq. (7) generalised, implicit", per_step(
             panda.replace(servo_law="implicit")), 50.0))
@@ -140,14 +146,14 @@ def main() -> None:
     for name, us, target in rows:
         print(f"  {name:42s} {us:7.1f} us  (target <= {target:g} us: "
               f"{'met' if us <= target else 'NOT met'})")
-    latency_table()
+    latency_table(engine)
     try:
         from pinilc.sim.mujoco_plant import MujocoPlant
     except ImportError:
         print("mujoco not installed: loop comparison skipped")
         return
     sc = Scenario.paper().replace(duration=1.0, dt=1e-4, control_rate=1000.0,
-                                  servo_law="implicit")
+                                  servo_law="implicit", engine=engine)
     mj = per_period(sc, MujocoPlant)
     bi = per_period(sc, BuiltinPlant)
     print("one control period of the loop (paper arm, 1 kHz, 10 plant steps of 1e-4 s):")
@@ -156,4 +162,12 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import argparse
+
+    from pinilc.sim.engines import ENGINES
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--engine", choices=ENGINES, default="auto")
+    parser.add_argument("--latency-only", action="store_true")
+    args = parser.parse_args()
+    main(args.engine, args.latency_only)

@@ -112,6 +112,10 @@ class TrialSetup:
         p, pn = plant.arm, nominal.arm
         self.par = _rod_parameters(p)
         self.npar = _rod_parameters(pn)
+        if scenario.engine == "native":  # its tables follow the rods (engines.native)
+            from pinilc.sim.engines.native import parameters
+            self.par = parameters(self.par, plant, ctrl.columns)
+            self.npar = parameters(self.npar, nominal, ctrl.columns)
         self.records_theta = bool(ctrl.records_theta)
         self.theta_width = ctrl.memory_width if ctrl.records_theta else 1
         self.scenario = scenario

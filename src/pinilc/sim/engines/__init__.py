@@ -11,6 +11,10 @@ and the bias come from (:mod:`pinilc.sim.engines.codegen`):
 ``pinocchio``
     Pinocchio's CRBA and ``nonLinearEffects`` (and the nominal model's terms), called back from
     the compiled loop once per step: any arm Pinocchio loads.
+``native``
+    the same terms computed inside the compiled loop (:mod:`pinilc.sim.engines.native`, the
+    rigid-body algorithms of :mod:`pinilc.model.chain` on tables read once from the Pinocchio
+    models): any arm pinilc loads, no Python call per step. Chosen only when named.
 
 :func:`select_engine` is the one place that decides which runs (used by
 :func:`pinilc.sim.simulate.run_experiment`, hence by reproduce, the studies, sweeps and the CLI).
@@ -23,7 +27,7 @@ import numpy as np
 from pinilc.errors import InvalidParameterError
 
 #: the engines a scenario may name (key ``engine``); "auto" is :func:`select_engine`'s choice
-ENGINES = ("auto", "pinocchio", "compiled")
+ENGINES = ("auto", "pinocchio", "compiled", "native")
 
 
 def compiled_refusal(scenario, plant=None, nominal=None) -> str | None:
@@ -70,16 +74,17 @@ def compiled_refusal(scenario, plant=None, nominal=None) -> str | None:
 def select_engine(scenario, plant=None, nominal=None) -> str:
     """The engine that runs ``scenario`` (with these plant and nominal models, if given).
 
-    ``engine = "pinocchio"`` is taken as given. ``"compiled"`` is taken as given too, and is an
-    error (:class:`~pinilc.errors.InvalidParameterError`, with :func:`compiled_refusal`'s
-    reason) where the compiled engine cannot run it. ``"auto"`` (the default) is the fastest
-    engine that can: the compiled one unless :func:`compiled_refusal` objects. Nothing is
-    tried and caught: a failure of the compiled engine reaches the user.
+    ``engine = "pinocchio"`` and ``"native"`` are taken as given. ``"compiled"`` is taken as
+    given too, and is an error (:class:`~pinilc.errors.InvalidParameterError`, with
+    :func:`compiled_refusal`'s reason) where the compiled engine cannot run it. ``"auto"`` (the
+    default) is the fastest engine that can: the compiled one unless :func:`compiled_refusal`
+    objects (never the native one). Nothing is tried and caught: a failure of the compiled
+    engine reaches the user.
     """
     engine = scenario.engine
     if engine not in ENGINES:
         raise InvalidParameterError("engine", engine, ", ".join(ENGINES))
-    if engine == "pinocchio":
+    if engine in ("pinocchio", "native"):
         return engine
     why = compiled_refusal(scenario, plant, nominal)
     if why is None:

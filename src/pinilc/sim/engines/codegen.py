@@ -64,10 +64,11 @@ GENERATED = ("ENGINE", "bias", "coriolis", "dynamics", "gravity", "mass_matrix",
 PARAMETER_ARGS = ("m1", "m2", "m3", "l1", "l2", "g")
 #: the driver (see :mod:`pinilc.sim.engines.kernel`)
 KERNEL_TEMPLATE = Path(__file__).with_name("kernel.py")
-#: where the driver's compiled code starts: the template, the Pinocchio block's callback module
-#: and the module the generated block imports
+#: where the driver's compiled code starts: the template, the Pinocchio block's callback module,
+#: the native engine's dynamics and the module the generated block imports
 KERNEL_ROOTS = ("pinilc.sim.engines.kernel", "pinilc.sim.engines.pinocchio",
-                "pinilc.model.polarisation", "pinilc.status", "pinilc.sim.work")
+                "pinilc.sim.engines.native", "pinilc.model.polarisation", "pinilc.status",
+                "pinilc.sim.work")
 # (pinilc.status: its codes are folded into the compiled code as constants; pinilc.sim.work:
 # the records' layouts. Neither defines a numba function, so the closure's rule would miss
 # them.)
@@ -452,8 +453,10 @@ def engine_source(engine: str = "compiled") -> str:
         line = f"from {dynamics_module_name()} import {', '.join(GENERATED)}  {ENGINE_MARK}"
     elif engine == "pinocchio":
         line = None  # the driver's own line
+    elif engine == "native":
+        line = f"from pinilc.sim.engines.native import ENGINE, dynamics  {ENGINE_MARK}"
     else:
-        raise InvalidParameterError("engine", engine, "'compiled' or 'pinocchio'")
+        raise InvalidParameterError("engine", engine, "'compiled', 'pinocchio' or 'native'")
     template = KERNEL_TEMPLATE.read_text(encoding="utf-8")
     lines = template.split("\n")
     marked = [i for i, text in enumerate(lines) if text.endswith(ENGINE_MARK)]
