@@ -38,6 +38,10 @@ controller's own report. Options::
 ``--robot paper`` is the paper's arm in the coordinate ``direct`` (the nut force is the
 command: ``mj_step`` alone has no screw law). ``--json`` prints one JSON object instead of the
 table. Timing depends on the machine: nothing here is a real-time guarantee.
+
+From Python (the script's folder on ``sys.path``, as ``notebooks/09_two_process_loop.ipynb``
+does): ``args = parse([...])`` with the options above, ``report = run(args,
+scenario_of(args))`` (the dict ``--json`` prints) and ``print(table(report))``.
 """
 
 from __future__ import annotations
@@ -298,7 +302,8 @@ def _trial(sock, plant, args, trial: int) -> dict:
 
 
 # ---------------------------------------------------------------------------- the command line
-def _table(report) -> str:
+def table(report) -> str:
+    """The report of :func:`run` as the lines the command line prints."""
     ms = 1e3
     lines = [f"{report['robot']} at {report['rate_hz']:g} Hz, {report['duration_s']:g} s "
              f"trials, deadline {report['budget']:g} T after each tick, "
@@ -356,7 +361,7 @@ def main(argv=None) -> int:
     except (PinilcError, TimeoutError, EOFError, OSError) as e:
         print(f"two_process_loop: {e}", file=sys.stderr)
         return 1
-    print(json.dumps(report) if args.json else _table(report))
+    print(json.dumps(report) if args.json else table(report))
     return 0
 
 

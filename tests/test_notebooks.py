@@ -7,7 +7,9 @@ copy, in a temporary working directory, so the stored notebooks stay output-free
 Time budget: each notebook must finish within ``NOTEBOOK_TIMEOUT`` (also nbclient's per-cell
 timeout); all five together are meant to stay below ``TOTAL_BUDGET``. Measured on the 2-core
 development machine: 01 6.4 s, 02 4.3 s, 03 16.6 s, 04 16.1 s, 05 8.5 s (52 s in total, about
-4 s of each being the kernel's start and pinilc's import).
+4 s of each being the kernel's start and pinilc's import); 07 27 s and 09 27 s with the machine
+loaded by other work (load average 4.8; 2026-12-21), most of it building the controllers and
+starting the second process.
 nbclient and ipykernel are in the ``notebooks`` extra (part of ``test``); without them the
 execution test skips, except under ``CI=true`` where it fails.
 """
@@ -33,12 +35,12 @@ TOTAL_BUDGET = 180
 #: The notebooks pinilc ships (a missing one is a failure, not a silently smaller suite).
 EXPECTED = ("01_model_and_errata", "02_screw_nut_transmission", "03_reproduce_the_paper",
             "04_lambda_and_friction", "05_viewer", "06_your_robot", "07_your_loop",
-            "08_unknown_plant")
+            "08_unknown_plant", "09_two_process_loop")
 #: Least number of inline figures each notebook draws (a figure that silently stops rendering,
 #: e.g. a matplotlib Figure shown as text, fails the test).
 MIN_FIGURES = {"01_model_and_errata": 1, "02_screw_nut_transmission": 3,
                "03_reproduce_the_paper": 14, "04_lambda_and_friction": 2, "06_your_robot": 2,
-               "07_your_loop": 1, "08_unknown_plant": 1}
+               "07_your_loop": 1, "08_unknown_plant": 1, "09_two_process_loop": 1}
 #: A code line that defines a function or a class (logic belongs in the package).
 DEFINITION = re.compile(r"^\s*(async\s+def|def|class)\s+\w")
 QUICK_LINE = 'QUICK = os.environ.get("PINILC_NOTEBOOK_QUICK") == "1"'

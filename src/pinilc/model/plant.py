@@ -242,6 +242,26 @@ class Plant:
         """T = F r Lambda (eq. (3)); NaN in ``direct`` (no motor modelled)."""
         return nut_force * self.radius * lam if self.transmission else math.nan
 
+    def nut_force_split(self, command: float, velocity: float = 0.0) -> tuple[float, float]:
+        """The screw joint's command as a simulator whose nut is a slide joint with Coulomb
+        friction takes it: ``(force, friction)`` [N, N], the force to apply on the nut and the
+        Coulomb friction to add to the slide's (MuJoCo's ``qfrc_applied`` and
+        ``dof_frictionloss``).
+
+        Through the screw (``screw_angle``, ``nut_position``: the command is the motor torque
+        T) it is :func:`~pinilc.model.transmission.screw_nut_force` with this plant's radius
+        and Lambdas: eq. (3), F = T / (r Lambda) by the nut's direction, with the self-locking
+        band held by the friction. In ``direct`` (the command is the nut force) and without a
+        screw: ``(command, 0.0)``. ``velocity``: the nut's (its sign only). With
+        :meth:`to_nut` / :meth:`from_nut` (the coordinate map) it is what
+        :class:`~pinilc.sim.mujoco_plant.MujocoPlant` applies to the screw joint."""
+        if not self.transmission:
+            return float(command), 0.0
+        from pinilc.model.transmission import screw_nut_force
+
+        return screw_nut_force(float(command), self.radius, self.lambda_up, self.lambda_down,
+                               float(velocity))
+
     def configuration(self, q) -> np.ndarray:
         """Pinocchio's configuration for coordinates ``q`` (nut travel from the coordinate;
         cos/sin of a continuous joint)."""

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import pathlib
+import threading
 
 import numpy as np
 import pinocchio as pin
@@ -78,8 +79,14 @@ class Robot:
     ----------
     name : str
         A label (the robot's name, or the URDF's ``<robot name>``).
-    model, data : pinocchio.Model, pinocchio.Data
-        The (reduced, if joints are locked) model; ``model.gravity`` is (0, 0, -g).
+    model : pinocchio.Model
+        The (reduced, if joints are locked) model; ``model.gravity`` is (0, 0, -g). Read-only
+        once built: a cached robot (:func:`~pinilc.model.robots.load_robot`) is shared.
+    data : pinocchio.Data
+        The calling thread's Data of ``model`` (:attr:`data`): each thread has its own, so
+        threads sharing one robot do not overwrite each other's results. Every dynamics method
+        takes ``data=`` (one of :meth:`create_data`, owned by the caller) and uses this one by
+        default.
     n : int
         Degrees of freedom (= ``model.nv``).
     joint_names, joint_kinds : tuple of str
@@ -115,7 +122,7 @@ class Robot:
         if g is not None:
             model.gravity.linear = np.array([0.0, 0.0, -float(g)])
         self.model = model
-        self.data = model.createData()
+        self._local = threading.local()
         self.name = str(name)
         self.n = int(model.nv)
         self.nq = int(model.nq)
@@ -318,51 +325,84 @@ class Robot:
         """A validated contiguous float copy of an n-vector (ShapeError naming ``label``)."""
         return np.ascontiguousarray(as_vector(label, x, self.n))
 
+    # ------------------------------------------------------------------ data
+    def create_data(self) -> pin.Data:
+        """A new :class:`pinocchio.Data` of :attr:`model`, owned by the caller (pass it as
+        ``data=`` to the dynamics methods, or to Pinocchio's functions)."""
+        return self.model.createData()
+
+    @property
+    def data(self) -> pin.Data:
+        """The calling thread's :class:`pinocchio.Data` of :attr:`model`, made on the thread's
+        first use: the default ``data`` of every dynamics method, and the Data for calling
+        Pinocchio directly (``pin.crba(robot.model, robot.data, q)``; then ``robot.data.M`` is
+        this thread's result). Two threads sharing one robot each get their own."""
+        local = self._local
+        data = getattr(local, "data", None)
+        if data is None:
+            data = local.data = self.model.createData()
+        return data
+
+    def _data(self, data) -> pin.Data:
+        """``data``, or the calling thread's :attr:`data` for None."""
+        return self.data if data is None else data
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_local"]  # the per-thread Data is made again on use
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._local = threading.local()
+
     # ------------------------------------------------------------------ dynamics
-    def mass_matrix(self, q) -> np.ndarray:
+    def mass_matrix(self, q, data=None) -> np.ndarray:
         """M(theta) (n, n), symmetric (CRBA; the model's armature on the diagonal)."""
         x = self.configuration(self._vec("q", q))
-        m = pin.crba(self.model, self.data, x)
+        m = pin.crba(self.model, self._data(data), x)
         return np.triu(m) + np.triu(m, 1).T
 
-    def coriolis_matrix(self, q, v) -> np.ndarray:
+    def coriolis_matrix(self, q, v, data=None) -> np.ndarray:
         """C(theta, v) (n, n) (Pinocchio's, the Christoffel form: M' - 2C skew-symmetric)."""
         x = self.configuration(self._vec("q", q))
-        return np.array(pin.computeCoriolisMatrix(self.model, self.data, x, self._vec("v", v)))
+        return np.array(pin.computeCoriolisMatrix(self.model, self._data(data), x,
+                                                  self._vec("v", v)))
 
-    def gravity(self, q) -> np.ndarray:
+    def gravity(self, q, data=None) -> np.ndarray:
         """G(theta) (n,)."""
         x = self.configuration(self._vec("q", q))
-        return np.array(pin.computeGeneralizedGravity(self.model, self.data, x))
+        return np.array(pin.computeGeneralizedGravity(self.model, self._data(data), x))
 
-    def nonlinear_effects(self, q, v) -> np.ndarray:
+    def nonlinear_effects(self, q, v, data=None) -> np.ndarray:
         """C(theta, v) v + G(theta) (n,)."""
         x = self.configuration(self._vec("q", q))
-        return np.array(pin.nonLinearEffects(self.model, self.data, x, self._vec("v", v)))
+        return np.array(pin.nonLinearEffects(self.model, self._data(data), x, self._vec("v", v)))
 
-    def inverse_dynamics(self, q, v, a) -> np.ndarray:
+    def inverse_dynamics(self, q, v, a, data=None) -> np.ndarray:
         """tau = M a + C v + G (RNEA), eq. (1)."""
         x = self.configuration(self._vec("q", q))
-        return np.array(pin.rnea(self.model, self.data, x, self._vec("v", v), self._vec("a", a)))
+        return np.array(pin.rnea(self.model, self._data(data), x, self._vec("v", v),
+                                 self._vec("a", a)))
 
-    def forward_dynamics(self, q, v, tau) -> np.ndarray:
+    def forward_dynamics(self, q, v, tau, data=None) -> np.ndarray:
         """a = M^-1 (tau - C v - G) (ABA); refuses torques whose accelerations are not finite."""
         x = self.configuration(self._vec("q", q))
         tau = self._vec("tau", tau)
-        a = np.array(pin.aba(self.model, self.data, x, self._vec("v", v), tau))
+        a = np.array(pin.aba(self.model, self._data(data), x, self._vec("v", v), tau))
         if not np.all(np.isfinite(a)):
             raise InvalidParameterError("tau", tau.tolist(), "torques whose accelerations are "
                                         f"finite (ABA gave {a.tolist()})",
                                         f"{type(self).__name__}.forward_dynamics")
         return a
 
-    def regressor(self, q, v, a) -> np.ndarray:
+    def regressor(self, q, v, a, data=None) -> np.ndarray:
         """Joint-torque regressor Y(theta, v, a), (n, 10 bodies): tau = Y @ pi."""
         x = self.configuration(self._vec("q", q))
-        return np.array(pin.computeJointTorqueRegressor(self.model, self.data, x,
+        return np.array(pin.computeJointTorqueRegressor(self.model, self._data(data), x,
                                                         self._vec("v", v), self._vec("a", a)))
 
-    def coriolis_regressor(self, q, v, w) -> np.ndarray:
+    def coriolis_regressor(self, q, v, w, data=None) -> np.ndarray:
         """Y_c(theta, v, w) with Y_c @ inertial_parameters() = C(theta, v) w + G(theta).
 
         Polarisation of the regressor (see :func:`coriolis_regressor`): C(q, v) v is the
@@ -370,7 +410,8 @@ class Robot:
         Christoffel C (Pinocchio's), so c(v, w) = [Y(q, v+w, 0) - Y(q, v-w, 0)] pi / 4.
         """
         x = self.configuration(self._vec("q", q))
-        return coriolis_regressor(self.model, self.data, x, self._vec("v", v), self._vec("w", w))
+        return coriolis_regressor(self.model, self._data(data), x, self._vec("v", v),
+                                  self._vec("w", w))
 
     def inertial_parameters(self) -> np.ndarray:
         """The 10 inertial parameters of every body in Pinocchio's order (about each joint
@@ -378,10 +419,10 @@ class Robot:
         return np.concatenate([np.asarray(self.model.inertias[j].toDynamicParameters())
                                for j in range(1, self.model.njoints)])
 
-    def kinetic_energy(self, q, v) -> float:
+    def kinetic_energy(self, q, v, data=None) -> float:
         """(1/2) v' M v [J]."""
         x = self.configuration(self._vec("q", q))
-        return float(pin.computeKineticEnergy(self.model, self.data, x, self._vec("v", v)))
+        return float(pin.computeKineticEnergy(self.model, self._data(data), x, self._vec("v", v)))
 
     # ------------------------------------------------------------------ geometry
     def visual_model(self):
@@ -392,12 +433,12 @@ class Robot:
         return self._visual
 
     def _with_model(self, model) -> Robot:
-        """A copy of this robot on another Pinocchio ``model`` (its own Data; the visual model
-        rebuilt on demand)."""
+        """A copy of this robot on another Pinocchio ``model`` (its own per-thread Data; the
+        visual model rebuilt on demand)."""
         out = type(self).__new__(type(self))
         out.__dict__.update(self.__dict__)
         out.model = model
-        out.data = model.createData()
+        out._local = threading.local()  # its own per-thread Data
         out._visual = None
         return out
 

@@ -114,7 +114,9 @@ def _load(robot: str, lock: tuple | None, g: float):
 def load_robot(robot: str, *, lock=None, g: float = 9.81):
     """The :class:`~pinilc.model.robot.Robot` named ``robot`` (a name of :data:`ROBOTS` or a URDF
     path); ``lock`` overrides the name's default locked joints. Cached per (robot, lock, g):
-    treat the result as read-only (``copy.copy`` it to change it)."""
+    treat the result as read-only (``copy.copy`` it to change it). Threads may share it: its
+    Pinocchio Data is per thread (:attr:`Robot.data <pinilc.model.robot.Robot.data>`), or one
+    a caller owns (:meth:`~pinilc.model.robot.Robot.create_data`, passed as ``data=``)."""
     if is_paper(robot):
         from pinilc.model.arm import Arm
         from pinilc.model.parameters import ArmParameters

@@ -336,6 +336,78 @@ class ScrewNut:
         return np.asarray(travel, dtype=float) / self._travel_per_rad
 
 
+def screw_force_coefficients(lambda_up: float, lambda_down: float) -> tuple[float, float]:
+    """(a, b) [-] with 1 / Lambda_u = a - b and 1 / Lambda_d = a + b.
+
+    They split eq. (3) for a motor torque T into a force and a Coulomb friction on the nut,
+    F = T / (r Lambda) = a T / r - (b T / r) sgn(x') for x' != 0 (Lambda_u up, Lambda_d down):
+    :func:`screw_nut_force`. The MuJoCo plant (:mod:`pinilc.sim.mujoco_plant`) takes its two
+    coefficients from here.
+
+    Parameters
+    ----------
+    lambda_up, lambda_down : float
+        Lambda_u and Lambda_d of eq. (3) (non-zero; Lambda_d positive for a self-locking screw
+        in the paper's convention, negative under ``signed``).
+    """
+    return (0.5 * (1.0 / lambda_up + 1.0 / lambda_down),
+            0.5 * (1.0 / lambda_down - 1.0 / lambda_up))
+
+
+def screw_nut_force(torque: float, radius: float, lambda_up: float, lambda_down: float,
+                    velocity: float = 0.0) -> tuple[float, float]:
+    """The nut force of eq. (3) for a motor torque T, as a simulator with Coulomb joint friction
+    (MuJoCo's ``dof_frictionloss``) takes it: ``(force, friction)`` [N, N].
+
+    With (a, b) of :func:`screw_force_coefficients` and c = b T / r:
+
+    * c >= 0 (T >= 0 for the paper's self-locking screw): ``force`` = a T / r is applied on the
+      nut's slide and ``friction`` = c is a Coulomb friction on it (the simulator decides stick
+      or slip). While the nut slides the two make F = T / (r Lambda) with Lambda by its
+      direction; it is held where |a T / r - load| <= c, i.e. the self-locking band
+      load r Lambda_d <= T <= load r Lambda_u of :func:`self_locking_band`.
+    * c < 0 (the screw's friction would aid the motion, not a friction): ``force`` =
+      T / (r Lambda) with Lambda by the sign of ``velocity`` (>= 0: up, Lambda_u), applied
+      explicitly, and ``friction`` = 0.
+
+    These are the numbers the MuJoCo plant applies at each step (``qfrc_applied`` and the
+    screw's part of ``dof_frictionloss``; tested bit for bit); it also redoes an aided step
+    with the other Lambda when the new velocity has the other sign.
+
+    Parameters
+    ----------
+    torque : float
+        Motor torque T [N m].
+    radius : float
+        Mean thread radius r [m] (> 0).
+    lambda_up, lambda_down : float
+        Lambda_u, Lambda_d of eq. (3).
+    velocity : float
+        The nut's velocity (its sign only), used when c < 0.
+
+    Returns
+    -------
+    tuple of float
+        (force [N] to apply on the nut, friction >= 0 [N] to add to the nut's Coulomb
+        friction).
+    """
+    a, b = screw_force_coefficients(lambda_up, lambda_down)
+    c = b * torque / radius
+    if c >= 0.0:
+        return a * torque / radius, c
+    lam = lambda_up if velocity >= 0.0 else lambda_down
+    return 1.0 / (radius * lam) * torque, 0.0
+
+
+def self_locking_band(load: float, radius: float, lambda_up: float,
+                      lambda_down: float) -> tuple[float, float]:
+    """The motor torques (T_low, T_high) = (load r Lambda_d, load r Lambda_u) [N m] that hold a
+    nut carrying ``load`` [N] (e.g. the weight M g) at rest: between them the friction of
+    :func:`screw_nut_force` holds the nut, outside it the nut slides (down below T_low, up above
+    T_high). For the paper's screw and arm (M g = 136 N, r = 16 mm) 0.228 .. 0.450 N m."""
+    return load * radius * lambda_down, load * radius * lambda_up
+
+
 def textbook_torque_ratios(pitch: float, radius: float, thread_angle_deg: float,
                            friction: float, exact: bool = True,
                            lead_angle_mode: str = "exact") -> tuple[float, float]:

@@ -69,9 +69,12 @@ acceleration -v / h), which alone lets a held nut creep at about (1 - d) / d * h
 force is applied explicitly with the Lambda of the nut's direction over the step (that of the
 current velocity, x' = 0 counting as up; the step is redone with the other Lambda when the
 new velocity has the other sign, as :mod:`pinilc.sim.step` does). In ``direct`` the command is
-the nut force itself. The rotor inertia (``rotor_inertia``) would make the friction depend on
-the acceleration (F = (T - J phi'') / (r Lambda)), which ``dof_frictionloss`` cannot hold: it
-is refused.
+the nut force itself. The force and the friction of each step are those of
+:func:`pinilc.model.transmission.screw_nut_force` (through
+:meth:`pinilc.model.plant.Plant.nut_force_split`), which a loop on ``mujoco.mj_step`` of
+one's own calls to put the screw into MuJoCo. The rotor inertia (``rotor_inertia``) would
+make the friction depend on the acceleration (F = (T - J phi'') / (r Lambda)), which
+``dof_frictionloss`` cannot hold: it is refused.
 
 What is independent of pinilc's own plant
 -----------------------------------------
@@ -100,6 +103,7 @@ from pinilc.errors import (
     OptionalDependencyError,
     SimulationError,
 )
+from pinilc.model.transmission import screw_force_coefficients
 from pinilc.sim.external_plant import ExternalPlant
 from pinilc.sim.simulator_urdf import mujoco_urdf
 from pinilc.validation import as_vector, check_choice, nonnegative_vector
@@ -272,9 +276,9 @@ class MujocoPlant(ExternalPlant):
             self._scale_bodies(model, as_vector("plant_mass_scale", mass_scale, n))
         if payload is not None and float(payload[0]) != 0.0:
             add_payload(model, int(model.jnt_bodyid[jids[-1]]), *payload)
-        # 1 / Lambda_u = a - b, 1 / Lambda_d = a + b
-        self._a = 0.5 * (1.0 / self.lambda_up + 1.0 / self.lambda_down)
-        self._b = 0.5 * (1.0 / self.lambda_down - 1.0 / self.lambda_up)
+        # 1 / Lambda_u = a - b, 1 / Lambda_d = a + b; each step applies screw_nut_force's
+        # numbers (a T / r and the friction b T / r, or T / (r Lambda) when b T < 0)
+        self._a, self._b = screw_force_coefficients(self.lambda_up, self.lambda_down)
         self._tdof = int(self._dadr[self.tj]) if self.tj >= 0 else -1
         # the screw joint's own Coulomb friction (plant_coulomb), under the screw's
         self._fc_screw = float(model.dof_frictionloss[self._tdof]) if self.tj >= 0 else 0.0
