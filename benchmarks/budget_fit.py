@@ -48,7 +48,7 @@ def measure(robot: str, law: str) -> tuple[float, float, float]:
         t0 = time.process_time()
         exp = run_experiment(sc.replace(iterations=it))
         cpu[it] = time.process_time() - t0
-        if not exp.success:
+        if not exp.ok:
             raise LookupError(f"{robot} {law}: {exp.trials[-1].status}")
     per_step = (cpu[3] - cpu[1]) / (2 * sc.n_steps)
     return per_step, budget.step_seconds(sc, "pinocchio"), aba_seconds(sc)

@@ -3,7 +3,7 @@ robot and its driver are.
 
 The plant process steps MuJoCo (``mujoco.mj_step`` on the scenario's true plant,
 ``MujocoPlant.from_scenario(...).model``) in wall-clock real time: at every tick t_j = t_0 + j T
-(T = 1 / rate, the controller's period; it sleeps until the tick) it sends (j, t_j, q, qdot)
+(T = 1 / rate, the controller's period; it sleeps until the tick) it sends (j, t_j, q, v)
 to the controller process, waits for the command of sample j until the deadline
 t_j + budget T, applies the last command received by then (the previous one, held, when
 sample j's is missing: a deadline miss), and integrates the period (T / dt steps of
@@ -18,7 +18,7 @@ learned), so that loading its compiled sample does not fall inside a trial.
 Messages are fixed-size little-endian records (``struct`` header + float64 vectors) on a
 ``socket.socketpair`` (AF_UNIX, stream) whose one end the controller process inherits:
 
-* plant -> controller, ``<iid`` (kind, j, t) + q (n) + qdot (n): kind START (j = trial),
+* plant -> controller, ``<iid`` (kind, j, t) + q (n) + v (n): kind START (j = trial),
   SAMPLE, END (j = trial), QUIT;
 * controller -> plant, ``<iiiiid`` (kind, j, a, b, c, sent) + n values: READY (trial started),
   COMMAND (j, the command u; ``sent`` = the controller's ``time.monotonic()`` when sending),
@@ -134,7 +134,7 @@ def controller_main(args) -> int:
             elif kind == END:
                 report = ctrl.end_trial()
                 send(REPORT, report.iteration, report.samples, report.missed,
-                     len(report.faults), report.max_abs_e)
+                     len(report.faults), report.max_abs_e_samples)
             elif kind == QUIT:
                 return 0
     except EOFError:

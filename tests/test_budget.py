@@ -30,7 +30,7 @@ def test_memory_estimate_is_the_recorded_arrays_on_any_robot(robot, controller):
     held = sum(getattr(tr, name).nbytes for tr in exp.trials for name in ARRAY_FIELDS
                + METRIC_NAMES if getattr(tr, name) is not None)
     est = budget.estimate(sc)
-    assert exp.success and est.stored_bytes == held, \
+    assert exp.ok and est.stored_bytes == held, \
         f"{robot} {controller}: estimated {est.stored_bytes} B of trials, the run holds {held} B"
 
 

@@ -105,7 +105,7 @@ def heavier():
 @needs_ur5
 def test_the_ur5_learns_in_a_drake_diagram(heavier):
     _, system, (reports, _, _, _), _ = heavier
-    e = np.array([r.max_abs_e for r in reports])
+    e = np.array([r.max_abs_e_samples for r in reports])
     assert [r.iteration for r in reports] == list(range(1, TRIALS + 1))
     for r in reports:
         assert (r.samples, r.missed, r.repeated, r.faults) == (500, 0, 0, ())
@@ -129,8 +129,9 @@ def test_the_diagram_outputs_the_python_loops_commands_bit_for_bit(heavier):
         np.testing.assert_array_equal(commands[i][:samples], ref_commands[i])
         np.testing.assert_array_equal(commands[i][samples:], ref_commands[i][-1:])
         np.testing.assert_array_equal(states[i], ref_states[i])
-        np.testing.assert_array_equal(reports[i].max_abs_e, ref_reports[i].max_abs_e)
-        np.testing.assert_array_equal(reports[i].rms_e, ref_reports[i].rms_e)
+        np.testing.assert_array_equal(reports[i].max_abs_e_samples,
+                                      ref_reports[i].max_abs_e_samples)
+        np.testing.assert_array_equal(reports[i].rms_e_samples, ref_reports[i].rms_e_samples)
 
 
 def _own_plant(scenario):
@@ -208,7 +209,7 @@ def test_a_users_plant_through_its_actuation_port_in_its_own_order():
     ref = _diagram_trials(*build_diagram(scenario), 1)
     np.testing.assert_array_equal(mine[1][0][:, ::-1], ref[1][0])
     np.testing.assert_array_equal(mine[3][0], ref[3][0])
-    assert np.all(mine[0][0].max_abs_e < 0.05)
+    assert np.all(mine[0][0].max_abs_e_samples < 0.05)
 
 
 @needs_ur5

@@ -106,7 +106,7 @@ def test_ur5_on_drake_agrees_with_mujoco(controller):
     keys = dict(robot="ur5", controller=controller, control_rate=1000.0, servo_law="implicit",
                 iterations=3, duration=1.0, dt=1e-4, disturbance_amplitude=0.0)
     runs = _runs(keys)
-    assert runs["drake"].engine == "drake"
+    assert runs["drake"].plant == "drake"
     _agree(runs["mujoco"], runs["drake"])
     if controller == "adaptive_ilc":  # it learns on Drake too
         e = np.array([tr.max_abs_e for tr in runs["drake"].trials])
@@ -122,10 +122,10 @@ def test_the_paper_arm_runs_on_drake(coordinate, tmp_path):
                                   servo_law="implicit")
     ex = run_experiment(sc)
     assert ex.status == "ok", ex.message
-    assert ex.engine == "drake" and len(ex.trials) == 2
+    assert ex.plant == "drake" and len(ex.trials) == 2
     ex.save(tmp_path / "run")
     back = Experiment.load(tmp_path / "run")
-    assert back.engine == "drake"
+    assert back.plant == "drake" and back.engine == ex.engine
     np.testing.assert_array_equal(back.trials[-1].q, ex.trials[-1].q)
     lam = ex.trials[-1].lam
     if coordinate == "direct":

@@ -107,7 +107,7 @@ def test_it_learns_past_the_floor_of_a_wrong_model(controller, servo_law, delay)
                                          plant_mass_scale=[1.3, 1.3, 1.3]))
     plain = run_experiment(sc)
     learnt = run_experiment(sc.replace(learned_feedforward="model"))
-    assert plain.success and learnt.success, (plain.message, learnt.message)
+    assert plain.ok and learnt.ok, (plain.message, learnt.message)
     first = learnt.trials[0].max_abs_e
     np.testing.assert_array_equal(first, plain.trials[0].max_abs_e)  # f_1 = 0
     last_plain, last = plain.trials[-1].max_abs_e, learnt.trials[-1].max_abs_e

@@ -153,7 +153,7 @@ def test_the_engine_and_mujoco_agree_on_a_lossy_gear(control_rate):
     mj = run_loop(ServoController.from_scenario(sc), MujocoPlant.from_scenario(sc))
     lossless = run_experiment(regime.replace(gear_efficiency_forward=[1.0],
                                              gear_efficiency_backward=[1.0]))
-    assert sim.success and mj.status == "ok", mj.message
+    assert sim.ok and mj.status == "ok", mj.message
     e_sim, e_mj, e_0 = (ex.trials[0].max_abs_e for ex in (sim, mj, lossless))
     # the loss is seen: every joint's error moves by more than 5 % from the lossless run ...
     assert np.all(np.abs(e_sim - e_0) > 0.05 * e_0), (e_sim, e_0)
@@ -167,6 +167,6 @@ def test_each_trial_starts_without_a_command_before_it():
     none (step.start zeroes W.u), so PD trials without a disturbance repeat bit for bit
     (before, the second trial's first step used the first trial's last command)."""
     exp = run_experiment(_geared(iterations=2, duration=0.2))
-    assert exp.success
+    assert exp.ok
     np.testing.assert_array_equal(exp.trials[0].q, exp.trials[1].q)
     np.testing.assert_array_equal(exp.trials[0].tau, exp.trials[1].tau)

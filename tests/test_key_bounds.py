@@ -146,9 +146,9 @@ def test_keys_at_their_bounds_simulate_on_the_compiled_engine():
     from pinilc.sim.simulate import run_experiment
 
     plain = run_experiment(Scenario.paper().replace(**SIM))
-    assert plain.success, plain.message
+    assert plain.ok, plain.message
     fine = run_experiment(Scenario.paper().replace(**SIM, encoder_counts=2 ** 31))
-    assert fine.success and fine.engine == "compiled", fine.message
+    assert fine.ok and fine.engine == "compiled", fine.message
     np.testing.assert_allclose(fine.final_max_abs_e, plain.final_max_abs_e, rtol=0,
                                atol=1e-4, err_msg="max|e| with 2^31 counts vs unquantised")
     for changes in (dict(control_delay=8), dict(seed=2 ** 63 - 1)):

@@ -127,7 +127,7 @@ def test_p_ilc_update_and_learning():
     plant = build_plant(sc)
     ctrl = make_controller(sc, plant)
     exp = run_experiment(sc, plant=plant, controller=ctrl)
-    assert exp.success, exp.message
+    assert exp.ok, exp.message
     last = exp.trials[-1]
     stride = sc.output_stride
     rows = np.arange(len(last.t)) * stride
@@ -152,7 +152,7 @@ def test_p_ilc_q_filter_is_applied_to_what_it_learnt():
         plant = build_plant(sc)
         ctrl = make_controller(sc, plant)
         exp = run_experiment(sc, plant=plant, controller=ctrl)
-        assert exp.success, exp.message
+        assert exp.ok, exp.message
         mems.append(ctrl.mem_prev.copy())  # v_1, learnt in trial 1 (then Q-filtered)
     pole = np.exp(-2.0 * np.pi * 5.0 * raw.dt)
     expect = np.empty_like(mems[0])

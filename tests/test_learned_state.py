@@ -41,7 +41,7 @@ def _logged_trial(ctrl, plant):
         rows.append((tj, qj, vj, uj))
     ctrl.end_trial()
     t, q, qd, u = (np.array(x) for x in zip(*rows))
-    return TrialLog(t=t, q=q, qdot=qd, u=u, units={k: list(v) for k, v in ctrl.units.items()})
+    return TrialLog(t=t, q=q, v=qd, u=u, units={k: list(v) for k, v in ctrl.units.items()})
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +95,7 @@ def test_learn_refuses_the_same_log_twice_naming_its_trial(learnt, tmp_path, cap
     from pinilc.sim.log_learning import read_log
 
     again = read_log(log)
-    np.savez(tmp_path / "trial2.npz", t=again.t, q=again.q, qdot=again.qdot, u=again.u)
+    np.savez(tmp_path / "trial2.npz", t=again.t, q=again.q, v=again.v, u=again.u)
     for path in (log, tmp_path / "trial2.npz"):
         code = cli.main(["learn", str(path), "--state", str(state)])
         err = capsys.readouterr().err
@@ -125,7 +125,7 @@ def test_learn_passes_force_and_units_factor_on(learnt, tmp_path, capsys):
     before = state.read_bytes()
     raw = read_log(log)
     milli = tmp_path / "trial2_mN.npz"
-    np.savez(milli, t=raw.t, q=raw.q, qdot=raw.qdot, u=raw.u * 1000.0)
+    np.savez(milli, t=raw.t, q=raw.q, v=raw.v, u=raw.u * 1000.0)
     assert cli.main(["learn", str(milli), "--state", str(state)]) == 2
     assert "units" in capsys.readouterr().err and state.read_bytes() == before
     for extra in (["--force"], ["--units-factor", "1e4"]):

@@ -55,16 +55,16 @@ def _log(ctrl, samples=8) -> TrialLog:
     ctrl.start_trial()
     u = np.array([ctrl.step(x, a, b) for x, a, b in zip(t, q, qd)])
     ctrl.abort_trial()
-    return TrialLog(t=t, q=q, qdot=qd, u=u, units={k: list(v) for k, v in ctrl.units.items()})
+    return TrialLog(t=t, q=q, v=qd, u=u, units={k: list(v) for k, v in ctrl.units.items()})
 
 
 def _same(a: TrialLog, b: TrialLog) -> bool:
-    return (all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("t", "q", "qdot", "u"))
+    return (all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("t", "q", "v", "u"))
             and (a.units or None) == (b.units or None))
 
 
 def _npz(path, log: TrialLog, compressed=False, **extra):
-    arrays = dict(t=log.t, q=log.q, qdot=log.qdot, u=log.u)
+    arrays = dict(t=log.t, q=log.q, v=log.v, u=log.u)
     if log.units:
         arrays["units"] = json.dumps(log.units)
     arrays.update(extra)
@@ -165,7 +165,7 @@ def test_complex_and_non_finite_values_are_refused_naming_column_and_row(tmp_pat
 
 def test_npz_logs_without_samples_or_with_wrong_units_are_refused(tmp_path, ctrl):
     log = _log(ctrl)
-    empty = TrialLog(t=np.zeros(0), q=np.zeros((0, 3)), qdot=np.zeros((0, 3)),
+    empty = TrialLog(t=np.zeros(0), q=np.zeros((0, 3)), v=np.zeros((0, 3)),
                      u=np.zeros((0, 3)))
     with pytest.raises(ResultFormatError, match="holds no samples"):
         read_log(_npz(tmp_path / "empty.npz", empty))
@@ -200,7 +200,7 @@ def test_npz_headers_are_read_before_their_data(tmp_path, ctrl):
     controller's samples per trial too; a member holding more than its header announces is
     refused after reading one byte past it."""
     huge = _npz_headers(tmp_path / "huge.npz", {"t": (10 ** 11,), "q": (10 ** 11, 3),
-                                                "qdot": (10 ** 11, 3), "u": (10 ** 11, 3)})
+                                                "v": (10 ** 11, 3), "u": (10 ** 11, 3)})
     t0 = time.perf_counter()
     with pytest.raises(ResourceLimitError, match=r"array 't': estimated size 100000000000 rows "
                        r"exceeds the limit 2500000 rows; a log read without its controller"):
@@ -214,7 +214,7 @@ def test_npz_headers_are_read_before_their_data(tmp_path, ctrl):
     log = _log(ctrl)
     bomb = tmp_path / "bomb.npz"  # t's header says 8 rows, its data go on for 50 MB
     with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
-        for key in ("t", "q", "qdot", "u"):
+        for key in ("t", "q", "v", "u"):
             buf = io.BytesIO()
             np.save(buf, getattr(log, key))
             z.writestr(key + ".npy", buf.getvalue() + (bytes(50_000_000) if key == "t" else b""))
@@ -258,10 +258,10 @@ def test_csv_logs_are_read_up_to_a_row_limit_and_a_file_size_limit(tmp_path, ctr
         read_log(wide)
     # a log of other joints than the controller's, refused at its header
     two = tmp_path / "two.csv"
-    two.write_text("t,q1,q2,qdot1,qdot2,u1,u2\n0,0,0,0,0,0,0\n")
+    two.write_text("t,q1,q2,v1,v2,u1,u2\n0,0,0,0,0,0,0\n")
     with pytest.raises(InvalidParameterError, match="2 joints"):
         read_log(two, ctrl=ctrl)
-    two_npz = _npz(tmp_path / "two.npz", TrialLog(t=log.t, q=log.q[:, :2], qdot=log.qdot[:, :2],
+    two_npz = _npz(tmp_path / "two.npz", TrialLog(t=log.t, q=log.q[:, :2], v=log.v[:, :2],
                                                   u=log.u[:, :2]))
     with pytest.raises(InvalidParameterError, match="2 joints"):
         read_log(two_npz, ctrl=ctrl)
@@ -310,7 +310,7 @@ def test_a_log_in_other_command_units_is_refused_before_anything_is_committed(tm
     with pytest.raises(InvalidParameterError, match=r"joint 1's position .* from the desired "
                        r"motion.*units_factor = 10 times its range over the trial"):
         learn_from_log(_fresh(), mrad)
-    fast = dataclasses.replace(whole, qdot=whole.qdot * [1.0, 1000.0, 1.0])
+    fast = dataclasses.replace(whole, v=whole.v * [1.0, 1000.0, 1.0])
     with pytest.raises(InvalidParameterError, match=r"joint 2's velocity"):
         learn_from_log(_fresh(), fast)
     forced_mrad = _fresh()
@@ -398,3 +398,45 @@ def test_fuzzed_logs_read_equal_or_are_refused_with_a_pinilc_error(tmp_path, ctr
             assert "\n" not in str(e), (k, str(e))
     assert outcomes["refused"] > count // 4, outcomes
     assert time.perf_counter() - t0 < 30.0
+
+
+def test_velocity_columns_named_v_or_the_older_qdot_are_read_and_both_refused(tmp_path, ctrl):
+    """A log's velocities are v1..vn (array v): write_csv writes them so; logs naming them
+    qdot1..qdotn (array qdot), as written before, read to the same TrialLog; a log naming both
+    is refused in one line."""
+    import warnings
+
+    log = _log(ctrl)
+    new = log.write_csv(tmp_path / "new.csv")
+    header = new.read_text().splitlines()[0]
+    assert "v1 [" in header and "qdot" not in header
+    old = tmp_path / "old.csv"
+    old.write_text(new.read_text().replace(header, header.replace("v", "qdot")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        for path in (new, old, _npz(tmp_path / "new.npz", log)):
+            assert _same(read_log(path, ctrl), log), path
+        arrays = dict(t=log.t, q=log.q, qdot=log.v, u=log.u, units=json.dumps(log.units))
+        np.savez(tmp_path / "old.npz", **arrays)
+        assert _same(read_log(tmp_path / "old.npz", ctrl), log)
+    both = tmp_path / "both.csv"
+    both.write_text("t,q1,q2,q3,v1,v2,v3,qdot1,qdot2,qdot3,u1,u2,u3\n" + ",".join("0" * 13)
+                    + "\n")
+    with pytest.raises(ResultFormatError, match="both v<i> and qdot<i>"):
+        read_log(both)
+    with pytest.raises(ResultFormatError, match="both v and qdot"):
+        read_log(_npz(tmp_path / "both.npz", log, qdot=log.v))
+
+
+def test_trial_log_qdot_is_a_deprecated_name_of_v(ctrl):
+    log = _log(ctrl)
+    with pytest.warns(DeprecationWarning, match="TrialLog.v"):
+        assert log.qdot is log.v
+    with pytest.warns(DeprecationWarning, match="use v="):
+        again = TrialLog(log.t, log.q, qdot=log.v, u=log.u, units=log.units)
+    assert _same(again, log)
+    with pytest.warns(DeprecationWarning, match="use v="):
+        fast = dataclasses.replace(log, qdot=2.0 * log.v)
+    np.testing.assert_array_equal(fast.v, 2.0 * log.v)
+    with pytest.raises(TypeError):
+        TrialLog(log.t, log.q)

@@ -19,7 +19,7 @@ def _learns(sc, joints, factor):
     ctrl = ServoController.from_scenario(sc)
     ex = run_loop(ctrl, MujocoPlant.from_scenario(sc))
     assert ex.status == "ok", ex.message
-    assert ex.engine == "mujoco"
+    assert ex.plant == "mujoco" and ex.engine in ("compiled", "pinocchio")
     e = np.array([tr.max_abs_e for tr in ex.trials])
     assert np.all(np.isfinite(e))
     # the error falls: the last iteration's max|e_j| is at least `factor` below the first's
@@ -63,8 +63,8 @@ def test_plant_mujoco_gives_the_same_result_directory(tmp_path):
     sc = Scenario.paper().replace(plant="mujoco", duration=0.3, dt=1e-4, iterations=2,
                                   control_rate=1000.0, servo_law="implicit")
     ex = run_experiment(sc)
-    assert ex.status == "ok" and ex.engine == "mujoco" and len(ex.trials) == 2
+    assert ex.status == "ok" and ex.plant == "mujoco" and len(ex.trials) == 2
     ex.save(tmp_path / "run")
     back = Experiment.load(tmp_path / "run")
-    assert back.engine == "mujoco"
+    assert back.plant == "mujoco" and back.engine == ex.engine
     np.testing.assert_array_equal(back.trials[-1].q, ex.trials[-1].q)

@@ -154,7 +154,7 @@ def test_memory_estimate_is_the_recorded_arrays(controller):
     held = sum(getattr(tr, name).nbytes for tr in exp.trials for name in ARRAY_FIELDS
                + METRIC_NAMES if getattr(tr, name) is not None)
     est = budget.estimate(sc)
-    assert exp.success and est.stored_bytes == held, \
+    assert exp.ok and est.stored_bytes == held, \
         f"{controller}: estimated {est.stored_bytes} B of trials, the run holds {held} B"
 
 

@@ -143,7 +143,7 @@ def test_format_1_results_load_or_are_refused_naming_the_format(paper_run, urdf_
         (d / "manifest.json").unlink()
         doc = json.loads((d / "summary.json").read_text())
         doc["schema"] = "pinilc.experiment/1"
-        for key in ("run_id", "external_plant"):
+        for key in ("run_id", "external_plant", "plant"):
             doc.pop(key)
         (d / "summary.json").write_text(json.dumps(doc))
         with np.load(d / "trials.npz") as z:
@@ -247,10 +247,38 @@ BAD = {
     "wall-time": (lambda d: _edit_summary(d, lambda s: s.update(wall_time=-3.0)),
                   r"wall_time is -3\.0, expected a time >= 0"),
     "engine": (lambda d: _edit_summary(d, lambda s: s.update(engine="warp")),
-               r"engine is 'warp', expected one of 'compiled', 'pinocchio', 'mujoco'"),
+               r"engine is 'warp', expected one of 'compiled', 'pinocchio' or null"),
+    "engine-mujoco": (lambda d: _edit_summary(d, lambda s: s.update(engine="mujoco")),
+                      r"engine is 'mujoco', expected one of 'compiled', 'pinocchio' or null"),
+    "plant": (lambda d: _edit_summary(d, lambda s: s.update(plant="warp")),
+              r"plant is 'warp', expected one of 'compiled', 'pinocchio', 'mujoco', 'drake'"),
+    "old-engine": (lambda d: _edit_summary(d, lambda s: (s.pop("plant"),
+                                                         s.update(engine="warp"))),
+                   r"engine is 'warp', expected one of 'compiled', 'pinocchio', 'mujoco'"),
     "steps": (lambda d: _edit_summary(d, lambda s: s["trial_meta"][0].update(steps=10 ** 30)),
               r"trial 1 \(status 'ok'\) ran 10{30} steps, the scenario's trial has 50"),
 }
+
+
+def test_a_summary_saved_before_plant_loads_its_engine_as_the_plant(paper_run):
+    """summary.json of a result saved before the "plant" key, when "engine" named what simulated
+    the plant: it loads with that as the plant (and as the engine when it is pinilc's engine,
+    else None); a new save writes both keys."""
+    exp, d = paper_run
+    doc = json.loads((d / "summary.json").read_text())
+    assert (doc["engine"], doc["plant"], doc["external_plant"]) == ("pinocchio", "pinocchio",
+                                                                     False)
+    for old, engine in (("pinocchio", "pinocchio"), ("mujoco", None), ("drake", None)):
+        _edit_summary(d, lambda s, old=old: (s.pop("plant", None), s.update(engine=old)))
+        back = Experiment.load(d)
+        assert (back.plant, back.engine) == (old, engine)
+        again = back.save(d.parent / f"again-{old}")
+        doc = json.loads((again / "summary.json").read_text())
+        assert (doc["plant"], doc["engine"]) == (old, engine)
+        assert (Experiment.load(again).plant, Experiment.load(again).engine) == (old, engine)
+    _edit_summary(d, lambda s: (s.pop("plant", None),
+                                s.update(engine="my_rig", external_plant=True)))
+    assert (Experiment.load(d).plant, Experiment.load(d).engine) == ("my_rig", None)
 
 
 @pytest.mark.parametrize("bad", list(BAD), ids=list(BAD))

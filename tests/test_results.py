@@ -262,3 +262,59 @@ def test_atomic_write_disk_errors_are_output_errors(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == [], "the temporary file is removed"
     with pytest.raises(OutputError, match=r"cannot be written"):
         files.atomic_write(tmp_path / "no" / "x.txt", "data")
+
+
+def test_trial_metrics_add_in_order_as_the_compiled_step():
+    """pinilc.sim.results.trial_metrics is the compiled step's definition (step.errors and
+    step.finish): the maximum from 0 that a NaN does not enter, the squares added one sample
+    after the other (numpy's own sum pairs them, and differs in the last bits for one joint),
+    RMS = sqrt(sum / N)."""
+    import math
+
+    from pinilc.sim.results import metric_sums, metrics_from_sums, trial_metrics
+
+    rng = np.random.default_rng(3)
+    e, ed = rng.standard_normal((100_001, 1)), rng.standard_normal((100_001, 1))
+    m = trial_metrics(e, ed)
+    for x, rms, mx in ((e[:, 0], m["rms_e"][0], m["max_abs_e"][0]),
+                       (ed[:, 0], m["rms_edot"][0], m["max_abs_edot"][0])):
+        s, top = 0.0, 0.0
+        for value in x.tolist():
+            s += value * value
+            if abs(value) > top:
+                top = abs(value)
+        assert rms == math.sqrt(s / x.size) and mx == top
+    assert np.sqrt(np.mean(e * e, axis=0))[0] != m["rms_e"][0]  # the pairwise sum differs
+    with_nan = np.array([[1.0, np.nan], [-3.0, 2.0]])
+    sums = metric_sums(with_nan, with_nan)
+    np.testing.assert_array_equal(sums[0], [3.0, 2.0])
+    assert sums[2, 0] == 10.0 and np.isnan(sums[2, 1])
+    empty = trial_metrics(np.zeros((0, 3)), np.zeros((0, 3)))
+    assert all(np.array_equal(a, np.zeros(3)) for a in empty.values())
+    np.testing.assert_array_equal(metrics_from_sums(sums, 2)["rms_e"][0], math.sqrt(5.0))
+
+
+def test_experiment_ok_plant_and_engine_and_their_old_names():
+    """Experiment.ok is the one name of success (Experiment.success a deprecated alias);
+    ``plant`` defaults to the engine, and KNOWN_ENGINES is a deprecated name of KNOWN_PLANTS."""
+    import warnings
+
+    from pinilc.sim import resultload, results
+
+    exp = make_experiment()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        assert exp.ok and (exp.plant, exp.engine) == ("compiled", "compiled")
+    with pytest.warns(DeprecationWarning, match="Experiment.ok"):
+        assert exp.success is True
+    exp.status = "diverged"
+    assert not exp.ok
+    with pytest.warns(DeprecationWarning, match="Experiment.ok"):
+        assert exp.success is False
+    both = Experiment(scenario=exp.scenario, engine="pinocchio", plant="mujoco")
+    assert (both.plant, both.engine) == ("mujoco", "pinocchio")
+    for module in (results, resultload):
+        with pytest.warns(DeprecationWarning, match="KNOWN_PLANTS"):
+            assert module.KNOWN_ENGINES == results.KNOWN_PLANTS
+    with pytest.raises(AttributeError):
+        results.NO_SUCH_NAME  # noqa: B018

@@ -369,7 +369,7 @@ def _logged_trial(ctrl, plant):
         qd.append(vj)
         u.append(uj)
     ctrl.end_trial()
-    return TrialLog(t=np.array(t), q=np.array(q), qdot=np.array(qd), u=np.array(u),
+    return TrialLog(t=np.array(t), q=np.array(q), v=np.array(qd), u=np.array(u),
                     units={k: list(v) for k, v in ctrl.units.items()})
 
 
@@ -392,7 +392,7 @@ def test_learning_from_a_log_equals_the_simulators_next_memory(tmp_path, fmt):
     if fmt == "csv":
         log.write_csv(path)
     else:
-        np.savez(path, t=log.t, q=log.q, qdot=log.qdot, u=log.u)
+        np.savez(path, t=log.t, q=log.q, v=log.v, u=log.u)
     other = ServoController.load(tmp_path / "after1.npz", sc)
     res = learn_from_log(other, read_log(path))
     assert other.iteration == 2
@@ -417,9 +417,9 @@ def test_a_log_that_does_not_match_is_refused(tmp_path):
     n, T = 3, ctrl.period
     t = np.arange(10) * T
     q = np.tile(ctrl.desired(0.0)[0], (10, 1))
-    good = dict(t=t, q=q, qdot=np.zeros((10, n)), u=np.zeros((10, n)))
+    good = dict(t=t, q=q, v=np.zeros((10, n)), u=np.zeros((10, n)))
     bad = {
-        "joints": dict(good, q=q[:, :2], qdot=np.zeros((10, 2)), u=np.zeros((10, 2))),
+        "joints": dict(good, q=q[:, :2], v=np.zeros((10, 2)), u=np.zeros((10, 2))),
         "grid": dict(good, t=t + 0.3 * T),
         "order": dict(good, t=t[::-1]),
         "units": dict(good, units={"pos": ["m", "rad", "rad"]}),
@@ -430,7 +430,7 @@ def test_a_log_that_does_not_match_is_refused(tmp_path):
             learn_from_log(ctrl, TrialLog(**kw))
         assert ctrl.iteration == 0, name
     csv = tmp_path / "bad.csv"
-    csv.write_text("t,q1,q2,q3,qdot1,qdot2,qdot3,x1,x2,x3\n0,0,0,0,0,0,0,0,0,0\n")
+    csv.write_text("t,q1,q2,q3,v1,v2,v3,x1,x2,x3\n0,0,0,0,0,0,0,0,0,0\n")
     from pinilc.sim.log_learning import read_log
 
     with pytest.raises(ResultFormatError, match="x1"):
@@ -528,3 +528,144 @@ def test_a_new_process_loads_the_array_entries_from_the_cache():
     for line in lines:
         name, hits, misses = line.split()
         assert int(hits) >= 1 and int(misses) == 0, f"second process: {line}"
+
+
+def test_the_status_table_has_a_name_and_a_message_for_every_code():
+    """pinilc.status.TABLE: every code of the namespace has one name and one message template,
+    each renders with its fields, and status_message writes exactly the table's text (the
+    unknown law's equal to the law registry's own words)."""
+    from pinilc import status
+    from pinilc.control import laws
+    from pinilc.sim import work
+    from pinilc.sim.trial import status_message
+
+    codes = {v for k, v in vars(status).items() if k.isupper() and isinstance(v, int)}
+    assert codes == set(status.TABLE) == set(status.NAMES) == set(status.MESSAGES)
+    assert len(set(status.NAMES.values())) == len(codes)
+    sample = dict(joint=2, q_limit=1e4, v_limit=1e6, q=2e4, v=1.0, value=-0.5, A=[[1.0]],
+                  beta=[0.5], s=[0.25], gamma=0.0, iterations=50, eps=1e-3, kind=99, last=4,
+                  laws="a, b")
+    texts = {}
+    for code in codes:
+        fields = {f: sample[f] for f in status.FIELDS[code]}
+        texts[code] = status.message(code, **fields)
+        for f in fields:  # every field shows in the message
+            other = dict(fields, **{f: "zz" if isinstance(sample[f], str) else
+                                    [[9.0]] if isinstance(sample[f], list) else 7.0})
+            assert status.message(code, **other) != texts[code], (code, f)
+    assert texts[status.OK] == "" and all(texts[c] for c in codes - {status.OK})
+    assert len(set(texts.values())) == len(texts)
+    assert status.message(1234) == "unknown status code 1234"
+    W = work.make_work(3)
+    W.out[work.OUT_Q_BAD], W.out[work.OUT_V_BAD] = 2e4, 1.0
+    W.out[work.OUT_FAIL] = -0.5
+    W.fail_n = 1
+    W.fail_A[0, 0], W.fail_beta[0], W.fail_s[0] = 1.0, 0.5, 0.25
+    for code in codes - {status.UNKNOWN_LAW}:
+        fields = {f: sample[f] for f in status.FIELDS[code] if f != "iterations"}
+        if code == status.NEWTON_FAILED:
+            from pinilc.sim.inclusion import TANH_MAX_ITER
+            fields["iterations"] = TANH_MAX_ITER
+        want = status.message(code, **fields)
+        assert status_message(code, W, 1e-3, "at: ", "after: ", bad=1) == \
+            ("" if code == status.OK else
+             ("after: " if code == status.LEFT_BOUNDS else "at: ") + want), code
+    W.out[work.OUT_FAIL] = 99
+    assert status_message(status.UNKNOWN_LAW, W, 1e-3) == laws.failure_message(99, 0.0) == \
+        status.message(status.UNKNOWN_LAW, kind=99, last=len(laws.LAWS) - 1,
+                       laws=", ".join(laws.LAWS))
+    assert status_message(77, W, 1e-3, "at: ") == "at: unknown status code 77"
+
+
+class _Unrecorded:
+    """pinilc's plant seen as a plant run_loop does not know (it records nothing itself)."""
+
+    name = "unrecorded"
+
+    def __init__(self, plant):
+        self.p = plant
+        self.timestep = plant.timestep
+
+    def reset(self, q, v, disturbance=0.0):
+        self.p.reset(q, v, disturbance)
+
+    def advance(self, u, steps):
+        self.p.advance(u, steps)
+
+    q = property(lambda self: self.p.q)
+    v = property(lambda self: self.p.v)
+    t = property(lambda self: self.p.t)
+
+
+def test_the_trial_metrics_agree_to_the_bit_in_every_form():
+    """One run, its metrics in every form equal to the bit to pinilc.sim.results.trial_metrics
+    of its errors: the compiled step's (a BuiltinPlant trial: every plant step and the final
+    state, the controller sampling each step), the controller's TrialReport (over its samples)
+    and run_loop on a plant that records nothing (over the samples, numpy), whose Experiment
+    names that plant and the controller's engine."""
+    import warnings
+
+    from pinilc.sim.results import METRIC_NAMES, trial_metrics
+
+    sc = Scenario.paper().replace(duration=0.2, dt=5e-5, iterations=1, control_rate=20000.0,
+                                  output_rate=20000.0, servo_law="implicit",
+                                  disturbance_amplitude=0.0)
+    plant = BuiltinPlant.from_scenario(sc)
+    ctrl = ServoController.from_scenario(sc)
+    assert ctrl.hold == 1 and ctrl.samples == plant._setup.n_steps
+    X = ctrl._X
+    q0, v0, _ = ctrl.desired(0.0)
+    plant.reset(q0, v0)
+    ctrl.start_trial()
+    E, ED = [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)  # pinilc's code uses the new names
+        for j in range(ctrl.samples):
+            t = j * ctrl.period
+            q, v = plant.q, plant.v
+            qd, vd, _ = ctrl.desired(t)
+            E.append(qd - q)
+            ED.append(vd - v)
+            u = ctrl.step(t, q, v)
+            plant.advance(u, ctrl.hold, w=X.w_hold, sigma=X.sig_hold, k_ctrl=j, memory=ctrl.law.mem)
+        report = ctrl.end_trial()
+        trial = plant.trial(1)
+        table, n, N = plant._setup.table, ctrl.n, ctrl.samples
+        E_all = E + [table[N, :n] - plant.q]
+        ED_all = ED + [table[N, n:2 * n] - plant.v]
+        other = ServoController.from_scenario(sc)
+        looped = run_loop(other, _Unrecorded(BuiltinPlant.from_scenario(sc)))
+    assert trial.ok and looped.ok and looped.trials[0].steps == N
+    assert (looped.plant, looped.engine) == ("unrecorded", other.engine)
+    at_steps = trial_metrics(np.array(E_all), np.array(ED_all))
+    at_samples = trial_metrics(np.array(E), np.array(ED))
+    for name in METRIC_NAMES:
+        np.testing.assert_array_equal(getattr(trial, name), at_steps[name], err_msg=name)
+        np.testing.assert_array_equal(getattr(report, name + "_samples"), at_samples[name],
+                                      err_msg=name)
+        np.testing.assert_array_equal(getattr(looped.trials[0], name), at_samples[name],
+                                      err_msg=name)
+
+
+def test_the_old_names_of_the_velocity_and_the_reports_metrics_warn():
+    """step(qdot=...) is step(v=...) with a DeprecationWarning naming v; TrialReport.max_abs_e
+    (and max_abs_edot, rms_e, rms_edot) are the *_samples fields, with a warning."""
+    sc = Scenario.paper().replace(**SAFE)
+    a, b = ServoController.from_scenario(sc), ServoController.from_scenario(sc)
+    a.start_trial()
+    b.start_trial()
+    q, v, _ = a.desired(0.0)
+    q = q + 1e-3
+    with pytest.warns(DeprecationWarning, match="use v="):
+        u_old = a.step(0.0, q, qdot=v)
+    np.testing.assert_array_equal(u_old, b.step(0.0, q, v))
+    with pytest.raises(TypeError, match="both v and"):
+        a.step(a.period, q, v, qdot=v)
+    with pytest.raises(TypeError, match="'v'"):
+        a.step(a.period, q)
+    rep = a.end_trial()
+    for name in ("max_abs_e", "max_abs_edot", "rms_e", "rms_edot"):
+        with pytest.warns(DeprecationWarning, match=f"{name}_samples"):
+            old = getattr(rep, name)
+        assert old is getattr(rep, name + "_samples")
+    assert rep.max_abs_e_samples[0] >= 1e-3

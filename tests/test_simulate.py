@@ -47,7 +47,7 @@ def test_exact_model_laws_track(controller, coordinate):
     dt = 1e-4 s, against 2e-2..2e-1 for plain PD."""
     exp = run_experiment(short(coordinate=coordinate, controller=controller,
                                disturbance_amplitude=0.0, iterations=1))
-    assert exp.success, exp.message
+    assert exp.ok, exp.message
     err = exp.trials[0].max_abs_e
     assert np.all(err < 1e-3), f"{controller} in {coordinate}: max|e| = {err}"
     pd = run_experiment(short(coordinate=coordinate, controller="pd",
@@ -64,7 +64,7 @@ def test_applied_commands_reproduce_accelerations_through_rnea(coordinate, schem
     sc = short(coordinate=coordinate, scheme=scheme, dt=dt, duration=200 * dt,
                output_rate=1.0 / dt, iterations=1)
     exp = run_experiment(sc)
-    assert exp.success, exp.message
+    assert exp.ok, exp.message
     tr = exp.trials[0]
     plant = build_plant(sc)
     acc = np.diff(tr.v, axis=0) / dt
@@ -91,7 +91,7 @@ def test_energy_conserved_without_gravity_torque_friction(coordinate):
                    friction=0.0, disturbance_amplitude=0.0, iterations=1, dt=dt, duration=0.4,
                    output_rate=1000.0)
         exp = run_experiment(sc)
-        assert exp.success, exp.message
+        assert exp.ok, exp.message
         tr = exp.trials[0]
         plant = build_plant(sc)
         ke = np.array([plant.kinetic_energy(q, v) for q, v in zip(tr.q, tr.v, strict=True)])
@@ -118,7 +118,7 @@ def test_theta_update_law_at_stored_samples(scheme):
     coordinate = "direct" if scheme == "explicit" else "screw_angle"
     sc = short(coordinate=coordinate, scheme=scheme, iterations=3, output_rate=2000.0)
     exp = run_experiment(sc)
-    assert exp.success, exp.message
+    assert exp.ok, exp.message
     gamma = np.diag(sc.gamma)
     params = sc.arm_parameters()
     plant = build_plant(sc)
@@ -238,7 +238,7 @@ def test_sign_inclusion_solver_is_the_convex_minimiser():
 def test_tanh_boundary_layer_runs_and_is_close_to_exact_sign():
     a = run_experiment(short(sign="tanh", sign_epsilon=1e-4, iterations=2))
     b = run_experiment(short(sign="exact", iterations=2))
-    assert a.success and b.success
+    assert a.ok and b.ok
     ea, eb = a.metric_array("max_abs_e"), b.metric_array("max_abs_e")
     # within 1 % where the error is large; joint 1 slides at ~1e-6 rad where tanh's layer shows
     np.testing.assert_allclose(ea, eb, rtol=0.01, atol=1e-5,
@@ -249,7 +249,7 @@ def test_tanh_boundary_layer_runs_and_is_close_to_exact_sign():
                                   "adaptive_ilc"])
 def test_every_controller_runs(name):
     exp = run_experiment(short(controller=name, iterations=2, duration=0.2))
-    assert exp.success, exp.message
+    assert exp.ok, exp.message
     assert exp.iterations == 2
 
 

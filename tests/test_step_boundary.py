@@ -72,15 +72,15 @@ def test_a_velocity_beyond_the_urdfs_limit_in_the_coordinate_is_a_fault():
             fast = v.copy()
             fast[j] = -ctrl.velocity_limit[j] * (1 + 1e-9)
             e = _fault(ctrl, q, fast)
-            assert e.kind == "limits" and f"joint {j + 1} at qdot = " in str(e)
-            assert f"velocity limit |qdot| <= {want[j]:.6g} {ctrl.units['vel'][j]}" in str(e)
+            assert e.kind == "limits" and f"joint {j + 1} at v = " in str(e)
+            assert f"velocity limit |v| <= {want[j]:.6g} {ctrl.units['vel'][j]}" in str(e)
         at = v.copy()
         at[0] = ctrl.velocity_limit[0]  # at the limit: accepted
         assert np.all(np.isfinite(ctrl.step(0.0, q, at)))
 
 
 def test_huge_velocities_are_a_fault_on_every_robot():
-    """qdot = 1e150 gave a command of 1e148 N m before; the paper's arm (its URDF's velocity
+    """v = 1e150 gave a command of 1e148 N m before; the paper's arm (its URDF's velocity
     limits are nominal values, documentation only) and a robot without velocity limits are
     bounded by the simulator's divergence bound |q'| < V_LIMIT."""
     for changes, nominal_only in ((dict(), True), (dict(servo_law="zoh"), True),

@@ -49,7 +49,7 @@ def _raw_loop(scenario, trials):
             data.qfrc_applied[:] = ctrl.step(j * ctrl.period, data.qpos, data.qvel)
             for _ in range(steps):
                 mujoco.mj_step(model, data)
-        errors.append(ctrl.end_trial().max_abs_e)
+        errors.append(ctrl.end_trial().max_abs_e_samples)
     return np.array(errors)
 
 

@@ -301,7 +301,7 @@ def cmd_learn(args) -> int:
     rep = res["report"]
     print(f"learnt trial {rep.iteration} from {args.log}: {rep.samples} samples "
           f"({rep.missed} missed); max|e| = "
-          + ", ".join(f"{x:.3g}" for x in rep.max_abs_e)
+          + ", ".join(f"{x:.3g}" for x in rep.max_abs_e_samples)
           + "; max |u_log - u_controller| = "
           + ", ".join(f"{x:.3g}" for x in res["max_command_difference"]))
     print("wrote " + " and ".join(written))
@@ -333,7 +333,7 @@ def cmd_simulate(args) -> int:
     for i, row in enumerate(rows, 1):
         print(f"  iteration {i}: max|e| = " + ", ".join(f"{x:.4g}" for x in row))
     print(f"wrote {out}")
-    return EXIT_OK if exp.success else EXIT_FAILED
+    return EXIT_OK if exp.ok else EXIT_FAILED
 
 
 def cmd_reproduce(args) -> int:
@@ -615,7 +615,7 @@ def build_parser() -> argparse.ArgumentParser:
                   "a learned state (pinilc.ServoController)",
                   "pinilc learn trial3.csv --state learned.npz --scenario paper "
                   "--set control_rate=1000 --table next.csv")
-    lr.add_argument("log", help="the recorded trial: CSV or NPZ of t, q, qdot, u per sample")
+    lr.add_argument("log", help="the recorded trial: CSV or NPZ of t, q, v (or qdot), u per sample")
     lr.add_argument("--state", required=True, help="the learned state file (.npz; created "
                     "with --scenario when absent)")
     lr.add_argument("--scenario", help="the scenario (name or TOML) the state must match")

@@ -15,7 +15,7 @@ the scenario's true plant as a Drake ``MultibodyPlant`` wired to it in a ``Diagr
     simulator = Simulator(diagram)
     for trial in range(5):
         report = system.run_trial(simulator)   # start_trial, Initialize, AdvanceTo, end_trial
-        print(report.iteration, report.max_abs_e)
+        print(report.iteration, report.max_abs_e_samples)
 
 Needs Drake (``pip install "pinilc[drake]"``); ``import pinilc.drake`` works without it, and
 asking for the system or the diagram raises :class:`~pinilc.errors.OptionalDependencyError`
@@ -41,7 +41,7 @@ cannot take without the screw's law, :class:`~pinilc.sim.drake_plant.DrakePlant`
 The command is a zero-order hold, as on a real servo: it is the system's discrete state (n
 values, pinilc's order), and the output reads only that state. Sample j (t_j = j T, T =
 :attr:`ServoControllerSystem.period`, the controller's period) is computed by one call of
-``ServoController.step(t_j, q, qdot)``: at the simulator's initialisation for j = 0, and by a
+``ServoController.step(t_j, q, v)``: at the simulator's initialisation for j = 0, and by a
 periodic discrete update for j >= 1. A discrete plant of step h applies the command computed at
 t_j from its step at t_j, with the state it had at t_j, as ``run_loop`` does: Drake evaluates
 updates due at the same instant all on the state before any of them, so an update at t_j would

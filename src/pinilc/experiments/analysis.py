@@ -371,7 +371,7 @@ def sensitivity_grid(base, frictions, thread_angles, *, engine: str | None = Non
             lam_u[i, j], lam_d[i, j] = sc.lambdas()
             exp = run_experiment(sc)
             status[i, j] = exp.status
-            if exp.success:
+            if exp.ok:
                 e[i, j] = exp.trials[-1].max_abs_e
                 edot[i, j] = exp.trials[-1].max_abs_edot
     return SensitivityGrid(frictions=fs, thread_angles=psis, coordinate=base.coordinate,

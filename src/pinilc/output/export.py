@@ -255,7 +255,8 @@ def to_mat(experiment, path) -> Path:
     Layout (``S = load(path)``):
 
     * ``S.schema`` = ``'pinilc.timeseries/1'``, ``S.coordinate``, ``S.status``, ``S.message``,
-      ``S.seed``, ``S.engine``, ``S.scenario`` (the scenario as TOML text, if available);
+      ``S.seed``, ``S.engine``, ``S.plant`` (:class:`~pinilc.sim.results.Experiment`'s),
+      ``S.scenario`` (the scenario as TOML text, if available);
     * ``S.trials`` -- a 1 x n cell array; ``S.trials{i}`` is a struct with ``iteration``,
       ``status``, ``message``, ``disturbance_amplitude``, ``t`` (K x 1) and one field per
       Trial array: ``q``, ``v``, ``qd``, ``vd``, ``e``, ``edot``, ``tau`` (K x 3),
@@ -316,7 +317,8 @@ def to_mat(experiment, path) -> Path:
     to_toml = getattr(experiment.scenario, "to_toml", None)
     data = {"schema": MAT_SCHEMA, "coordinate": coordinate, "status": experiment.status,
             "message": experiment.message, "seed": int(experiment.seed),
-            "engine": str(experiment.engine), "units": unit_struct, "trials": cells}
+            "engine": str(experiment.engine),
+            "plant": str(experiment.plant), "units": unit_struct, "trials": cells}
     if to_toml is not None:
         data["scenario"] = to_toml()
     path = Path(path)

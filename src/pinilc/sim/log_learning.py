@@ -13,11 +13,15 @@ largest difference is reported (a loop that saturated or overrode the command sh
 
 Formats (one row per control sample, on the controller's time grid t_j = j T):
 
-* CSV: a header ``t, q1..qn, qdot1..qdotn, u1..un``, each name optionally followed by its unit
+* CSV: a header ``t, q1..qn, v1..vn, u1..un``, each name optionally followed by its unit
   in brackets (``q1 [rad]``, ``u1 [N m]``), which must then be the controller's
   (:attr:`~pinilc.sim.runtime.ServoController.units`);
-* NPZ: arrays ``t`` (N,), ``q``, ``qdot``, ``u`` (N, n), optionally ``units`` (a JSON text
+* NPZ: arrays ``t`` (N,), ``q``, ``v``, ``u`` (N, n), optionally ``units`` (a JSON text
   ``{"pos": [...], "vel": [...], "cmd": [...]}``).
+
+The velocity columns may also be named ``qdot1..qdotn`` (the array ``qdot``), as logs written
+before ``v`` was pinilc's name are; a log naming both is refused. :meth:`TrialLog.write_csv`
+writes ``v``.
 
 A log whose time grid, joints or units do not match is refused, naming what differs.
 
@@ -72,20 +76,41 @@ MAX_LOG_JOINTS = 64
 CHARS_PER_NUMBER = 40
 #: the longest header line of a CSV log, and the longest ``units`` text of an NPZ log
 MAX_HEADER_BYTES = 65_536
-_KINDS = {"q": "pos", "qdot": "vel", "u": "cmd"}
-_NPZ_KEYS = ("t", "q", "qdot", "u", "units")
+#: the older name of the velocity columns, still read
+_OLD_V = "qdot"
+_KINDS = {"q": "pos", "v": "vel", _OLD_V: "vel", "u": "cmd"}
+_NPZ_KEYS = ("t", "q", "v", _OLD_V, "u", "units")
+_MISSING = object()
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, init=False)
 class TrialLog:
-    """One recorded trial: times (N,), measured q, q' and applied commands (N, n), and the
-    units given with them (None where the log gives none)."""
+    """One recorded trial: times ``t`` (N,), measured ``q``, ``v`` (= q') and applied commands
+    ``u`` (N, n), and the units given with them (None where the log gives none). ``qdot`` is a
+    deprecated name of ``v`` (as a keyword and as an attribute)."""
 
     t: np.ndarray
     q: np.ndarray
-    qdot: np.ndarray
+    v: np.ndarray
     u: np.ndarray
     units: dict | None = None
+
+    def __init__(self, t, q, v=_MISSING, u=_MISSING, units=None, *, qdot=_MISSING):
+        if qdot is not _MISSING:  # (replaces v: dataclasses.replace(log, qdot=...) gives both)
+            warnings.warn("TrialLog(qdot=...) is deprecated; use v=...", DeprecationWarning,
+                          stacklevel=2)
+            v = qdot
+        if v is _MISSING or u is _MISSING:
+            raise TypeError("TrialLog() needs t, q, v and u")
+        for name, value in (("t", t), ("q", q), ("v", v), ("u", u), ("units", units)):
+            object.__setattr__(self, name, value)
+
+    @property
+    def qdot(self) -> np.ndarray:
+        """Deprecated name of :attr:`v`."""
+        warnings.warn("TrialLog.qdot is deprecated; use TrialLog.v", DeprecationWarning,
+                      stacklevel=2)
+        return self.v
 
     def write_csv(self, path) -> Path:
         """Write the log as CSV (with the units in the header when known)."""
@@ -98,12 +123,12 @@ class TrialLog:
             return f"{base}{i + 1}" + (f" [{u[i]}]" if u else "")
 
         header = (["t [s]"] + [name("q", i, "pos") for i in range(n)]
-                  + [name("qdot", i, "vel") for i in range(n)]
+                  + [name("v", i, "vel") for i in range(n)]
                   + [name("u", i, "cmd") for i in range(n)])
         with path.open("w", newline="", encoding="utf-8") as f:
             w = csv.writer(f)
             w.writerow(header)
-            for row in np.column_stack([self.t, self.q, self.qdot, self.u]):
+            for row in np.column_stack([self.t, self.q, self.v, self.u]):
                 w.writerow([repr(float(x)) for x in row])
         return path
 
@@ -175,9 +200,9 @@ def _header(path, fields: list[str]) -> tuple[dict, dict, int]:
                                 "columns are separated by commas")
     for c, head in enumerate(fields):
         m = _NAME.match(head)
-        if m is None or m.group(1) not in ("t", "q", "qdot", "u"):
+        if m is None or m.group(1) not in _KINDS and m.group(1) != "t":
             raise ResultFormatError(f"{path}: column {c + 1} {head[:80]!r} is not t, q<i>, "
-                                    "qdot<i> or u<i> (optionally with a [unit])")
+                                    f"v<i> (or {_OLD_V}<i>) or u<i> (optionally with a [unit])")
         base, idx, unit = m.group(1), m.group(2), m.group(3)
         if (base == "t") != (idx == ""):
             raise ResultFormatError(f"{path}: column {c + 1} {head[:80]!r}: "
@@ -187,7 +212,7 @@ def _header(path, fields: list[str]) -> tuple[dict, dict, int]:
         if key in where:
             raise ResultFormatError(f"{path}: column {c + 1} {head[:80]!r} repeats column "
                                     f"{where[key] + 1} {fields[where[key]][:80]!r}; each of t, "
-                                    "q<i>, qdot<i>, u<i> appears once")
+                                    "q<i>, v<i>, u<i> appears once")
         where[key] = c
         if unit is None:
             continue
@@ -201,7 +226,10 @@ def _header(path, fields: list[str]) -> tuple[dict, dict, int]:
     if ("t", 0) not in where:
         raise ResultFormatError(f"{path}: no t column")
     n = sum(1 for b, _ in where if b == "q")
-    for base in ("q", "qdot", "u"):
+    if {b for b, _ in where} >= {"v", _OLD_V}:
+        raise ResultFormatError(f"{path}: the header names the velocities both v<i> and "
+                                f"{_OLD_V}<i> (the older name of v); a log holds them once")
+    for base in ("q", _velocity_name(where), "u"):
         ids = sorted(i for b, i in where if b == base)
         if not ids:
             raise ResultFormatError(f"{path}: no {base} column")
@@ -211,6 +239,11 @@ def _header(path, fields: list[str]) -> tuple[dict, dict, int]:
     full = {k: [v.get(i + 1) for i in range(n)] for k, v in units.items()}
     given = {k: v for k, v in full.items() if any(x is not None for x in v)}
     return where, given, n
+
+
+def _velocity_name(where: dict) -> str:
+    """The name of a CSV header's velocity columns: v, or the older qdot."""
+    return _OLD_V if any(b == _OLD_V for b, _ in where) else "v"
 
 
 def _name_of(where: dict) -> list[str]:
@@ -238,7 +271,7 @@ def _read_csv(path, f, size: int, ctrl) -> TrialLog:
     first = f.readline(MAX_HEADER_BYTES + 1)
     if len(first) > MAX_HEADER_BYTES:
         raise ResultFormatError(f"{path}: the first line is longer than {MAX_HEADER_BYTES} "
-                                "bytes; a log begins with a header line t, q1.., qdot1.., u1..")
+                                "bytes; a log begins with a header line t, q1.., v1.., u1..")
     try:
         text = first.decode("utf-8-sig")  # a byte-order mark (spreadsheets write one) dropped
     except UnicodeDecodeError as e:
@@ -249,7 +282,7 @@ def _read_csv(path, f, size: int, ctrl) -> TrialLog:
         raise ResultFormatError(f"{path}: line 1 is not a CSV header ({e})") from e
     if not any(x.strip() for x in fields):
         raise ResultFormatError(f"{path}: no header; a log begins with a line t, q1.., "
-                                "qdot1.., u1.. (optionally with [units]) and has one row per "
+                                "v1.., u1.. (optionally with [units]) and has one row per "
                                 "sample")
     where, units, n = _header(path, fields)
     _check_joints(path, n, ctrl)
@@ -316,7 +349,7 @@ def _read_csv(path, f, size: int, ctrl) -> TrialLog:
     def block(base):
         return data[:, [where[(base, i)] for i in range(1, n + 1)]]
 
-    return _checked(path, data[:, where[("t", 0)]].copy(), block("q"), block("qdot"),
+    return _checked(path, data[:, where[("t", 0)]].copy(), block("q"), block(_velocity_name(where)),
                     block("u"), units or None)
 
 
@@ -348,9 +381,9 @@ def _read_npz(path, f, size: int, ctrl) -> TrialLog:
     magic = f.read(6)
     if magic.startswith(b"\x93NUMPY"):
         raise ResultFormatError(f"{path}: is a single .npy array; a log is an NPZ archive of "
-                                "arrays t, q, qdot, u (numpy.savez)")
+                                "arrays t, q, v, u (numpy.savez)")
     if not magic.startswith(b"PK"):
-        raise ResultFormatError(f"{path}: not an NPZ archive (a zip of arrays t, q, qdot, u, as "
+        raise ResultFormatError(f"{path}: not an NPZ archive (a zip of arrays t, q, v, u, as "
                                 "numpy.savez writes)")
     n_most = ctrl.n if ctrl is not None else MAX_LOG_JOINTS
     rows, why = row_limit(ctrl, 1 + 3 * n_most)
@@ -416,11 +449,17 @@ def _read_npz(path, f, size: int, ctrl) -> TrialLog:
     except _NPZ_MORE as e:
         raise ResultFormatError(f"{path} cannot be read (damaged or not an NPZ archive): "
                                 f"{type(e).__name__}: {str(e)[:200]}") from e
-    missing = [k for k in ("t", "q", "qdot", "u") if k not in arrays]
+    if "v" in arrays and _OLD_V in arrays:
+        raise ResultFormatError(f"{path}: the log holds both v and {_OLD_V} (the older name of "
+                                "v); a log holds the velocities once")
+    if _OLD_V in arrays:
+        arrays["v"] = arrays.pop(_OLD_V)
+    missing = [k for k in ("t", "q", "v", "u") if k not in arrays]
     if missing:
         raise ResultFormatError(f"{path}: the log lacks the array(s) {', '.join(missing)}; a log "
-                                "holds t (N,), q, qdot, u (N, n) and optionally units")
-    t, q, qd, u = (arrays[k].astype(float) for k in ("t", "q", "qdot", "u"))
+                                f"holds t (N,), q, v (or {_OLD_V}), u (N, n) and optionally "
+                                "units")
+    t, q, qd, u = (arrays[k].astype(float) for k in ("t", "q", "v", "u"))
     units = None
     if "units" in arrays:
         units = _units(path, str(arrays["units"][()]), q.shape[1])
@@ -458,22 +497,22 @@ def _checked(path, t, q, qd, u, units) -> TrialLog:
     if N == 0:
         raise ResultFormatError(f"{path}: the log holds no samples; a log has one row per "
                                 "sample")
-    for name, a in (("q", q), ("qdot", qd), ("u", u)):
+    for name, a in (("q", q), ("v", qd), ("u", u)):
         if a.ndim != 2 or a.shape[0] != N:
             raise ResultFormatError(f"{path}: {name} has shape {a.shape}; expected ({N}, n)")
     if not (q.shape[1] == qd.shape[1] == u.shape[1]):
-        raise ResultFormatError(f"{path}: q, qdot, u have {q.shape[1]}, {qd.shape[1]}, "
+        raise ResultFormatError(f"{path}: q, v, u have {q.shape[1]}, {qd.shape[1]}, "
                                 f"{u.shape[1]} joints")
     if q.shape[1] == 0:
         raise ResultFormatError(f"{path}: the log has no joints")
-    for name, a in (("t", t[:, None]), ("q", q), ("qdot", qd), ("u", u)):
+    for name, a in (("t", t[:, None]), ("q", q), ("v", qd), ("u", u)):
         bad = ~np.isfinite(a)
         if bad.any():
             r, c = np.argwhere(bad)[0]
             col = name if name == "t" else f"{name}{c + 1}"
             raise ResultFormatError(f"{path}: {col} at row {r + 1} is {float(a[r, c])!r}; a log "
                                     "holds finite numbers")
-    return TrialLog(t=t, q=np.asarray(q, float), qdot=np.asarray(qd, float),
+    return TrialLog(t=t, q=np.asarray(q, float), v=np.asarray(qd, float),
                     u=np.asarray(u, float), units=units)
 
 
@@ -485,7 +524,7 @@ def check_log(ctrl, log: TrialLog, source="log") -> None:
     if log.q.shape[1] != ctrl.n:
         raise InvalidParameterError(source, f"{log.q.shape[1]} joints",
                                     f"{ctrl.n} joints (the controller's robot)")
-    for name in ("q", "qdot", "u"):
+    for name in ("q", "v", "u"):
         shape = np.shape(getattr(log, name))
         if shape != (log.t.size, ctrl.n):
             raise InvalidParameterError(source, f"{name} of shape {shape}",
@@ -545,7 +584,7 @@ def learn_from_log(ctrl, log: TrialLog, source="log", *, force: bool = False,
     ctrl.start_trial()
     mine = np.zeros((log.t.size, ctrl.n))
     try:
-        for k, (t, q, qd) in enumerate(zip(log.t, log.q, log.qdot)):
+        for k, (t, q, qd) in enumerate(zip(log.t, log.q, log.v)):
             mine[k] = ctrl.step(float(t), q, qd)
         with np.errstate(all="ignore"):
             diff = np.abs(np.asarray(log.u, dtype=float) - mine)
@@ -576,7 +615,7 @@ def _check_motion_scale(ctrl, log: TrialLog, factor: float, source) -> None:
     vd_all = np.array([d[1] for d in des])
     rows = np.rint(log.t / ctrl.period).astype(np.int64)
     checks = (("position", log.q, qd_all, np.ptp(qd_all, axis=0), ctrl.units.get("pos")),
-              ("velocity", log.qdot, vd_all, np.max(np.abs(vd_all), axis=0),
+              ("velocity", log.v, vd_all, np.max(np.abs(vd_all), axis=0),
                ctrl.units.get("vel")))
     for what, x, ref, scale, units in checks:
         with np.errstate(all="ignore"):

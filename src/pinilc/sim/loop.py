@@ -10,7 +10,8 @@ on the same scenario bit for bit (tested): the controller and the plant are each
 Any object with ``reset(q, v, disturbance)``, ``advance(u, steps)``, ``t``, ``q``, ``v`` (and
 optionally ``nut_force``, ``lam``, ``timestep``) is a plant for :func:`run_loop`, e.g.
 :class:`pinilc.sim.mujoco_plant.MujocoPlant`. For such a plant the trial's arrays are the
-controller's samples (one row per control period) and its metrics are over those samples.
+controller's samples (one row per control period) and its metrics are over those samples
+(:func:`pinilc.sim.results.trial_metrics`).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from pinilc.sim.disturbance import draw_amplitudes
 from pinilc.sim.engines import codegen, select_engine
 from pinilc.sim.entries import array_entries
 from pinilc.sim.plants import build_plant
-from pinilc.sim.results import Experiment, Trial
+from pinilc.sim.results import Experiment, Trial, trial_metrics
 from pinilc.sim.runtime import ControllerFault
 from pinilc.sim.trial import TrialSetup
 
@@ -139,9 +140,11 @@ class BuiltinPlant:
 def run_loop(controller, plant, iterations: int | None = None, *, progress=None) -> Experiment:
     """Run ``iterations`` trials (default: the scenario's) of ``controller`` (a
     :class:`~pinilc.sim.runtime.ServoController`) on ``plant``: per control period
-    ``u = controller.step(t, q, qdot)`` and ``plant.advance(u, steps)``; after each trial
+    ``u = controller.step(t, q, v)`` and ``plant.advance(u, steps)``; after each trial
     ``controller.end_trial()``. The disturbance amplitudes are the scenario's seeded draws.
-    Returns the :class:`~pinilc.sim.results.Experiment` (``engine`` names the plant)."""
+    Returns the :class:`~pinilc.sim.results.Experiment` (``plant`` names what simulated the
+    plant: the engine of a :class:`BuiltinPlant`, else the plant's ``name``; ``engine`` is the
+    controller's)."""
     t0 = time.perf_counter()
     sc = controller.scenario
     iterations = sc.iterations if iterations is None else int(iterations)
@@ -196,9 +199,9 @@ def run_loop(controller, plant, iterations: int | None = None, *, progress=None)
             st, msg = tr.status, tr.message
             break
         controller.end_trial()
-    engine = plant.engine if builtin else getattr(plant, "name", type(plant).__name__)
+    name = plant.engine if builtin else getattr(plant, "name", type(plant).__name__)
     return Experiment(scenario=sc, trials=trials, status=st, message=msg, seed=sc.seed,
-                      wall_time=time.perf_counter() - t0, engine=engine)
+                      wall_time=time.perf_counter() - t0, engine=controller.engine, plant=name)
 
 
 class _Log:
@@ -233,10 +236,7 @@ class _Log:
                      motor_torque=u[:, tj].copy() if screw else np.full(len(rows), np.nan),
                      nut_force=np.array([r[8] for r in rows]),
                      lam=np.array([r[9] for r in rows]), theta=None,
-                     disturbance_amplitude=dm, max_abs_e=np.abs(e).max(axis=0),
-                     max_abs_edot=np.abs(ed).max(axis=0),
-                     rms_e=np.sqrt(np.mean(e * e, axis=0)),
-                     rms_edot=np.sqrt(np.mean(ed * ed, axis=0)),
+                     disturbance_amplitude=dm, **trial_metrics(e, ed),
                      status="ok" if ok else "diverged",
                      message="" if ok else f"iteration {iteration}: the plant's state is not "
                      "finite", steps=len(rows))

@@ -61,8 +61,11 @@ SUMMARY_SCHEMA_1 = "pinilc.experiment/1"
 #: status "ok" stored no state outside them
 Q_LIMIT = 1.0e4
 V_LIMIT = 1.0e6
-#: the engines a result can name (a run_loop plant of the user's is saved as external_plant)
-KNOWN_ENGINES = ("compiled", "pinocchio", "mujoco", "drake")
+#: pinilc's engines (a result's ``engine``: what computed the dynamics of pinilc's controller)
+ENGINE_NAMES = ("compiled", "pinocchio")
+#: what may simulate a result's plant (its ``plant``): pinilc's engines, MuJoCo, Drake; a
+#: run_loop plant of the user's is saved under its name as external_plant
+KNOWN_PLANTS = (*ENGINE_NAMES, "mujoco", "drake")
 _PLANT_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]{0,63}$")
 #: the widest learning memory a stored theta may have (eq. (7) with p + 1 base parameters)
 MAX_THETA_WIDTH = 4096
@@ -93,20 +96,35 @@ def _summary_version(path: Path) -> int:
 def _read_summary(path: Path, version: int = 2) -> dict:
     summary = json.loads(path.read_text(encoding="utf-8"))
     spec = {"status": "status", "message": str, "seed": "int", "wall_time": "number",
-            "engine": str, "iterations": "int", "trial_meta": list}
+            "iterations": "int", "trial_meta": list}
     if version == 2:
         spec.update(run_id=str, external_plant=bool)
+    if not isinstance(summary, dict) or "plant" not in summary:
+        spec["engine"] = str  # saved before "plant": "engine" named what simulated the plant
+    else:
+        spec["plant"] = str
+        if "engine" not in summary:
+            raise _bad(path, "lacks the key 'engine'")
     _check_keys(path, summary, spec, "")
     if summary["wall_time"] < 0:
         raise _bad(path, f"wall_time is {summary['wall_time']!r}, expected a time >= 0 [s]")
-    engine = summary["engine"]
-    if engine not in KNOWN_ENGINES and not (summary.get("external_plant")
-                                            and _PLANT_NAME.match(engine)):
-        raise _bad(path, f"engine is {engine!r}, expected one of "
-                   + ", ".join(map(repr, KNOWN_ENGINES))
+    key = "plant" if "plant" in summary else "engine"
+    plant = summary[key]
+    if plant not in KNOWN_PLANTS and not (summary.get("external_plant")
+                                          and _PLANT_NAME.match(plant)):
+        raise _bad(path, f"{key} is {plant!r}, expected one of "
+                   + ", ".join(map(repr, KNOWN_PLANTS))
                    + " (or a plant's name with external_plant = true)")
-    if version == 2 and summary["external_plant"] == (engine in KNOWN_ENGINES):
-        raise _bad(path, f"external_plant is {summary['external_plant']} for engine {engine!r}")
+    if version == 2 and summary["external_plant"] == (plant in KNOWN_PLANTS):
+        raise _bad(path, f"external_plant is {summary['external_plant']} for {key} {plant!r}")
+    if key == "plant":
+        engine = summary["engine"]
+        if engine is not None and engine not in ENGINE_NAMES:
+            raise _bad(path, f"engine is {engine!r}, expected one of "
+                       + ", ".join(map(repr, ENGINE_NAMES)) + " or null")
+    else:
+        summary["plant"] = plant
+        summary["engine"] = plant if plant in ENGINE_NAMES else None
     for k, meta in enumerate(summary["trial_meta"]):
         where = f"trial_meta[{k}]"
         if not isinstance(meta, dict):
@@ -499,3 +517,14 @@ def _check_arrays(path: Path, i: int, status: str, kw: dict, scenario) -> None:
                        f"{kw[metric].tolist()}: the arrays and metrics disagree")
 
 
+
+
+def __getattr__(name):
+    if name == "KNOWN_ENGINES":
+        import warnings
+
+        warnings.warn("pinilc.sim.resultload.KNOWN_ENGINES is deprecated; use KNOWN_PLANTS "
+                      "(what may simulate a plant) or ENGINE_NAMES (pinilc's engines)",
+                      DeprecationWarning, stacklevel=2)
+        return KNOWN_PLANTS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

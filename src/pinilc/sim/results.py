@@ -18,8 +18,13 @@ Files written by :meth:`Experiment.save` into a result directory
     (:mod:`pinilc.sim.resultfiles`; the meshes a URDF names are listed by SHA-256 only).
 ``summary.json``
     ``{"schema": "pinilc.experiment/2", "run_id", "status", "message", "seed", "wall_time",
-    "engine", "external_plant", "iterations", "trial_meta": [{"iteration", "status",
-    "message", "steps", "disturbance_amplitude"}...]}``.
+    "engine", "plant", "external_plant", "iterations", "trial_meta": [{"iteration",
+    "status", "message", "steps", "disturbance_amplitude"}...]}``: ``plant`` what simulated
+    the plant (one of :data:`KNOWN_PLANTS`, or the name of a plant of the user's with
+    ``external_plant`` true), ``engine`` the engine of pinilc's dynamics (one of
+    :data:`ENGINE_NAMES`; null when not recorded). Results saved before ``plant`` was written
+    held what simulated the plant under ``engine``; they load with that as ``plant`` (and as
+    ``engine`` when it names an engine, else None).
 ``manifest.json``
     Every other file's SHA-256 and size and the run id they share. Written last.
 
@@ -43,6 +48,7 @@ import os
 import re
 import shutil
 import stat
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -68,8 +74,9 @@ from pinilc.sim import resultfiles as rf
 from pinilc.sim.resultload import (  # the loading checks and the layout's names
     ARRAY_FIELDS,
     ARRAY_WIDTHS,
+    ENGINE_NAMES,
     FINITE_FIELDS,
-    KNOWN_ENGINES,
+    KNOWN_PLANTS,
     METRIC_NAMES,
     METRICS_SCHEMA,
     OPTIONAL_FIELDS,
@@ -91,13 +98,55 @@ from pinilc.sim.resultload import (  # the loading checks and the layout's names
 )
 
 
+# --------------------------------------------------------------------------- metrics
+def metric_sums(e, ed) -> np.ndarray:
+    """The running record (4, n) of the errors ``e``, ``ed`` (N, n), taken in order: max|e|,
+    max|e'|, the sums of e^2 and e'^2, as the compiled step keeps it
+    (:func:`pinilc.sim.step.errors`: a maximum from 0 that a NaN does not enter, sums added
+    one sample after the other), equal to it to the bit on the same errors."""
+    e, ed = (np.asarray(x, dtype=float) for x in (e, ed))
+    e, ed = (x[:, None] if x.ndim == 1 else x for x in (e, ed))
+    out = np.zeros((4, e.shape[1]))
+    if len(e):
+        out[0] = np.fmax.reduce(np.abs(e), axis=0, initial=0.0)
+        out[1] = np.fmax.reduce(np.abs(ed), axis=0, initial=0.0)
+        out[2] = np.cumsum(e * e, axis=0)[-1]  # in order (numpy's sum pairs terms)
+        out[3] = np.cumsum(ed * ed, axis=0)[-1]
+    return out
+
+
+def metrics_from_sums(sums, count: int) -> dict:
+    """The metrics (:data:`METRIC_NAMES`: max|e|, max|e'|, RMS of e and e', per joint) of a
+    running record (:func:`metric_sums`) over ``count`` samples (at least 1), as the compiled
+    :func:`pinilc.sim.step.finish` writes them: RMS = sqrt(sum / count)."""
+    m = np.asarray(sums, dtype=float)
+    count = max(1, int(count))
+    return {"max_abs_e": m[0].copy(), "max_abs_edot": m[1].copy(),
+            "rms_e": np.sqrt(m[2] / count), "rms_edot": np.sqrt(m[3] / count)}
+
+
+def trial_metrics(e, ed) -> dict:
+    """The metrics of a trial's errors ``e``, ``ed`` (N, n) over its N samples: the one
+    definition every form computes (the compiled step's :func:`pinilc.sim.step.errors` and
+    :func:`~pinilc.sim.step.finish`, :meth:`pinilc.sim.runtime.ServoController.end_trial`,
+    :func:`pinilc.sim.loop.run_loop` on another plant), equal to each to the bit."""
+    return metrics_from_sums(metric_sums(e, ed), len(e))
+
+
 @dataclass
 class Trial:
     """One iteration (trial) of an experiment, on the decimated output grid.
 
     Arrays are in the scenario's joint-1 coordinate; see :mod:`pinilc.sim.results` for units.
-    Metrics (``max_abs_e`` ...) are computed at the full integration rate, not from the
-    stored samples.
+    Metrics (``max_abs_e`` ...) are over every plant step of the trial, not over the stored
+    samples: at the full integration rate for a simulated trial
+    (:func:`~pinilc.sim.simulate.run_experiment`, and :func:`~pinilc.sim.loop.run_loop` on a
+    :class:`~pinilc.sim.loop.BuiltinPlant`). A :func:`~pinilc.sim.loop.run_loop` on another
+    plant (MuJoCo, Drake, the user's) sees the plant only at the controller's samples: there
+    they are over those samples, equal to the bit to the trial's
+    :class:`~pinilc.sim.runtime.TrialReport` (``max_abs_e_samples`` ...) when the controller
+    takes the measurement as given (no ``encoder_counts``: the report's errors are of what the
+    controller measured). Each is :func:`trial_metrics`'s definition.
     """
 
     iteration: int
@@ -134,7 +183,13 @@ class Trial:
 
 @dataclass
 class Experiment:
-    """All trials of one experiment plus the scenario that made them."""
+    """All trials of one experiment plus the scenario that made them.
+
+    ``engine`` is the engine of pinilc's dynamics that ran the controller (and pinilc's own
+    plant): "compiled" or "pinocchio" (None for a result saved before it was recorded apart
+    from the plant); ``plant`` is what simulated the plant: the engine for pinilc's own plant,
+    else "mujoco", "drake" or the name of a plant of the user's (default: the engine).
+    """
 
     scenario: object
     trials: list[Trial] = field(default_factory=list)
@@ -142,12 +197,24 @@ class Experiment:
     message: str = ""
     seed: int = 0
     wall_time: float = 0.0
-    engine: str = "pinocchio"
+    engine: str | None = "pinocchio"
+    plant: str | None = None
+
+    def __post_init__(self):
+        if self.plant is None:
+            self.plant = self.engine
+
+    @property
+    def ok(self) -> bool:
+        """True when every trial ran to its end (status "ok"), as :attr:`Trial.ok`."""
+        return self.status == "ok"
 
     @property
     def success(self) -> bool:
-        """True when every trial ran to its end."""
-        return self.status == "ok"
+        """Deprecated name of :attr:`ok`."""
+        warnings.warn("Experiment.success is deprecated; use Experiment.ok", DeprecationWarning,
+                      stacklevel=2)
+        return self.ok
 
     @property
     def iterations(self) -> int:
@@ -270,7 +337,8 @@ class Experiment:
         summary = {
             "schema": SUMMARY_SCHEMA, "run_id": run_id, "status": self.status,
             "message": self.message, "seed": int(self.seed), "wall_time": float(self.wall_time),
-            "engine": self.engine, "external_plant": self.engine not in KNOWN_ENGINES,
+            "engine": self.engine, "plant": self.plant,
+            "external_plant": self.plant not in KNOWN_PLANTS,
             "iterations": self.iterations,
             "trial_meta": [{"iteration": tr.iteration, "status": tr.status, "message": tr.message,
                             "steps": int(tr.steps),
@@ -287,8 +355,10 @@ class Experiment:
         Checked, before any array is read: ``manifest.json`` lists every file with the size
         and SHA-256 it has (a file edited or from another run is refused, naming which);
         ``summary.json`` is an object of schema ``pinilc.experiment/2`` with every key of the
-        right type (statuses from :data:`STATUSES`, ``wall_time`` >= 0, ``engine`` one of
-        :data:`KNOWN_ENGINES` or a plant name marked ``external_plant``), ``trial_meta``
+        right type (statuses from :data:`STATUSES`, ``wall_time`` >= 0, ``plant`` one of
+        :data:`KNOWN_PLANTS` or a plant name marked ``external_plant``, ``engine`` one of
+        :data:`ENGINE_NAMES` or null; a summary without ``plant``, saved before it was
+        written: ``engine`` one of :data:`KNOWN_PLANTS` or such a name), ``trial_meta``
         numbered 1..n with n = ``iterations`` (all of the scenario's iterations when the status
         is "ok", the last trial's status equal to the experiment's), ``steps`` = the scenario's
         (or its controller samples) for a trial that ran to its end and at most that
@@ -347,7 +417,8 @@ class Experiment:
                                 steps=meta["steps"], **kw))
         return cls(scenario=scenario, trials=trials, status=summary["status"],
                    message=summary["message"], seed=summary["seed"],
-                   wall_time=summary["wall_time"], engine=summary["engine"])
+                   wall_time=summary["wall_time"], engine=summary["engine"],
+                   plant=summary["plant"])
 
     def plot(self, kind: str = "position_errors", **kwargs):
         """Draw a figure of this experiment (delegates to :mod:`pinilc.output.plots`)."""
@@ -474,7 +545,17 @@ def _rows_to_csv(rows: list[dict]) -> str:
 
 #: the public names (the layout's constants live in :mod:`pinilc.sim.resultload` with the
 #: checks that use them, and are re-exported here)
-__all__ = ["ARRAY_FIELDS", "ARRAY_WIDTHS", "Experiment", "FINITE_FIELDS", "KNOWN_ENGINES",
-           "METRIC_NAMES", "OPTIONAL_FIELDS", "Q_LIMIT", "STATUSES", "SUMMARY_SCHEMA",
-           "SUMMARY_SCHEMA_1", "Trial", "V_LIMIT", "array_widths", "check_result_dir",
-           "result_dir_state"]
+__all__ = ["ARRAY_FIELDS", "ARRAY_WIDTHS", "ENGINE_NAMES", "Experiment", "FINITE_FIELDS",
+           "KNOWN_PLANTS", "METRIC_NAMES", "OPTIONAL_FIELDS", "Q_LIMIT", "STATUSES",
+           "SUMMARY_SCHEMA", "SUMMARY_SCHEMA_1", "Trial", "V_LIMIT", "array_widths",
+           "check_result_dir", "metric_sums", "metrics_from_sums", "result_dir_state",
+           "trial_metrics"]
+
+
+def __getattr__(name):
+    if name == "KNOWN_ENGINES":
+        warnings.warn("pinilc.sim.results.KNOWN_ENGINES is deprecated; use KNOWN_PLANTS (what "
+                      "may simulate a plant) or ENGINE_NAMES (pinilc's engines)",
+                      DeprecationWarning, stacklevel=2)
+        return KNOWN_PLANTS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

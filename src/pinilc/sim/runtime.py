@@ -6,10 +6,10 @@ any plant can call (a MuJoCo loop, a vendor's torque callback, a test rig).
     ctrl = ServoController.from_scenario(load_scenario("paper"))
     for trial in range(10):
         ctrl.start_trial()
-        t, q, qdot = 0.0, *read_sensors()
+        t, q, v = 0.0, *read_sensors()
         while t < ctrl.duration:
-            u = ctrl.step(t, q, qdot)          # once per control period ctrl.period
-            t, q, qdot = apply_and_wait(u)
+            u = ctrl.step(t, q, v)             # once per control period ctrl.period
+            t, q, v = apply_and_wait(u)
         report = ctrl.end_trial()              # commits what the trial learned
         ctrl.save("learned.npz")               # atomic; ServoController.load resumes
 
@@ -22,14 +22,14 @@ loop over ``step`` reproduces :func:`pinilc.sim.simulate.run_experiment` bit for
 with ``nominal=True``: the scenario's robot, screw, Lambdas and masses as the controller
 believes them), never a plant's.
 
-**Units and coordinates.** ``q``, ``qdot`` are in the scenario's joint coordinates
+**Units and coordinates.** ``q``, ``v`` (the velocity q') are in the scenario's joint coordinates
 (:data:`pinilc.model.plant.COORDINATES`): the screw joint as the motor angle phi [rad] in
 ``screw_angle``, as the nut travel [m] in ``nut_position`` and ``direct``; the other joints in
 rad (revolute) or m (prismatic). The command ``u`` is in the coordinate's command units
 (:func:`pinilc.model.plant.coordinate_units`): the motor torque T [N m] on the screw joint in
 ``screw_angle`` and ``nut_position``, the nut force [N] in ``direct``, joint torques [N m] (or
 forces [N]) elsewhere. With ``encoder_counts`` > 0 the controller quantises ``q`` itself and
-differentiates it (``qdot`` is then unused after t = 0), as the simulated encoder does: give it
+differentiates it (``v`` is then unused after t = 0), as the simulated encoder does: give it
 0 on a plant whose measurement is already the encoder's.
 
 **Timing.** The controller owns the trial's time grid t_j = j T (T = :attr:`period`,
@@ -72,6 +72,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import warnings
 import weakref
 from pathlib import Path
 from time import perf_counter
@@ -86,11 +87,14 @@ from pinilc.sim.engines import codegen, select_engine
 from pinilc.sim.entries import array_entries, measurement
 from pinilc.sim.learned_state import STATE_FORMAT, STATE_SCHEMA
 from pinilc.sim.plants import build_plant
+from pinilc.sim.results import metrics_from_sums
 from pinilc.sim.trial import TrialSetup, status_message
 from pinilc.validation import check_positive
 
 #: what a fault does (``on_fault``)
 FAULT_POLICIES = ("raise", "hold")
+#: an argument not given
+_MISSING = object()
 
 
 class ControllerFault(PinilcError, ValueError):
@@ -109,25 +113,54 @@ class TrialStateError(PinilcError, RuntimeError):
 @dataclasses.dataclass(frozen=True)
 class TrialReport:
     """What :meth:`ServoController.end_trial` returns: the trial's metrics over the samples
-    the controller saw (max|e|, max|e'|, RMS, per joint, as :class:`~pinilc.sim.results.Trial`
-    has them over every plant step), and the samples computed, missed and repeated, and every
+    the controller computed (``max_abs_e_samples``, ``max_abs_edot_samples``,
+    ``rms_e_samples``, ``rms_edot_samples``: max|e|, max|e'|, RMS, per joint, of the errors it
+    measured; :class:`~pinilc.sim.results.Trial`'s ``max_abs_e`` ... of a simulated trial are
+    over every plant step instead), and the samples computed, missed and repeated, and every
     fault; and the time :meth:`ServoController.step` took in this trial (wall clock,
     ``time.perf_counter``, over every call): its median, 99th percentile and maximum [s], and
-    the calls longer than the controller's ``deadline`` (0 without one)."""
+    the calls longer than the controller's ``deadline`` (0 without one). The names without
+    ``_samples`` are deprecated aliases."""
 
     iteration: int
     samples: int
     missed: int
     repeated: int
     faults: tuple
-    max_abs_e: np.ndarray
-    max_abs_edot: np.ndarray
-    rms_e: np.ndarray
-    rms_edot: np.ndarray
+    max_abs_e_samples: np.ndarray
+    max_abs_edot_samples: np.ndarray
+    rms_e_samples: np.ndarray
+    rms_edot_samples: np.ndarray
     step_median: float = math.nan
     step_p99: float = math.nan
     step_max: float = math.nan
     over_deadline: int = 0
+
+    def _old(self, name):
+        warnings.warn(f"TrialReport.{name} is deprecated; use TrialReport.{name}_samples (the "
+                      "metrics are over the controller's samples)", DeprecationWarning,
+                      stacklevel=3)
+        return getattr(self, name + "_samples")
+
+    @property
+    def max_abs_e(self) -> np.ndarray:
+        """Deprecated name of :attr:`max_abs_e_samples`."""
+        return self._old("max_abs_e")
+
+    @property
+    def max_abs_edot(self) -> np.ndarray:
+        """Deprecated name of :attr:`max_abs_edot_samples`."""
+        return self._old("max_abs_edot")
+
+    @property
+    def rms_e(self) -> np.ndarray:
+        """Deprecated name of :attr:`rms_e_samples`."""
+        return self._old("rms_e")
+
+    @property
+    def rms_edot(self) -> np.ndarray:
+        """Deprecated name of :attr:`rms_edot_samples`."""
+        return self._old("rms_edot")
 
 
 def robot_identity(plant) -> dict:
@@ -356,29 +389,37 @@ class ServoController:
         self.law.state[:] = state
         self._in_trial = False
 
-    def step(self, t, q, qdot) -> np.ndarray:
-        """The command for the measurement (q, q') at time ``t`` since the trial started (see
-        the module docstring for units, timing and faults). Returns a new array of n
-        commands.
+    def step(self, t, q, v=_MISSING, *, qdot=_MISSING) -> np.ndarray:
+        """The command for the measurement (q, v = q') at time ``t`` since the trial started
+        (see the module docstring for units, timing and faults). Returns a new array of n
+        commands. ``qdot=`` is a deprecated name of ``v``.
 
         Checked before the compiled sample (a command inside the limits is the simulator's,
-        bit for bit): ``q`` and ``qdot`` n real numbers (a complex, string or other array is a
+        bit for bit): ``q`` and ``v`` n real numbers (a complex, string or other array is a
         fault "shape", never cast); finite (fault "finite"); q inside the URDF's position
-        limits and |qdot| <= :attr:`velocity_limit` (fault "limits"): the URDF's velocity
+        limits and |v| <= :attr:`velocity_limit` (fault "limits"): the URDF's velocity
         limits in the controller's coordinate (the screw joint's nut speed times 1 /
         (r tan(delta)) in ``screw_angle``), or the simulator's divergence bound
         :data:`~pinilc.sim.trial.V_LIMIT` on a joint without one and on the paper's arm (its
         URDF's limits are nominal values). Under ``on_fault = "hold"`` every command returned
         is saturated at :attr:`safe_limit`, the bound of the safe command."""
+        if qdot is not _MISSING:
+            if v is not _MISSING:
+                raise TypeError("step() got both v and its deprecated name qdot")
+            warnings.warn("ServoController.step(qdot=...) is deprecated; use v=...",
+                          DeprecationWarning, stacklevel=2)
+            v = qdot
+        elif v is _MISSING:
+            raise TypeError("step() missing 1 required argument: 'v' (the measured velocity)")
         if not self._in_trial:
             raise TrialStateError("step() outside a trial: call start_trial() first")
         start = perf_counter()
         try:
-            return self._step(t, q, qdot)
+            return self._step(t, q, v)
         finally:
             self._times.append(perf_counter() - start)
 
-    def _step(self, t, q, qdot) -> np.ndarray:
+    def _step(self, t, q, v) -> np.ndarray:
         """:meth:`step`'s work (timed by it)."""
         try:
             t = float(t)
@@ -397,7 +438,7 @@ class ServoController:
         if j >= self.samples:
             return self._fault("ended", f"t = {t:.9g} s is after the trial's end (the last "
                                f"sample is t = {(self.samples - 1) * self.period:.9g} s)")
-        qa, va = self._array(q, "q"), self._array(qdot, "qdot")
+        qa, va = self._array(q, "q"), self._array(v, "v")
         if isinstance(qa, tuple) or isinstance(va, tuple):
             return self._fault(*(qa if isinstance(qa, tuple) else va))
         over = np.abs(va) > self.velocity_limit
@@ -460,13 +501,13 @@ class ServoController:
         if bad == 1:
             return "finite", f"q = {qa} is not finite"
         if bad == 2:
-            return "finite", f"qdot = {va} is not finite"
+            return "finite", f"v = {va} is not finite"
         i = bad - 3
         if i >= self.n:  # 3 + n + j: joint j's velocity above its limit (step)
             i -= self.n
             unit = self.units["vel"][i]
-            return "limits", (f"joint {i + 1} at qdot = {va[i]:.6g} {unit} is outside its "
-                              f"velocity limit |qdot| <= {self.velocity_limit[i]:.6g} {unit}")
+            return "limits", (f"joint {i + 1} at v = {va[i]:.6g} {unit} is outside its "
+                              f"velocity limit |v| <= {self.velocity_limit[i]:.6g} {unit}")
         return "limits", (f"joint {i + 1} at q = {qa[i]:.6g} is outside its limits "
                           f"[{self.lower[i]:.6g}, {self.upper[i]:.6g}]")
 
@@ -498,8 +539,7 @@ class ServoController:
         self.iteration += 1
         self._in_trial = False
         self._committed = None
-        m = self._X.metrics
-        count = max(1, self._computed)
+        metrics = metrics_from_sums(self._X.metrics, self._computed)
         times = np.asarray(self._times)
         timing = {}
         if times.size:
@@ -510,9 +550,8 @@ class ServoController:
                           int(np.count_nonzero(times > self.deadline)))
         return TrialReport(iteration=self.iteration, samples=self._computed,
                            missed=self._missed, repeated=self._repeated,
-                           faults=tuple(self._faults), max_abs_e=m[0].copy(),
-                           max_abs_edot=m[1].copy(), rms_e=np.sqrt(m[2] / count),
-                           rms_edot=np.sqrt(m[3] / count), **timing)
+                           faults=tuple(self._faults),
+                           **{f"{k}_samples": a for k, a in metrics.items()}, **timing)
 
     # ------------------------------------------------------------------ learned state
     def identity(self) -> dict:

@@ -155,40 +155,35 @@ class TrialSetup:
 
 
 def status_message(code, W, eps, where="", where_next="", bad=-1, kind=None) -> str:
-    """The one message of each status of :mod:`pinilc.status` ("" for OK), with the numbers
-    the work record ``W`` holds for it; ``where`` / ``where_next`` prefix it with the time of
-    the step (of the step after, for a state that left the bounds); ``kind`` is the law's
-    (its own words for a refusal, :func:`pinilc.control.laws.failure_message`)."""
+    """The message of each status of :mod:`pinilc.status` ("" for OK): its template in
+    :data:`pinilc.status.TABLE`, filled with the numbers the work record ``W`` holds for it;
+    ``where`` / ``where_next`` prefix it with the time of the step (of the step after, for a
+    state that left the bounds); ``kind`` is the law's (its own words for a refusal,
+    :func:`pinilc.control.laws.failure_message`)."""
+    code = int(code)
     if code == status.OK:
         return ""
     if code == status.LEFT_BOUNDS:
-        q, v = float(W.out[work.OUT_Q_BAD]), float(W.out[work.OUT_V_BAD])
-        return (where_next + f"joint {bad + 1} left the bounds |q| < {Q_LIMIT:g}, "
-                f"|q'| < {V_LIMIT:g} (q = {q:.3g}, q' = {v:.3g})")
+        return where_next + status.message(
+            code, joint=bad + 1, q_limit=Q_LIMIT, v_limit=V_LIMIT,
+            q=float(W.out[work.OUT_Q_BAD]), v=float(W.out[work.OUT_V_BAD]))
     if code == status.LAW_FAILED:
         value = float(W.out[work.OUT_FAIL])
         if kind is None:
-            return where + f"the law refused the step (value {value})"
+            return where + status.message(code, value=value)
         return where + laws.failure_message(kind, value)
     if code == status.UNKNOWN_LAW:
-        return where + laws.failure_message(int(W.out[work.OUT_FAIL]), 0.0)
-    if code == status.NEEDS_SYMMETRIC_GAIN:
-        return where + ("implicit step failed: the exact sign inclusion needs a symmetric gain "
-                        "K and this law's is not (use sign = 'tanh')")
+        return where + status.message(code, kind=int(W.out[work.OUT_FAIL]),
+                                      last=len(laws.LAWS) - 1, laws=", ".join(laws.LAWS))
     if code == status.NO_PATTERN:
         m = int(W.fail_n)
-        A = [[float(W.fail_A[a, b]) for b in range(m)] for a in range(m)]
-        beta = [float(W.fail_beta[a]) for a in range(m)]
-        s = [float(W.fail_s[a]) for a in range(m)]
-        gamma = float(W.out[work.OUT_GAMMA])
-        return where + ("implicit step failed: no sign pattern satisfies the implicit step's "
-                        f"inclusion (A={A}, beta={beta}, s={s}, gamma={gamma})")
+        return where + status.message(
+            code, A=[[float(W.fail_A[a, b]) for b in range(m)] for a in range(m)],
+            beta=[float(W.fail_beta[a]) for a in range(m)],
+            s=[float(W.fail_s[a]) for a in range(m)], gamma=float(W.out[work.OUT_GAMMA]))
     if code == status.NEWTON_FAILED:
-        return where + (f"implicit step failed: Newton's method did not converge in "
-                        f"{TANH_MAX_ITER} iterations (boundary layer eps={eps})")
-    if code == status.SINGULAR:
-        return where + "implicit step failed: float division by zero (a singular matrix)"
-    return where + f"unknown status code {code}"
+        return where + status.message(code, iterations=TANH_MAX_ITER, eps=eps)
+    return where + status.message(code)
 
 
 def evaluate_law(ctrl, plant, k, q, v, e, ed, qd, vd, ad, nominal=None) -> dict:

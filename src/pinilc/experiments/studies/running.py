@@ -53,7 +53,8 @@ def summarise(exp, ctrl=None, keep=(1, -1)) -> dict:
 
     trials = exp.trials
     out = {"scenario": exp.scenario.to_dict(), "status": exp.status, "message": exp.message,
-           "wall_time": exp.wall_time, "engine": exp.engine, "iterations": len(trials),
+           "wall_time": exp.wall_time, "engine": exp.engine, "plant": exp.plant,
+           "iterations": len(trials),
            "metrics": {m: exp.metric_array(m).tolist() for m in METRIC_NAMES},
            "peak_tau": [np.abs(tr.tau).max(axis=0).tolist() if len(tr.tau) else [math.nan] * 3
                         for tr in trials],
