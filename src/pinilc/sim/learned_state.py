@@ -155,10 +155,10 @@ def differences(mine: dict, theirs: dict, prefix: str = "") -> list[str]:
 
 
 def log_sha256(log) -> str:
-    """SHA-256 of a recorded trial's data (t, q, qdot, u as float64, with their shapes): the
+    """SHA-256 of a recorded trial's data (t, q, v, u as float64, with their shapes): the
     same trial gives the same hash in CSV and in NPZ."""
     h = hashlib.sha256(b"pinilc-log\0")
-    for a in (log.t, log.q, log.qdot, log.u):
+    for a in (log.t, log.q, log.v, log.u):
         a = np.ascontiguousarray(a, dtype="<f8")
         h.update(repr(a.shape).encode())
         h.update(a.tobytes())
