@@ -315,7 +315,7 @@ def test_a_continuous_run_calls_only_its_entry_point_and_a_sampled_run_the_other
 
 # ------------------------------------------------------------------ the engine policy
 def test_auto_picks_the_compiled_engine_for_every_scenario_key():
-    assert ENGINES == ("auto", "pinocchio", "compiled")
+    assert ENGINES == ("auto", "pinocchio", "compiled", "native")
     assert Scenario.paper().engine == "auto"
     for name, kw in SETTINGS.items():
         assert select_engine(short(**kw)) == "compiled", name

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from pinilc import __version__
 from pinilc.errors import InvalidParameterError, PinilcError
+from pinilc.sim.engines import ENGINES
 
 DESCRIPTION = ("pinilc: adaptive iterative learning control of a screw-driven three-joint arm, "
                "reproduced with Pinocchio. Cross-check the model, simulate a scenario, "
@@ -551,7 +552,7 @@ def build_parser() -> argparse.ArgumentParser:
                  "pinilc reproduce --out reproduction", "pinilc reproduce --quick --out /tmp/repro")
     r.add_argument("--out", default="reproduction", help="output directory")
     r.add_argument("--quick", action="store_true", help="reduced runs (smoke test)")
-    r.add_argument("--engine", choices=("auto", "pinocchio", "compiled"), default=None,
+    r.add_argument("--engine", choices=ENGINES, default=None,
                    help="simulation engine (default auto: the fastest engine that covers each "
                         "scenario)")
     r.add_argument("--gallery", default=None, metavar="DIR",

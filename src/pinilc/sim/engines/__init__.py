@@ -22,8 +22,6 @@ and the bias come from (:mod:`pinilc.sim.engines.codegen`):
 
 from __future__ import annotations
 
-import numpy as np
-
 from pinilc.errors import InvalidParameterError
 
 #: the engines a scenario may name (key ``engine``); "auto" is :func:`select_engine`'s choice
@@ -60,6 +58,8 @@ def compiled_refusal(scenario, plant=None, nominal=None) -> str | None:
     if plant is None:
         keys = list(scenario.plant_only)
     else:
+        import numpy as np  # here: the CLI imports the registry at its start
+
         keys = [key for key, has in (("plant_damping", np.any(plant.extra_viscous)),
                                      ("plant_coulomb", np.any(plant.extra_coulomb)),
                                      ("plant_payload_mass", plant.payload is not None)) if has]

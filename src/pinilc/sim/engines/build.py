@@ -50,7 +50,7 @@ except ImportError:  # pragma: no cover - Windows: no lock, parallel builds may 
 #: build time [s] of each engine when none was measured on this machine: a fresh build of the
 #: continuous driver in its own process on a quiet 2-core machine (2026-12-20, numba's compile
 #: events: compiled 72-76 s, Pinocchio 69 s)
-DEFAULT_SECONDS = {"compiled": 75.0, "pinocchio": 70.0}
+DEFAULT_SECONDS = {"compiled": 75.0, "pinocchio": 70.0, "native": 70.0}
 #: the measured build times, in the cache directory
 RECORD_NAME = "build_seconds.json"
 #: the cached entry points of an engine module (:mod:`pinilc.sim.engines.kernel`): continuous
