@@ -48,9 +48,22 @@ def test_paper_toml_ships_once():
 
 
 def test_paper_file_sets_every_key_in_its_table():
+    """Every key of pinilc (a built-in law's own keys in its [controller.<law>] table) is in
+    paper.toml, in its table; a law of another package is not (its keys are its own)."""
     data = tomllib.loads(shipped_scenario_path("paper").read_text())
-    assert set(data) == set(TABLES), "paper.toml should use exactly the documented tables"
-    seen = {k: t for t, keys in data.items() for k in keys}
+    seen, tables = {}, set()
+
+    def walk(table, keys):
+        tables.add(table)
+        for k, v in keys.items():
+            if isinstance(v, dict):
+                walk(f"{table}.{k}", v)
+            else:
+                seen[k] = table
+
+    for table, keys in data.items():
+        walk(table, keys)
+    assert tables == set(TABLES), "paper.toml should use exactly the documented tables"
     optional = {k for k, s in SCENARIO_KEYS.items()
                 if s.kind in ("optional_float", "optional_int", "names")}
     assert set(seen) == set(SCENARIO_KEYS) - optional

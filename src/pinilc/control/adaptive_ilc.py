@@ -64,11 +64,13 @@ from pinilc.control.base import (
 from pinilc.control.joint_friction import (
     friction_count,
     friction_flags,
+    friction_record_fields,
 )
 from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit, jit_inline
 from pinilc.model import paper
 from pinilc.model.paper import psi_entries
+from pinilc.settings import NONNEG, POS, key
 from pinilc.validation import as_vector, check_positive
 
 #: the updates of theta (the scenario's ``adaptation``; ``P.variant`` is the index)
@@ -224,6 +226,31 @@ def _uniform(value, count):
     if a.ndim == 1 and a.size >= 1 and np.all(a == a[0]):
         return np.full(count, a[0])
     return a
+
+
+#: the settings of eq. (7)'s theta update, shared by the laws that adapt theta (and Gamma's
+#: sign gain by the regressor ILC): the scenario's [controller] table
+ADAPTATION_SETTINGS = {
+    "gamma": key(
+        (15.0, 15.0, 15.0, 15.0, 15.0), "list", "diagonal of Gamma, the learning gain of theta "
+        "in eq. (7) (§III.B: 15 x 5; with psi = 'regressor' one per base parameter plus the sign "
+        "gain last)", **NONNEG),
+    "adaptation": key(
+        "plain", "str", "update of theta in eq. (7): 'plain' as printed, or a robust variant: "
+        "'projection' onto the box theta_bound, 'leakage' (forgetting factor), 'deadzone' (no "
+        "update while every |e'_j| < deadzone_j); see pinilc.control.robust_adaptive_ilc",
+        choices=ADAPTATIONS),
+    "theta_bound": key(
+        (100.0, 100.0, 100.0, 100.0, 100.0), "list", "box |theta_j| <= theta_bound_j of "
+        "adaptation = 'projection' (units of theta_j)", **POS),
+    "leakage": key(
+        0.0, "float", "forgetting factor of adaptation = 'leakage': theta_i = (1 - leakage) "
+        "theta_{i-1} + Gamma phi^T e'", low=0.0, high=1.0, high_open=True),
+    "deadzone": key(
+        (0.0, 0.0, 0.0), "joints", "dead-zone widths of adaptation = 'deadzone' on |e'_j| (joint "
+        "1 in the coordinate's units/s, joints 2-3 in rad/s)", unit="coordinate units/s",
+        **NONNEG),
+}
 
 
 class AdaptiveILC(Controller):
@@ -389,6 +416,21 @@ class AdaptiveILC(Controller):
         m = self.model
         return paper.psi13(m.arm.parameters, m.screw, m.coordinate, lam=lam)
 
+    @classmethod
+    def record_fields(cls, fields, n, w, c):
+        """The PD gains, the update's ``variant`` and ``psi`` provider, the friction columns
+        (:func:`~pinilc.control.joint_friction.friction_record_fields`), Gamma ``gp`` (c + 1),
+        ``psi13`` of both directions and the robust updates' ``bound``, ``leak``, ``dz``."""
+        super().record_fields(fields, n, w, c)
+        fields.add("variant", "i8")  # eq. (7)'s update (index in ADAPTATIONS)
+        fields.add("psi", "i8")      # eq. (7)'s psi provider (index in PSI_FORMS)
+        friction_record_fields(fields)
+        fields.add("gp", "f8", (c + 1,))  # Gamma diagonal: one per column of psi, sign at p
+        fields.add("psi13", "f8", (2,))   # psi13 of eq. (2) for the measured direction up / down
+        fields.add("bound", "f8", (c + 1,))  # projection box half-widths
+        fields.add("leak", "f8")          # leakage factor
+        fields.add("dz", "f8", (n,), (w,))   # dead-zone widths
+
     def _fill(self, fields, plant):
         super()._fill(fields, plant)
         p1 = self.n_params + 1
@@ -404,6 +446,7 @@ class AdaptiveILC(Controller):
             fields.update(psi13=[self.psi13(m.lambda_up), self.psi13(m.lambda_down)])
 
 
-__all__ = ["ADAPTATIONS", "AdaptiveILC", "DEADZONE", "LEAKAGE", "PAPER_COLUMNS", "PLAIN",
+__all__ = ["ADAPTATIONS", "ADAPTATION_SETTINGS", "AdaptiveILC", "DEADZONE", "LEAKAGE",
+           "PAPER_COLUMNS", "PLAIN",
            "PROJECTION", "PSI_FORMS", "PSI_PAPER", "PSI_REGRESSOR", "commit", "in_dead_zone",
            "law", "modify_previous", "paper_psi", "project", "regressor_psi"]

@@ -9,22 +9,13 @@ open-loop Arimoto law (which cannot hold joint 1 against gravity in the first tr
 
 from __future__ import annotations
 
-from pinilc.control.base import LAW_OK, FeedforwardILC, diagonal_gain
+from pinilc.control.base import FeedforwardILC, feedforward_law
 from pinilc.jit import jit
+from pinilc.settings import NONNEG, key
 from pinilc.validation import as_vector
 
-
-@jit
-def law(P, k, W, up, lam, mem_prev, mem, state, nom):
-    """tau0 = Kp e + v_i(t_k), K = Kd."""
-    e, tau0, K, s = W.e, W.tau0, W.K, W.s
-    n = P.n
-    ff = mem_prev[k]
-    for i in range(n):
-        tau0[i] = P.kp[i] * e[i] + ff[i]
-        s[i] = 0.0
-    diagonal_gain(P.kd, n, K)
-    return 0.0, LAW_OK, 0.0
+#: tau0 = Kp e + v_i(t_k), K = Kd (the feed-forward ILC's law, shared)
+law = feedforward_law
 
 
 @jit
@@ -42,6 +33,11 @@ class ArimotoILC(FeedforwardILC):
     """PD feedback + D-type (optionally PD-type) learned feed-forward."""
 
     name = "arimoto_ilc"
+    settings = {
+        "ilc_learning_gain": key(
+            (10.0, 10.0, 10.0), "joints", "Arimoto ILC gain L on e' (baseline arimoto_ilc)",
+            **NONNEG),
+    }
 
     def __init__(self, kp, kd, learning_gain, position_gain=None):
         self._set_pd_gains(kp, kd)
@@ -49,6 +45,7 @@ class ArimotoILC(FeedforwardILC):
             position_gain = [0.0] * self.n
         self.L = [float(x) for x in as_vector("ilc_learning_gain", learning_gain, self.n)]
         self.P = [float(x) for x in as_vector("ilc_position_gain", position_gain, self.n)]
+        self.learning_gain = self.P
 
     @classmethod
     def from_scenario(cls, scenario, model):
@@ -62,6 +59,12 @@ class ArimotoILC(FeedforwardILC):
         """v_i(t) used in the current trial."""
         return self.mem_prev
 
+    @classmethod
+    def record_fields(cls, fields, n, w, c):
+        """The PD gains, ``Pg`` and the D-type gain ``L`` (n per joint)."""
+        super().record_fields(fields, n, w, c)
+        fields.add("L", "f8", (n,), (w,))
+
     def _fill(self, fields, plant):
         super()._fill(fields, plant)
-        fields.update(L=self.L, Pg=self.P)
+        fields.update(L=self.L)

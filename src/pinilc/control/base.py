@@ -25,7 +25,9 @@ The extension contract (one numba function pair per law, one Python class per co
    :mod:`pinilc.control.feedforward`, does). (The work
    record is passed whole: one pointer, where a dozen array arguments cost about 0.08 us per
    call.)
-3. ``P`` is one :func:`law_params_dtype` record for every law (unused fields stay zero);
+3. ``P`` is one :func:`law_params_dtype` record for every law (unused fields stay zero): the
+   common header (:func:`record_header`) and the fields every registered class declares in
+   :meth:`Controller.record_fields`;
    ``mem_prev``/``mem`` are the learning memory of the previous and current trial on the time
    grid (rows = steps), ``state`` what a law carries from step to step and trial to trial,
    ``W.ls`` scratch shared by ``law`` and ``commit`` of one step. ``up`` is the measured
@@ -39,12 +41,16 @@ The extension contract (one numba function pair per law, one Python class per co
    :func:`force_to_command_units` and :func:`mass_to_command_units` map them to the
    coordinate.
 5. The Python class validates the gains, builds ``P`` (:meth:`Controller.law_params`) and owns
-   the arrays; the engines (:mod:`pinilc.sim.engines`) never look inside a law.
+   the arrays; the engines (:mod:`pinilc.sim.engines`) never look inside a law. It declares
+   its own settings (:attr:`Controller.settings`, the scenario's ``[controller.<name>]``
+   table); the settings several laws share are declared once by the piece that owns them
+   (:data:`PD_SETTINGS`, :data:`LEARNING_SETTINGS`, ...) in the scenario's ``[controller]``.
 """
 
 from __future__ import annotations
 
 import abc
+import functools
 
 import numpy as np
 
@@ -53,6 +59,8 @@ from pinilc.control.joint_friction import fill_friction_columns, friction_column
 from pinilc.errors import ModelError
 from pinilc.jit import jit, jit_inline
 from pinilc.records import Fields, Record, width
+from pinilc.settings import NONNEG
+from pinilc.settings import key as _key
 from pinilc.validation import as_vector
 
 #: status codes of a law (the one namespace, :mod:`pinilc.status`: the step passes them on)
@@ -75,38 +83,88 @@ def param_capacity(n: int) -> int:
     return max(5, 10 * int(n))
 
 
-def law_params_dtype(n: int) -> np.dtype:
-    """Every law's settings as one NumPy record (fields a law does not use stay zero); numba
-    reads its fields by name, and a record carries no reference counts. Per-joint fields are
-    :func:`pinilc.records.width` wide and the parameter fields :func:`param_capacity` of that
-    width, so every law of every arm up to ``WIDTH`` joints shares one layout; ``n`` and ``p``
-    say how many entries a law uses."""
-    w = width(n)
-    c = param_capacity(w)
-    f = Fields()
+#: the settings of the PD feedback every law shares (the scenario's [controller] table)
+PD_SETTINGS = {
+    "kp": _key((10.0, 10.0, 10.0), "joints", "diagonal of K_P, eq. (7) (§III.B: 10, 10, 10)",
+              **NONNEG),
+    "kd": _key((10.0, 10.0, 10.0), "joints", "diagonal of K_D, eq. (7) (§III.B: 10, 10, 10)",
+              **NONNEG),
+}
+#: the settings of the P-type learning the feed-forward ILC laws share ([controller])
+LEARNING_SETTINGS = {
+    "ilc_position_gain": _key(
+        (0.0, 0.0, 0.0), "joints", "P-type learning gain on e of the feed-forward ILC laws "
+        "(baselines arimoto_ilc, p_ilc)", **NONNEG),
+}
+
+
+def record_header(fields: Fields, n: int, w: int, c: int) -> None:
+    """The fields of every law record, first: ``kind``, ``n``, ``p``, ``tj``, ``nscale``,
+    ``nradius`` (written by :meth:`Controller.law_params`)."""
     for name in ("kind",         # index of the law in pinilc.control.laws.LAWS
-                 "variant",      # eq. (7)'s update (index in adaptive_ilc.ADAPTATIONS)
-                 "psi",          # eq. (7)'s psi provider (index in adaptive_ilc.PSI_FORMS)
                  "n",            # number of joints
                  "p",            # the law's parameters: columns of psi / base parameters
-                 "tj",           # the screw-driven joint (0-based), -1 for none
-                 "fric"):        # friction columns of a regressor law (joint_friction flags)
-        f.add(name, "i8")
-    f.add("fwidth", "f8")        # their smooth sign's width w: tanh(q' / w)
-    f.add("nscale", "f8")        # y_tj = nscale * x_tj of the nominal model's coordinate
-    f.add("nradius", "f8")       # the nominal screw radius r [m] (F = T / (r Lambda)); 0: none
-    f.add("kp", "f8", (n,), (w,)).add("kd", "f8", (n,), (w,))  # diagonal PD gains
-    f.add("gam", "f8", (5,))     # the regressor ILC's gamma_5 (gam[4])
-    f.add("gp", "f8", (c + 1,))  # Gamma diagonal of eq. (7): one per column of psi, sign at p
-    f.add("psi13", "f8", (2,))   # psi13 of eq. (2) for the measured direction up / down
-    f.add("bound", "f8", (c + 1,))   # projection box half-widths
-    f.add("leak", "f8")          # leakage factor
-    f.add("dz", "f8", (n,), (w,))    # dead-zone widths
-    f.add("L", "f8", (n,), (w,)).add("Pg", "f8", (n,), (w,))  # Arimoto gains (D and P type)
-    f.add("gmat", "f8", (c, c))  # the regressor ILC's gain Gamma_p (p x p used)
-    f.add("hc", "f8")            # the control period h_c [s] of the regressor ILC's update
-    f.add("rho_max", "f8")       # the regressor ILC's largest normalised step (STEP_RHO_MAX)
-    return f.dtype()
+                 "tj"):          # the screw-driven joint (0-based), -1 for none
+        fields.add(name, "i8")
+    fields.add("nscale", "f8")   # y_tj = nscale * x_tj of the nominal model's coordinate
+    fields.add("nradius", "f8")  # the nominal screw radius r [m] (F = T / (r Lambda)); 0: none
+
+
+def record_layout(controllers, n: int) -> Fields:
+    """The law record's fields for the registry ``controllers`` (``{name: class}``) and per-joint
+    width n: :func:`record_header`, then each class's :meth:`Controller.record_fields` in the
+    registry's order, a field declared again kept once.
+
+    Raises
+    ------
+    ModelError
+        If two classes declare one field name with different types or shapes.
+    """
+    w = width(n)
+    c = param_capacity(w)
+    out = Fields()
+    record_header(out, n, w, c)
+    owner = {item[0]: "the record's header" for item in out.items}
+    for cls in controllers.values():
+        own = Fields()
+        cls.record_fields(own, n, w, c)
+        for item in own.items:
+            name = item[0]
+            logical = own.logical.get(name)
+            if name in owner:
+                first = next(x for x in out.items if x[0] == name)
+                if first != item or out.logical.get(name) != logical:
+                    raise ModelError(f"law {cls.name!r}", f"declares the law record's field "
+                                     f"{name!r} as {item[1:]} where {owner[name]} declares "
+                                     f"it as {first[1:]}; one name, one type and shape")
+                continue
+            out.items.append(item)
+            if logical is not None:
+                out.logical[name] = logical
+            owner[name] = f"law {cls.name!r}"
+    return out
+
+
+#: the law registry ``{name: class}``, the default of :func:`law_params_dtype`: the very dict
+#: :data:`pinilc.control.CONTROLLERS` (filled there, once)
+REGISTRY: dict = {}
+
+
+@functools.lru_cache(maxsize=64)
+def _record_dtype(classes: tuple, n: int) -> np.dtype:
+    return record_layout({cls.name: cls for cls in classes}, n).dtype()
+
+
+def law_params_dtype(n: int, controllers=None) -> np.dtype:
+    """Every law's settings as one NumPy record (fields a law does not use stay zero); numba
+    reads its fields by name, and a record carries no reference counts. The fields are
+    :func:`record_layout`'s for the registry ``controllers`` (default:
+    :data:`pinilc.control.CONTROLLERS`). Per-joint fields are :func:`pinilc.records.width`
+    wide and the parameter fields :func:`param_capacity` of that width, so every law of every
+    arm up to ``WIDTH`` joints shares one layout; ``n`` and ``p`` say how many entries a law
+    uses."""
+    controllers = REGISTRY if controllers is None else controllers
+    return _record_dtype(tuple(controllers.values()), int(n))
 
 
 def nominal_dtype(n: int) -> np.dtype:
@@ -265,6 +323,21 @@ class Controller(abc.ABC):
     columns = None
     #: what a result's message says of the controller's set-up ("" : nothing)
     setup_note = ""
+    #: True if the law has diagonal PD gains ``kp``, ``kd`` (the sampled controller's
+    #: ``servo_bandwidth`` sets them)
+    pd_gains = True
+    #: the law's own settings, ``{key: pinilc.settings.key(...)}``: the scenario's
+    #: ``[controller.<name>]`` table (read from the class itself, not inherited; a setting
+    #: several laws share is declared by its shared piece in [controller])
+    settings: dict = {}
+
+    @classmethod
+    def record_fields(cls, fields: Fields, n: int, w: int, c: int) -> None:
+        """Declare the law record's fields this law writes (:func:`record_layout`), after the
+        header: ``fields.add(name, kind, logical shape, physical shape)``, per-joint fields
+        ``(n,)`` logical and ``(w,)`` physical, parameter fields of ``c`` entries. Here the
+        PD gains ``kp``, ``kd``; a subclass adds its own after ``super().record_fields``."""
+        fields.add("kp", "f8", (n,), (w,)).add("kd", "f8", (n,), (w,))
 
     @classmethod
     def extends_regressor(cls, scenario) -> bool:
@@ -329,7 +402,7 @@ class Controller(abc.ABC):
         :class:`pinilc.sim.step.Record`) for the simulated ``plant`` (whose Lambdas the laws
         are given each step, as ``lam``)."""
         n = self.n
-        fields = dict(kind=self.kind, variant=0, n=n, tj=-1, nscale=1.0, nradius=0.0)
+        fields = dict(kind=self.kind, n=n, tj=-1, nscale=1.0, nradius=0.0)
         model = getattr(self, "model", None)
         if model is not None:
             fields.update(tj=int(model.tj), nscale=float(model.scale),
@@ -371,7 +444,22 @@ class GainController(Controller):
 
 class FeedforwardILC(Controller):
     """A learning controller whose memory is one learned feed-forward per joint on the
-    integration grid (the ILC laws that learn a command, not parameters)."""
+    integration grid (the ILC laws that learn a command, not parameters): PD feedback plus
+    v_i(t), the law :func:`feedforward_law`, the P-type learning gain ``Pg`` in its record
+    (set :attr:`learning_gain`; the shared setting ``ilc_position_gain``)."""
+
+    #: L_p per joint, the record's ``Pg`` (set by the subclass)
+    learning_gain: list = []
+
+    @classmethod
+    def record_fields(cls, fields, n, w, c):
+        """The PD gains and the P-type learning gain ``Pg`` (n per joint)."""
+        super().record_fields(fields, n, w, c)
+        fields.add("Pg", "f8", (n,), (w,))
+
+    def _fill(self, fields, plant):
+        super()._fill(fields, plant)
+        fields["Pg"] = self.learning_gain
 
     @classmethod
     def memory_floats(cls, n_steps, scenario):
@@ -382,6 +470,27 @@ class FeedforwardILC(Controller):
     def memory_width(self):
         """One learned feed-forward per joint."""
         return self.n
+
+
+@jit
+def feedforward_law(P, k, W, up, lam, mem_prev, mem, state, nom):
+    """The law of a feed-forward ILC: tau0 = Kp e + v_i(t_k), K = Kd, no switching (v_i the
+    previous trial's memory row k; the one definition of :class:`FeedforwardILC`'s laws)."""
+    e, tau0, K, s = W.e, W.tau0, W.K, W.s
+    n = P.n
+    ff = mem_prev[k]
+    for i in range(n):
+        tau0[i] = P.kp[i] * e[i] + ff[i]
+        s[i] = 0.0
+    diagonal_gain(P.kd, n, K)
+    return 0.0, LAW_OK, 0.0
+
+
+@jit_inline
+def feedforward_command(P, W, n):
+    """u = tau0 + Kd w: the command of :func:`feedforward_law` at the step's solution w."""
+    for j in range(n):
+        W.u[j] = W.tau0[j] + P.kd[j] * W.w[j]
 
 
 @jit_inline
@@ -413,10 +522,11 @@ def force_to_command_units(P, lam, fx, n, fy):
         fy[i] = fx[i] / g if i == P.tj else fx[i]
 
 
-__all__ = ["LAW_FAILED", "LAW_OK", "NEED_BIAS", "NEED_CORIOLIS_VD", "NEED_MASS", "NEED_PSI",
-           "NEED_REGRESSOR", "Controller", "FeedforwardILC", "GainController", "affine_commit",
-           "allocated_floats", "base_parameter_count", "base_parameters_of", "command_gain",
-           "commit_memoryless", "diagonal_gain", "fill_record", "force_to_command_units",
-           "law_params_dtype", "mass_in_command_units", "mass_to_command_units", "nominal_dtype",
-           "pd_feedback",
-           "param_capacity"]
+__all__ = ["LAW_FAILED", "LAW_OK", "LEARNING_SETTINGS", "NEED_BIAS", "NEED_CORIOLIS_VD",
+           "NEED_MASS", "NEED_PSI", "NEED_REGRESSOR", "PD_SETTINGS", "REGISTRY", "Controller",
+           "FeedforwardILC", "GainController", "affine_commit", "allocated_floats",
+           "base_parameter_count", "base_parameters_of", "command_gain", "commit_memoryless",
+           "diagonal_gain", "feedforward_command", "feedforward_law", "fill_record",
+           "force_to_command_units", "law_params_dtype", "mass_in_command_units",
+           "mass_to_command_units", "nominal_dtype", "param_capacity", "pd_feedback",
+           "record_header", "record_layout"]

@@ -63,11 +63,30 @@ import math
 import numpy as np
 
 from pinilc.jit import jit_inline
+from pinilc.settings import NONNEG, key
 
 #: the learned feedforward's forms (scenario key ``learned_feedforward``): "auto" is "model" for
 #: a sampled controller (a ``control_rate``) on a robot from a URDF, "off" on the paper's arm
 #: (which keeps the paper's law) and under continuous control
 FEEDFORWARD_FORMS = ("auto", "off", "model")
+
+#: the learned feedforward's settings, shared by every law (the scenario's [controller])
+FEEDFORWARD_SETTINGS = {
+    "learned_feedforward": key(
+        "auto", "str", "a learned feedforward beside the law: the torque the nominal model "
+        "lacked over each sample, r = u - b^ - M^ (v_(j+1) - v_j) / T, learnt from trial to "
+        "trial, f_(i+1) = Q[(1 - g) f_i + g r_i], added to the command and kept out of the "
+        "servo law's prediction (pinilc.control.feedforward); 'model' = on, 'off' = none, "
+        "'auto' = on for a sampled controller on a robot from a URDF, off on the paper's arm "
+        "(the paper's law) and under continuous control", note="'model' needs control_rate",
+        choices=FEEDFORWARD_FORMS),
+    "feedforward_gain": key(
+        0.5, "float", "learning gain g of the learned feedforward", low=0.0, high=2.0,
+        low_open=True, high_open=True),
+    "feedforward_cutoff": key(
+        20.0, "float", "cut-off of the learned feedforward's zero-phase Q-filter (first "
+        "order, forward-backward, unit DC gain); 0 = no filter", unit="Hz", **NONNEG),
+}
 
 
 def form_of(scenario) -> str:
@@ -222,5 +241,6 @@ class LearnedFeedforward:
         return mem[self.rows(), c:c + self.n].copy()
 
 
-__all__ = ["FEEDFORWARD_FORMS", "LearnedFeedforward", "add", "form_of", "q_pole", "remove",
+__all__ = ["FEEDFORWARD_FORMS", "FEEDFORWARD_SETTINGS", "LearnedFeedforward", "add", "form_of",
+           "q_pole", "remove",
            "value", "zero_phase"]

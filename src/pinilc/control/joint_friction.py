@@ -35,11 +35,34 @@ import numpy as np
 
 from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit_inline
+from pinilc.settings import POS, key
 
 #: the scenario's ``friction_columns`` (the law record's ``fric`` bit flags: their index)
 FRICTION_COLUMNS = ("none", "viscous", "coulomb", "both")
 #: bit flags of the law record's ``fric``
 VISCOUS, COULOMB = 1, 2
+
+
+#: the settings of the friction columns, shared by the regressor laws ([controller])
+FRICTION_SETTINGS = {
+    "friction_columns": key(
+        "none", "str", "joint friction columns appended to the regressor of eq. (7) "
+        "generalised (psi = 'regressor') and of the regressor ILC: 'viscous' q'_j, 'coulomb' "
+        "tanh(q'_j / friction_width), or 'both', one per joint each, so the law learns the "
+        "joints' damping and dry friction (pinilc.control.joint_friction)",
+        choices=FRICTION_COLUMNS, note="needs psi = 'regressor' with adaptive_ilc"),
+    "friction_width": key(
+        0.01, "float", "width w of the Coulomb column's smooth sign tanh(q' / w)",
+        unit="coordinate units/s", **POS),
+}
+
+
+def friction_record_fields(fields) -> None:
+    """The law record's fields of the friction columns (a regressor law declares them in its
+    :meth:`~pinilc.control.base.Controller.record_fields`): the flags ``fric``
+    (:func:`friction_flags`) and the smooth sign's width ``fwidth`` (tanh(q' / w))."""
+    fields.add("fric", "i8")
+    fields.add("fwidth", "f8")
 
 
 def friction_flags(kind: str) -> int:
@@ -103,6 +126,6 @@ def fill_friction_columns(P, v, n, m, y):
                 y[i * m + col + j] = math.tanh(v[i] / P.fwidth) if i == j else 0.0
 
 
-__all__ = ["COULOMB", "FRICTION_COLUMNS", "VISCOUS", "fill_friction_columns",
-           "friction_columns_of", "friction_count", "friction_flags", "friction_names",
-           "friction_regressor"]
+__all__ = ["COULOMB", "FRICTION_COLUMNS", "FRICTION_SETTINGS", "VISCOUS",
+           "fill_friction_columns", "friction_columns_of", "friction_count", "friction_flags",
+           "friction_names", "friction_record_fields", "friction_regressor"]

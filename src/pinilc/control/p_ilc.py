@@ -11,27 +11,21 @@ Q-filter trades the final error for robustness: with Q < 1 the learnt v stays bo
 unfiltered update would amplify what it cannot invert (Bristow, Tharayil & Alleyne, IEEE CSM
 26(3), 2006). v is stored on the integration grid.
 
-This module is the worked example of "Adding a law" in ``docs/architecture.md``: a numba
-``law`` / ``commit`` pair and one class; its registry line is in :mod:`pinilc.control`.
+This module is the worked example of "Adding a law" in ``docs/architecture.md``: one class
+and a numba ``commit``, composed from the shared pieces (the law :func:`~pinilc.control.base.
+feedforward_law`, the command :func:`~pinilc.control.base.feedforward_command`, the PD gains and
+the P-type learning gain ``ilc_position_gain`` of :class:`~pinilc.control.base.FeedforwardILC`);
+its registry line is in :mod:`pinilc.control`.
 """
 
 from __future__ import annotations
 
-from pinilc.control.base import LAW_OK, FeedforwardILC, diagonal_gain
+from pinilc.control.base import FeedforwardILC, feedforward_command, feedforward_law
 from pinilc.jit import jit
 from pinilc.validation import as_vector
 
-
-@jit
-def law(P, k, W, up, lam, mem_prev, mem, state, nom):
-    """tau0 = Kp e + v_i(t_k), K = Kd, no switching."""
-    e, tau0, K, s = W.e, W.tau0, W.K, W.s
-    v = mem_prev[k]
-    for i in range(P.n):
-        tau0[i] = P.kp[i] * e[i] + v[i]
-        s[i] = 0.0
-    diagonal_gain(P.kd, P.n, K)
-    return 0.0, LAW_OK, 0.0
+#: tau0 = Kp e + v_i(t_k), K = Kd, no switching (the feed-forward ILC's law, shared)
+law = feedforward_law
 
 
 @jit
@@ -39,7 +33,7 @@ def commit(P, k, W, gamma, up, lam, mem_prev, mem, state, nom):
     """v_{i+1}(t_k) = v_i(t_k) + L_p e(t_k) (Q follows between trials); u = tau0 + Kd w."""
     for j in range(P.n):
         mem[k, j] = mem_prev[k, j] + P.Pg[j] * W.e[j]
-        W.u[j] = W.tau0[j] + P.kd[j] * W.w[j]
+    feedforward_command(P, W, P.n)
 
 
 class PILC(FeedforwardILC):
@@ -65,10 +59,6 @@ class PILC(FeedforwardILC):
         n = model.n
         return cls(scenario.per_joint("kp", n), scenario.per_joint("kd", n),
                    scenario.per_joint("ilc_position_gain", n))
-
-    def _fill(self, fields, plant):
-        super()._fill(fields, plant)
-        fields.update(Pg=self.learning_gain)
 
 
 __all__ = ["PILC", "commit", "law"]

@@ -54,6 +54,7 @@ reference the generated regressor is tested against.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,11 +73,12 @@ from pinilc.control.base import (
 from pinilc.control.joint_friction import (
     friction_count,
     friction_flags,
+    friction_record_fields,
     friction_regressor,
 )
 from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit
-from pinilc.sim.trajectory import PaperTrajectory
+from pinilc.settings import POS, key
 from pinilc.validation import as_vector, check_positive
 
 #: samples of the desired trajectory used to build the gain normalisation Fbar
@@ -104,6 +106,31 @@ STEP_RHO_MAX = 1.9
 #: robot 100, at which the UR5's and the Panda's joints learn in 10 iterations (at 20 the UR5's
 #: shoulder lift falls 1.4x only: docs/studies.md, study ``robots``)
 DEFAULT_RATES = {"paper": 20.0, "robot": 100.0}
+
+
+class PaperMotion:
+    """The desired motion of §III.B, q_d = (sin(pi t / 4), sin(2 pi t), cos(2 pi t)), with its
+    derivatives: the default of :class:`RegressorILC` (the same numbers as
+    :class:`pinilc.sim.trajectory.PaperTrajectory`'s ``position``, ``velocity`` and
+    ``acceleration``)."""
+
+    w1 = math.pi / 4.0
+    w2 = 2.0 * math.pi
+    w3 = 2.0 * math.pi
+
+    def position(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        return np.stack([np.sin(self.w1 * t), np.sin(self.w2 * t), np.cos(self.w3 * t)], -1)
+
+    def velocity(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        return np.stack([self.w1 * np.cos(self.w1 * t), self.w2 * np.cos(self.w2 * t),
+                         -self.w3 * np.sin(self.w3 * t)], -1)
+
+    def acceleration(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        return np.stack([-self.w1**2 * np.sin(self.w1 * t), -self.w2**2 * np.sin(self.w2 * t),
+                         -self.w3**2 * np.cos(self.w3 * t)], -1)
 
 
 @dataclass(frozen=True)
@@ -266,8 +293,11 @@ class RegressorILC(Controller):
         1 / control_rate for a sampled-data controller).
     duration : float
         Trial length T [s] (for the gain normalisation along the desired trajectory).
-    trajectory : PaperTrajectory, optional
-        The desired motion (default: the paper's).
+    trajectory : object, optional
+        The desired motion in the model's coordinates: ``position(t)``, ``velocity(t)`` and
+        ``acceleration(t)`` of an array of times, each (len(t), n) (the scenario's is
+        ``scenario.desired_motion(model)``, which :meth:`from_scenario` uses; default the
+        paper's, :class:`PaperMotion`).
     base : pinilc.model.regressor.BaseParameters, optional
         Precomputed base parameters of ``model.arm``.
     initial : array_like, optional
@@ -286,6 +316,13 @@ class RegressorILC(Controller):
     name = "regressor_ilc"
     switching = True
     needs = NEED_REGRESSOR
+    settings = {
+        "regressor_rate": key(
+            None, "optional_float", "mean decay rate of the base-parameter errors of "
+            "controller = 'regressor_ilc' (sets its adaptation gain; see "
+            "pinilc.control.regressor_ilc)", unit="1/s",
+            none_means="20 on the paper's arm, 100 on a URDF robot", **POS),
+    }
 
     @classmethod
     def extends_regressor(cls, scenario) -> bool:
@@ -314,7 +351,7 @@ class RegressorILC(Controller):
         if not 0.0 < self.rcond < 1.0:
             raise InvalidParameterError("rcond", rcond, "a number in (0, 1)", "regressor_ilc")
         self.model = model
-        self.trajectory = PaperTrajectory() if trajectory is None else trajectory
+        self.trajectory = PaperMotion() if trajectory is None else trajectory
         self.base = base_parameters_of(model) if base is None else base
         self._cols = list(self.base.independent)
         self._pin_model = model.model
@@ -337,15 +374,14 @@ class RegressorILC(Controller):
     @classmethod
     def from_scenario(cls, scenario, model):
         """The scenario's gains; the update period is the control period (1 / control_rate
-        for a sampled-data controller, else dt)."""
-        from pinilc.sim.trajectory import trajectory_of
-
+        for a sampled-data controller, else dt); the desired motion is the scenario's
+        (``scenario.desired_motion(model)``)."""
         rate = scenario.control_rate
         period = scenario.dt if rate is None else 1.0 / rate
         n = model.n
         return cls(scenario.per_joint("kp", n), scenario.per_joint("kd", n), scenario.gamma[-1],
                    default_rate(scenario), model, period, scenario.duration,
-                   trajectory=trajectory_of(scenario, model),
+                   trajectory=scenario.desired_motion(model),
                    friction_columns=scenario.friction_columns,
                    friction_width=scenario.friction_width)
 
@@ -516,6 +552,17 @@ class RegressorILC(Controller):
         self.history.append(self.p.copy())
         self.normalised_steps.append(int(self.state[2 * self.n_params]))
         self.state[2 * self.n_params] = 0.0
+
+    @classmethod
+    def record_fields(cls, fields, n, w, c):
+        """The PD gains, the friction columns, gamma_5 (``gam[4]``), Gamma_p ``gmat`` (c x c),
+        the update period ``hc`` and the largest normalised step ``rho_max``."""
+        super().record_fields(fields, n, w, c)
+        friction_record_fields(fields)
+        fields.add("gam", "f8", (5,))     # gamma_5 (gam[4])
+        fields.add("gmat", "f8", (c, c))  # the gain Gamma_p (p x p used)
+        fields.add("hc", "f8")            # the control period h_c [s] of the update
+        fields.add("rho_max", "f8")       # the largest normalised step (STEP_RHO_MAX)
 
     def _fill(self, fields, plant):
         super()._fill(fields, plant)

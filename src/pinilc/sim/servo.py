@@ -206,7 +206,7 @@ def _diagonal_mass(nominal, scenario=None) -> np.ndarray:
 def apply_gains(ctrl, scenario, nominal) -> None:
     """Set the controller's Kp, Kd from the bandwidth keys (nothing if they are 0)."""
     g = bandwidth_gains(scenario, nominal)
-    if g is not None and hasattr(ctrl, "kp"):
+    if g is not None and ctrl.pd_gains:
         ctrl.kp, ctrl.kd = g
 
 

@@ -492,11 +492,25 @@ def engine_key(text: str, sources: dict[str, str] | None = None) -> str:
     """
     if sources is None:
         sources = {name: _source_text(name) for name in KERNEL_SOURCES}
+        sources.update(law_sources())
     h = hashlib.sha256(_digest(text))
     for name in sorted(sources):
         h.update(name.encode("utf-8"))
         h.update(_digest(sources[name]))
     return h.hexdigest()[:16]
+
+
+def law_sources() -> dict[str, str]:
+    """The law dispatch the step calls, generated from the registry (``pinilc.control.laws``'s
+    ``SOURCE``), and the source of every registered law's module, a law of another package
+    (entry point ``pinilc.laws``) too: part of the key, so a law added or changed rebuilds."""
+    from pinilc.control import CONTROLLERS, laws
+
+    out = {"pinilc.control.laws:SOURCE": laws.SOURCE}
+    for cls in CONTROLLERS.values():
+        name = cls.law_module or cls.__module__
+        out[name] = _source_text(name)
+    return out
 
 
 def engine_path(engine: str = "compiled", text: str | None = None) -> Path:

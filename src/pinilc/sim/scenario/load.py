@@ -10,6 +10,7 @@ from pinilc.errors import ScenarioError
 from pinilc.sim.scenario.keys import _suggest
 from pinilc.sim.scenario.model import Scenario
 from pinilc.sim.scenario.robot import resolve_paths
+from pinilc.sim.scenario.rules import check_law_tables
 from pinilc.sim.scenario.toml import context as _prefix
 from pinilc.sim.scenario.toml import flatten, parse_override, toml_module
 
@@ -24,6 +25,12 @@ def shipped_scenario_path(name: str):
                             + ", ".join(map(repr, SHIPPED_SCENARIOS)) + _suggest(name,
                                                                                   SHIPPED_SCENARIOS))
     return resources.files("pinilc").joinpath("data", f"{name}.toml")
+
+
+def _overrides_key(item: str, key: str) -> bool:
+    """True if the override ``item`` sets ``key``."""
+    name = item.split("=", 1)[0].strip()
+    return name.rsplit(".", 1)[-1] == key
 
 
 def load_scenario(path_or_name, overrides=()) -> Scenario:
@@ -66,8 +73,9 @@ def load_scenario(path_or_name, overrides=()) -> Scenario:
             raise
         try:  # the overrides may repair the file: merge them before validating
             data = toml_module().loads(text)
+            origin: dict = {}
             with _prefix(source):
-                flat = flatten(data)
+                flat = flatten(data, origin)
                 if folder is not None:
                     flat = resolve_paths(flat, folder)
             for item in overrides:
@@ -75,7 +83,10 @@ def load_scenario(path_or_name, overrides=()) -> Scenario:
                     key, value = parse_override(item)
                 flat[key] = value
             with _prefix(f"{source} with the overrides"):
-                return Scenario(**flat)
+                scenario = Scenario(**flat)
+                check_law_tables(scenario, {k: t for k, t in origin.items()
+                                            if not any(_overrides_key(i, k) for i in overrides)})
+                return scenario
         except (ScenarioError, toml_module().TOMLDecodeError):
             raise own from None
     return scenario.with_overrides(overrides) if overrides else scenario

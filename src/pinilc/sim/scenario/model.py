@@ -32,7 +32,7 @@ from pinilc.sim.scenario import robot as _robot
 from pinilc.sim.scenario import rules
 from pinilc.sim.scenario.keys import ROLES
 from pinilc.sim.scenario.robot import resolve_paths
-from pinilc.sim.scenario.tables import SCENARIO_KEYS, TABLE_CLASSES
+from pinilc.sim.scenario.tables import LAW_TABLES, SCENARIO_KEYS, TABLE_CLASSES
 from pinilc.sim.scenario.toml import (
     TABLES,
     flatten,
@@ -102,10 +102,13 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
             twice, or any validation error of the constructor.
         """
         with _prefix(context):
-            flat = flatten(data)
+            origin: dict = {}
+            flat = flatten(data, origin)
             if folder is not None:
                 flat = resolve_paths(flat, folder)
-            return cls(**flat)
+            scenario = cls(**flat)
+            rules.check_law_tables(scenario, origin)
+            return scenario
 
     @classmethod
     def from_toml(cls, path) -> Scenario:
@@ -190,21 +193,34 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
 
     def to_toml(self) -> str:
         """TOML text grouped in tables, one commented line per key; :meth:`from_toml` reads it
-        back to an equal scenario. Unset optional keys are written as comments."""
+        back to an equal scenario. Unset optional keys are written as comments. A law's own
+        keys are in its table ``[controller.<law>]``; one of another law than the
+        controller's set away from its default (which that table would refuse) is written as
+        a flat key before the tables."""
         lines = [f"# pinilc scenario {self.name!r}; "
                  "keys documented by pinilc.sim.scenario.describe_keys()"]
+        head, tables = [], []
+
+        def line(spec, value):
+            unit = f" [{spec.unit}]" if spec.unit else ""
+            if value is None:
+                return f"# {spec.name} = (unset: {spec.none_means}){unit}"
+            return f"{spec.name} = {toml_value(value)}  #{unit} {spec.range_text}"
+
         for table in TABLES:
-            lines += ["", f"[{table}]"]
+            tables += ["", f"[{table}]"]
+            law = LAW_TABLES.get(table)
             for spec in SCENARIO_KEYS.values():
                 if spec.table != table:
                     continue
                 value = getattr(self, spec.name)
-                unit = f" [{spec.unit}]" if spec.unit else ""
-                if value is None:
-                    lines.append(f"# {spec.name} = (unset: {spec.none_means}){unit}")
+                if law is not None and law != self.controller and value != spec.default:
+                    head.append(line(spec, value) + f" (a setting of the law {law!r})")
                 else:
-                    lines.append(f"{spec.name} = {toml_value(value)}  #{unit} {spec.range_text}")
-        return "\n".join(lines) + "\n"
+                    tables.append(line(spec, value))
+        if head:
+            lines += ["# settings of other laws than the controller's (flat keys)"] + head
+        return "\n".join(lines + tables) + "\n"
 
     # --------------------------------------------------------- derived objects
     def arm_parameters(self) -> ArmParameters:
@@ -274,6 +290,14 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
         if self.psi != "auto":
             return self.psi
         return "paper" if self.paper_robot else "regressor"
+
+    def desired_motion(self, plant):
+        """The desired motion q_d(t) in ``plant``'s coordinates (key ``trajectory``,
+        :func:`pinilc.sim.trajectory.trajectory_of`): what a law that needs it before the
+        trials (the regressor ILC's gain) is given through the scenario."""
+        from pinilc.sim.trajectory import trajectory_of
+
+        return trajectory_of(self, plant)
 
     @property
     def trajectory_form(self) -> str:

@@ -5,7 +5,8 @@ least 2 output samples. :func:`check_extensions`: the settings beyond the paper 
 default) are consistent (the control period 1/control_rate a whole number of steps dt and at
 most the duration; the cutoffs and frequencies at most the Nyquist rate of the controller's
 grid, :func:`check_rates`), and a key that does not apply to the chosen controller or plant is
-refused with the reason, never ignored. The robot's rules are in
+refused with the reason, never ignored (:func:`check_law_tables`: a key written in the table of
+another law than the controller's). The robot's rules are in
 :mod:`pinilc.sim.scenario.robot`. Each function takes the scenario and raises
 :class:`~pinilc.errors.ScenarioError` naming the key.
 """
@@ -16,7 +17,7 @@ import math
 
 from pinilc.control import CONTROLLERS
 from pinilc.errors import InvalidParameterError, ScenarioError
-from pinilc.sim.scenario.tables import SCENARIO_KEYS
+from pinilc.sim.scenario.tables import LAW_TABLES, SCENARIO_KEYS
 
 #: Relative tolerance of the "integer number of steps" checks (duration/dt, output interval/dt).
 STEP_TOLERANCE = 1e-9
@@ -209,6 +210,23 @@ def check_applies(s) -> None:
                                 "otherwise MuJoCo's clock drifts from the controller's")
 
 
-__all__ = ["ADAPTIVE_CONTROLLERS", "STEP_TOLERANCE", "check_applies",
+def check_law_tables(s, origin) -> None:
+    """A key written in a law table ``[controller.<law>]`` (``origin``: ``{key: table}``, as
+    :func:`~pinilc.sim.scenario.toml.flatten` gives) of another law than ``s.controller`` set
+    away from its default: refused, as every key that does not apply."""
+    for name, table in origin.items():
+        law = LAW_TABLES.get(table)
+        spec = SCENARIO_KEYS[name]
+        value = getattr(s, name)
+        if law is None or law == s.controller or value == spec.default:
+            continue
+        shown = "none" if spec.default is None else repr(spec.default)
+        raise ScenarioError(name, list(value) if isinstance(value, tuple) else value,
+                            f"{shown} (its default) in [{table}] unless controller = {law!r} "
+                            f"(a setting of the law {law!r}; controller {s.controller!r} does "
+                            "not read it)")
+
+
+__all__ = ["ADAPTIVE_CONTROLLERS", "STEP_TOLERANCE", "check_applies", "check_law_tables",
            "check_extensions", "check_mismatch", "check_models", "check_rates", "check_steps",
            "control_period", "steps_per_period"]

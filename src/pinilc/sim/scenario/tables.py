@@ -8,12 +8,15 @@ in the order of :data:`TABLE_CLASSES`; the table a key may be grouped in is the 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
-from pinilc.control import ADAPTATIONS
 from pinilc.control import CONTROLLERS as _CONTROLLER_CLASSES
-from pinilc.control.feedforward import FEEDFORWARD_FORMS
-from pinilc.control.joint_friction import FRICTION_COLUMNS
+from pinilc.control.adaptive_ilc import ADAPTATION_SETTINGS
+from pinilc.control.base import LEARNING_SETTINGS, PD_SETTINGS
+from pinilc.control.feedforward import FEEDFORWARD_SETTINGS
+from pinilc.control.joint_friction import FRICTION_SETTINGS
+from pinilc.errors import InvalidParameterError
 from pinilc.model.parameters import PAPER_ARM
 from pinilc.model.plant import COORDINATES, LAMBDA_CONVENTIONS
 from pinilc.model.transmission import LEAD_ANGLE_MODES, PAPER_SCREW
@@ -62,53 +65,27 @@ class ExperimentKeys:
 
 @dataclass(frozen=True)
 class ControllerKeys:
-    """[controller]: the gains of eq. (7) and the baselines, the robust updates, the sampled-data
-    controller (servo rate, delay, encoder, observer)."""
+    """[controller]: the settings the laws share -- the PD gains, eq. (7)'s gains and robust
+    updates, the feed-forward ILC's P-type gain, the friction columns, the learned feedforward
+    (each declared by its piece in :mod:`pinilc.control`) -- and the sampled-data controller
+    (servo rate, delay, encoder, observer). A setting of one law only is in that law's table,
+    ``[controller.<law>]`` (:func:`law_tables`)."""
 
-    kp: tuple[float, ...] = key(
-        (10.0, 10.0, 10.0), "joints", "diagonal of K_P, eq. (7) (§III.B: 10, 10, 10)", **NONNEG)
-    kd: tuple[float, ...] = key(
-        (10.0, 10.0, 10.0), "joints", "diagonal of K_D, eq. (7) (§III.B: 10, 10, 10)", **NONNEG)
-    gamma: tuple[float, ...] = key(
-        (15.0, 15.0, 15.0, 15.0, 15.0), "list", "diagonal of Gamma, the learning gain of theta "
-        "in eq. (7) (§III.B: 15 x 5; with psi = 'regressor' one per base parameter plus the sign "
-        "gain last)", **NONNEG)
+    kp: tuple[float, ...] = PD_SETTINGS["kp"]
+    kd: tuple[float, ...] = PD_SETTINGS["kd"]
+    gamma: tuple[float, ...] = ADAPTATION_SETTINGS["gamma"]
     sign: str = key(
         "exact", "str", "sgn(e') of phi in eq. (7): exact, or the smooth tanh(e'/sign_epsilon)",
         choices=SIGNS)
     sign_epsilon: float = key(
         1e-3, "float", "boundary-layer width of sign = 'tanh'", unit="coordinate units/s", **POS)
-    ilc_learning_gain: tuple[float, ...] = key(
-        (10.0, 10.0, 10.0), "joints", "Arimoto ILC gain L on e' (baseline arimoto_ilc)", **NONNEG)
-    ilc_position_gain: tuple[float, ...] = key(
-        (0.0, 0.0, 0.0), "joints", "Arimoto ILC gain P on e (baseline arimoto_ilc)", **NONNEG)
-    adaptation: str = key(
-        "plain", "str", "update of theta in eq. (7): 'plain' as printed, or a robust variant: "
-        "'projection' onto the box theta_bound, 'leakage' (forgetting factor), 'deadzone' (no "
-        "update while every |e'_j| < deadzone_j); see pinilc.control.robust_adaptive_ilc",
-        choices=ADAPTATIONS)
-    theta_bound: tuple[float, ...] = key(
-        (100.0, 100.0, 100.0, 100.0, 100.0), "list", "box |theta_j| <= theta_bound_j of "
-        "adaptation = 'projection' (units of theta_j)", **POS)
-    leakage: float = key(
-        0.0, "float", "forgetting factor of adaptation = 'leakage': theta_i = (1 - leakage) "
-        "theta_{i-1} + Gamma phi^T e'", low=0.0, high=1.0, high_open=True)
-    deadzone: tuple[float, ...] = key(
-        (0.0, 0.0, 0.0), "joints", "dead-zone widths of adaptation = 'deadzone' on |e'_j| (joint "
-        "1 in the coordinate's units/s, joints 2-3 in rad/s)", unit="coordinate units/s", **NONNEG)
-    regressor_rate: float | None = key(
-        None, "optional_float", "mean decay rate of the base-parameter errors of controller = "
-        "'regressor_ilc' (sets its adaptation gain; see pinilc.control.regressor_ilc)", unit="1/s",
-        none_means="20 on the paper's arm, 100 on a URDF robot", **POS)
-    friction_columns: str = key(
-        "none", "str", "joint friction columns appended to the regressor of eq. (7) "
-        "generalised (psi = 'regressor') and of the regressor ILC: 'viscous' q'_j, 'coulomb' "
-        "tanh(q'_j / friction_width), or 'both', one per joint each, so the law learns the "
-        "joints' damping and dry friction (pinilc.control.joint_friction)",
-        choices=FRICTION_COLUMNS, note="needs psi = 'regressor' with adaptive_ilc")
-    friction_width: float = key(
-        0.01, "float", "width w of the Coulomb column's smooth sign tanh(q' / w)",
-        unit="coordinate units/s", **POS)
+    ilc_position_gain: tuple[float, ...] = LEARNING_SETTINGS["ilc_position_gain"]
+    adaptation: str = ADAPTATION_SETTINGS["adaptation"]
+    theta_bound: tuple[float, ...] = ADAPTATION_SETTINGS["theta_bound"]
+    leakage: float = ADAPTATION_SETTINGS["leakage"]
+    deadzone: tuple[float, ...] = ADAPTATION_SETTINGS["deadzone"]
+    friction_columns: str = FRICTION_SETTINGS["friction_columns"]
+    friction_width: float = FRICTION_SETTINGS["friction_width"]
     control_rate: float | None = key(
         None, "optional_float", "sampled-data controller: the law evaluated from the measured e, "
         "e' at this rate and held (zero-order hold) in between; none = continuous-time law at "
@@ -133,20 +110,9 @@ class ControllerKeys:
         0.0, "float", "cutoff of the zero-phase first-order Q-filter applied to the learning "
         "memory between trials (forward-backward, unit DC gain); 0 = no filter", unit="Hz",
         **NONNEG)
-    learned_feedforward: str = key(
-        "auto", "str", "a learned feedforward beside the law: the torque the nominal model "
-        "lacked over each sample, r = u - b^ - M^ (v_(j+1) - v_j) / T, learnt from trial to "
-        "trial, f_(i+1) = Q[(1 - g) f_i + g r_i], added to the command and kept out of the "
-        "servo law's prediction (pinilc.control.feedforward); 'model' = on, 'off' = none, "
-        "'auto' = on for a sampled controller on a robot from a URDF, off on the paper's arm "
-        "(the paper's law) and under continuous control", note="'model' needs control_rate",
-        choices=FEEDFORWARD_FORMS)
-    feedforward_gain: float = key(
-        0.5, "float", "learning gain g of the learned feedforward", low=0.0, high=2.0,
-        low_open=True, high_open=True)
-    feedforward_cutoff: float = key(
-        20.0, "float", "cut-off of the learned feedforward's zero-phase Q-filter (first "
-        "order, forward-backward, unit DC gain); 0 = no filter", unit="Hz", **NONNEG)
+    learned_feedforward: str = FEEDFORWARD_SETTINGS["learned_feedforward"]
+    feedforward_gain: float = FEEDFORWARD_SETTINGS["feedforward_gain"]
+    feedforward_cutoff: float = FEEDFORWARD_SETTINGS["feedforward_cutoff"]
     disturbance_observer: float = key(
         0.0, "float", "gain g of the implicit servo law's disturbance estimate: the last "
         "sample's prediction error of the nominal model, low-pass filtered d^ <- (1 - g) d^ + g "
@@ -349,16 +315,63 @@ class RobotKeys:
         "sin/cos)", unit="rad")
 
 
+_ANNOTATIONS = {"str": str, "int": int, "float": float, "optional_float": float | None,
+                "optional_int": int | None, "names": tuple[str, ...] | None}
+
+
+def law_tables(controllers) -> dict[str, type]:
+    """``{"controller.<law>": table class}``: one frozen dataclass of the keys each law of the
+    registry ``controllers`` declares as its own (:attr:`~pinilc.control.base.Controller.
+    settings`, of the class itself), in the registry's order; laws without settings have no
+    table."""
+    out = {}
+    for name, cls in controllers.items():
+        own = vars(cls).get("settings") or {}
+        if not own:
+            continue
+        fields = []
+        for key_name, f in own.items():
+            if not isinstance(f, dataclasses.Field) or "spec" not in f.metadata:
+                raise InvalidParameterError(f"{cls.__name__}.settings[{key_name!r}]", f,
+                                            "a pinilc.settings.key(...) declaration")
+            annotation = _ANNOTATIONS.get(f.metadata["spec"].kind, tuple[float, ...])
+            fields.append((key_name, annotation,
+                           dataclasses.field(default=f.default, metadata=f.metadata)))
+        table = dataclasses.make_dataclass(f"{cls.__name__}Keys", fields, frozen=True)
+        table.__module__ = __name__
+        table.__doc__ = f"[controller.{name}]: the settings of the law {name!r} alone."
+        out[f"controller.{name}"] = table
+    return out
+
+
+#: The law tables, ``{"controller.<law>": class}`` (:func:`law_tables` of the registry).
+LAW_TABLE_CLASSES = law_tables(_CONTROLLER_CLASSES)
+#: The law each law table belongs to: ``{"controller.<law>": "<law>"}``.
+LAW_TABLES = {table: table.split(".", 1)[1] for table in LAW_TABLE_CLASSES}
+
 #: The tables, in the order of the keys (and of :meth:`Scenario.to_toml`): ``{table: class}``.
-TABLE_CLASSES = {"experiment": ExperimentKeys, "controller": ControllerKeys, "plant": PlantKeys,
-                 "screw": ScrewKeys, "arm": ArmKeys, "disturbance": DisturbanceKeys,
-                 "robot": RobotKeys}
+TABLE_CLASSES = {"experiment": ExperimentKeys, "controller": ControllerKeys,
+                 **LAW_TABLE_CLASSES, "plant": PlantKeys, "screw": ScrewKeys, "arm": ArmKeys,
+                 "disturbance": DisturbanceKeys, "robot": RobotKeys}
+
+
+def _collect(tables) -> dict[str, KeySpec]:
+    out: dict[str, KeySpec] = {}
+    for table, cls in tables.items():
+        for name, spec in specs_of(cls, table).items():
+            if name in out:
+                raise InvalidParameterError(f"[{table}] key", name, "a key name no other table "
+                                            f"declares (it is a key of [{out[name].table}]); "
+                                            "keys are flat")
+            out[name] = spec
+    return out
+
 
 #: Metadata of every key, in field order: ``{name: KeySpec}`` (name, table and default are the
 #: field's).
-SCENARIO_KEYS: dict[str, KeySpec] = {name: spec for table, cls in TABLE_CLASSES.items()
-                                     for name, spec in specs_of(cls, table).items()}
+SCENARIO_KEYS: dict[str, KeySpec] = _collect(TABLE_CLASSES)
 
-__all__ = ["CONTROLLERS", "ENCODER_COUNTS_MAX", "EXTERNAL_PLANTS", "MUJOCO_INTEGRATORS", "PLANTS",
-           "SCENARIO_KEYS", "SEED_MAX", "TABLE_CLASSES", "ArmKeys", "ControllerKeys",
+__all__ = ["CONTROLLERS", "ENCODER_COUNTS_MAX", "EXTERNAL_PLANTS", "LAW_TABLES",
+           "LAW_TABLE_CLASSES", "MUJOCO_INTEGRATORS", "PLANTS", "SCENARIO_KEYS", "SEED_MAX",
+           "TABLE_CLASSES", "law_tables", "ArmKeys", "ControllerKeys",
            "DisturbanceKeys", "ExperimentKeys", "PlantKeys", "RobotKeys", "ScrewKeys"]

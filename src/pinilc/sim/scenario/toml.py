@@ -3,19 +3,22 @@ and the markdown table of every key.
 
 A TOML file may group keys in the tables of :data:`TABLES` purely for readability;
 :func:`flatten` turns it into flat ``{key: value}``, and a key in the wrong table, or given twice,
-is an error. Nothing here builds a :class:`~pinilc.sim.scenario.model.Scenario`: the constructor
-validates the values.
+is an error. A law's own keys are in its table ``[controller.<law>]`` (:data:`LAW_TABLES`); such
+a key written in ``[controller]`` (the form before the law tables) is read with a
+:class:`DeprecationWarning` naming its table. Nothing here builds a
+:class:`~pinilc.sim.scenario.model.Scenario`: the constructor validates the values.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Mapping
 
 from pinilc.errors import PinilcError, ScenarioError
 from pinilc.sim.scenario.keys import KeySpec, _num, _suggest
-from pinilc.sim.scenario.tables import SCENARIO_KEYS, TABLE_CLASSES
+from pinilc.sim.scenario.tables import LAW_TABLES, SCENARIO_KEYS, TABLE_CLASSES
 
 try:  # Python >= 3.11
     import tomllib as _toml
@@ -95,8 +98,29 @@ def unknown_key(key, value, table: str | None = None) -> ScenarioError:
                          "the keys are listed by pinilc.sim.scenario.describe_keys()")
 
 
-def flatten(data: Mapping) -> dict:
-    """Flat ``{key: value}`` from a mapping of keys and tables; rejects misplaced keys."""
+def moved_to_law_table(key: str, table: str | None) -> bool:
+    """True (with a :class:`DeprecationWarning` naming the key and its table) for a law's own
+    key given in ``[controller]``: read as if it were in its ``[controller.<law>]`` table."""
+    if table != "controller" or key not in SCENARIO_KEYS:
+        return False
+    home = SCENARIO_KEYS[key].table
+    if home not in LAW_TABLES:
+        return False
+    warnings.warn(f"scenario key `{key}` in [controller]: it is a setting of the law "
+                  f"{LAW_TABLES[home]!r} and belongs in its table [{home}] (read from "
+                  f"[controller] as if written there; write it in [{home}])",
+                  DeprecationWarning, stacklevel=4)
+    return True
+
+
+def flatten(data: Mapping, origin: dict | None = None) -> dict:
+    """Flat ``{key: value}`` from a mapping of keys and tables; rejects misplaced keys.
+
+    A table ``[controller.<law>]`` is the mapping ``{"controller": {"<law>": {...}}}`` (or the
+    key ``"controller.<law>"``). ``origin``, if given, receives ``{key: table}`` of the keys
+    read from a law table (:func:`pinilc.sim.scenario.rules.check_law_tables` refuses those
+    of another law than the controller's).
+    """
     if not isinstance(data, Mapping):
         raise ScenarioError("scenario", data, "a mapping of keys (and tables of keys)")
     flat: dict = {}
@@ -106,7 +130,7 @@ def flatten(data: Mapping) -> dict:
         if key not in SCENARIO_KEYS:
             raise unknown_key(key, value, table)
         spec = SCENARIO_KEYS[key]
-        if table is not None and spec.table != table:
+        if table is not None and spec.table != table and not moved_to_law_table(key, table):
             raise ScenarioError(key, value, f"`{key}` in table [{spec.table}] or at top level, "
                                 f"not in [{table}]")
         if key in flat:
@@ -116,6 +140,23 @@ def flatten(data: Mapping) -> dict:
                                 f"here at {second})")
         flat[key] = value
         where[key] = table
+        if origin is not None and table in LAW_TABLES:
+            origin[key] = table
+
+    def put_table(table, value):
+        for sub, v in value.items():
+            if isinstance(v, Mapping):
+                nested = f"{table}.{sub}"
+                if nested in LAW_TABLES:
+                    put_table(nested, v)
+                    continue
+                if table == "controller":
+                    raise ScenarioError(f"[{nested}]", v, "a law table: one of "
+                                        + (", ".join(f"[{t}]" for t in LAW_TABLES) or "none")
+                                        + _suggest(nested, LAW_TABLES))
+                raise ScenarioError(f"{table}.{sub}", v, "a key = value; tables do not nest "
+                                    "(except the law tables [controller.<law>])")
+            put(sub, v, table)
 
     for key, value in data.items():
         if isinstance(value, Mapping):
@@ -127,10 +168,7 @@ def flatten(data: Mapping) -> dict:
                 raise ScenarioError(f"[{key}]", value,
                                     "one of the tables " + ", ".join(f"[{t}]" for t in TABLES)
                                     + _suggest(key, TABLES))
-            for sub, v in value.items():
-                if isinstance(v, Mapping):
-                    raise ScenarioError(f"{key}.{sub}", v, "a key = value; tables do not nest")
-                put(sub, v, key)
+            put_table(key, value)
         else:
             put(key, value, None)
     return flat
@@ -150,8 +188,9 @@ def parse_override(text: str) -> tuple[str, object]:
                             "a string 'key=value', e.g. 'friction=0.19' or 'kp=[5, 5, 5]'")
     key, raw = (part.strip() for part in text.split("=", 1))
     if "." in key:
-        table, key = key.split(".", 1)
-        if key in SCENARIO_KEYS and SCENARIO_KEYS[key].table != table:
+        table, key = key.rsplit(".", 1)
+        if key in SCENARIO_KEYS and SCENARIO_KEYS[key].table != table \
+                and not moved_to_law_table(key, table):
             raise ScenarioError(f"{table}.{key}", raw,
                                 f"key `{key}` in table [{SCENARIO_KEYS[key].table}] "
                                 f"(write {SCENARIO_KEYS[key].table}.{key} or just {key})")
@@ -222,5 +261,5 @@ def describe_keys() -> str:
     return "\n".join(rows) + "\n"
 
 
-__all__ = ["TABLES", "context", "describe_keys", "flatten", "parse_override", "read_toml",
-           "toml_module", "toml_value", "unknown_key"]
+__all__ = ["TABLES", "context", "describe_keys", "flatten", "moved_to_law_table",
+           "parse_override", "read_toml", "toml_module", "toml_value", "unknown_key"]
