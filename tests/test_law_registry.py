@@ -47,8 +47,6 @@ def test_control_imports_nothing_of_the_layers_above():
     assert _imports_above("control") == []
 
 
-@pytest.mark.xfail(strict=True, reason="model/identification.py's report() imports "
-                   "pinilc.output.markdown for its table")
 def test_model_imports_nothing_of_the_layers_above():
     assert _imports_above("model") == []
 

@@ -1,4 +1,4 @@
-"""pinilc.output.markdown: the one set of table and number helpers of the reports."""
+"""pinilc.markdown: the one set of table and number helpers of the reports."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pinilc.output.markdown import MISSING, cell, fmt, table, verdict
+from pinilc.markdown import MISSING, cell, fmt, table, verdict
 
 
 @pytest.mark.parametrize("x, digits, expected", [

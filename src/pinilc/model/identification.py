@@ -57,7 +57,7 @@ class Identification:
 
     def report(self, reference: dict[str, float] | None = None) -> str:
         """A Markdown table of the estimates (with the ``reference`` values where given)."""
-        from pinilc.output.markdown import fmt, table
+        from pinilc.markdown import fmt, table
 
         ref = reference or {}
         rows = [[f"`{k}`", fmt(p), fmt(s)] + ([fmt(ref[k]) if k in ref else ""]

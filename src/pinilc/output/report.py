@@ -11,10 +11,10 @@ import math
 import os
 from pathlib import Path
 
-from pinilc.output.markdown import fmt as _fmt
-from pinilc.output.markdown import machine as _machine
-from pinilc.output.markdown import table as _table
-from pinilc.output.markdown import verdict as _verdict
+from pinilc.markdown import fmt as _fmt
+from pinilc.markdown import machine as _machine
+from pinilc.markdown import table as _table
+from pinilc.markdown import verdict as _verdict
 
 JOINT1_UNIT = {"screw_angle": "rad", "nut_position": "m", "direct": "m"}
 

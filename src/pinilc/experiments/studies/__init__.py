@@ -80,7 +80,7 @@ from pinilc.experiments.studies.actuator import sampled_gain_bound, torque_need
 from pinilc.experiments.studies.mismatch import MISMATCH_CASES, MISMATCH_CONTROLLERS
 from pinilc.experiments.studies.robust import RECOMMENDED, ROBUST_SETTINGS
 from pinilc.experiments.studies.running import default_workers, run_many, summarise, with_engine
-from pinilc.output.markdown import machine, table
+from pinilc.markdown import machine, table
 
 #: every study: name -> (module, one-line description)
 STUDIES = {m.__name__.rsplit(".", 1)[1]: (m, m.DESCRIPTION)

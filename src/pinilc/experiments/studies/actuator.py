@@ -7,7 +7,7 @@ import numpy as np
 
 from pinilc.experiments.studies.drawing import engines_line, figure, semilog, status_text
 from pinilc.experiments.studies.running import QUICK, engine_counts, metric_array
-from pinilc.output.markdown import fmt, table
+from pinilc.markdown import fmt, table
 from pinilc.sim.scenario import COORDINATES, Scenario
 from pinilc.sim.trial import evaluate_law
 

@@ -21,7 +21,7 @@ from pinilc.experiments.studies.running import (
     integration_floor,
     metric_array,
 )
-from pinilc.output.markdown import fmt, table
+from pinilc.markdown import fmt, table
 from pinilc.sim.scenario import COORDINATES, Scenario
 
 TITLE = "Long-run learning: 50 iterations of eq. (7)"

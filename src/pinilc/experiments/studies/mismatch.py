@@ -8,7 +8,7 @@ import numpy as np
 
 from pinilc.experiments.studies.drawing import figure, opening, status_text
 from pinilc.experiments.studies.running import QUICK, engine_counts, metric_array
-from pinilc.output.markdown import fmt, table
+from pinilc.markdown import fmt, table
 from pinilc.sim.scenario import Scenario
 
 TITLE = "Model mismatch: +-20 % masses, lengths, friction"

@@ -10,7 +10,7 @@ import numpy as np
 
 from pinilc.experiments.studies.drawing import figure, iteration_axis, semilog
 from pinilc.experiments.studies.running import J1_UNIT, QUICK, default_workers, with_engine
-from pinilc.output.markdown import fmt, table
+from pinilc.markdown import fmt, table
 from pinilc.sim.engines import select_engine
 from pinilc.sim.scenario import COORDINATES, Scenario
 

@@ -8,7 +8,7 @@ import numpy as np
 from pinilc.control.regressor_ilc import default_rate
 from pinilc.experiments.studies.drawing import figure, iteration_axis, semilog, status_text
 from pinilc.experiments.studies.running import QUICK, integration_floor, metric_array
-from pinilc.output.markdown import fmt, table
+from pinilc.markdown import fmt, table
 from pinilc.sim.scenario import COORDINATES, Scenario
 
 TITLE = "Full-dynamics parameterisation: regressor ILC vs eq. (7)"

@@ -20,7 +20,7 @@ from pinilc.experiments.studies.drawing import (
     status_text,
 )
 from pinilc.experiments.studies.running import QUICK, engine_counts, integration_floor, metric_array
-from pinilc.output.markdown import fmt, table, verdict
+from pinilc.markdown import fmt, table, verdict
 from pinilc.sim.scenario import Scenario
 
 TITLE = "Bring your own arm: the paper's experiment on the UR5 and the Panda"

@@ -20,7 +20,7 @@ from pinilc.experiments.studies.running import (
     engine_counts,
     metric_array,
 )
-from pinilc.output.markdown import fmt, table
+from pinilc.markdown import fmt, table
 from pinilc.sim.scenario import Scenario
 
 TITLE = "Robust adaptive laws: projection, leakage, dead zone"

@@ -9,7 +9,7 @@ import numpy as np
 
 from pinilc.experiments.studies.drawing import engines_line, figure, iteration_axis, semilog
 from pinilc.experiments.studies.running import J1_UNIT, engine_counts, metric_array
-from pinilc.output.markdown import fmt, table
+from pinilc.markdown import fmt, table
 from pinilc.sim.scenario import COORDINATES, Scenario
 
 TITLE = "Servo-rate control: the adaptive ILC sampled at 1-10 kHz"

@@ -29,7 +29,7 @@ from pinilc.experiments.studies.drawing import (
     semilog,
 )
 from pinilc.experiments.studies.running import engine_counts, metric_array
-from pinilc.output.markdown import fmt, table, verdict
+from pinilc.markdown import fmt, table, verdict
 from pinilc.sim.scenario import Scenario
 
 TITLE = "Learning what the model does not know: unknown masses, friction, damping and payloads"
