@@ -116,7 +116,8 @@ run_experiment(s.replace(engine="compiled"))
 t1 = time.perf_counter()
 run_experiment(s.replace(engine="pinocchio"))
 t2 = time.perf_counter()
-st = [codegen.load_engine(e).run_trial.stats for e in ("compiled", "pinocchio")]
+from pinilc.sim.setup import prepare
+st = [prepare(s.replace(engine=e)).module.run_trial.stats for e in ("compiled", "pinocchio")]
 print(json.dumps({"compiled_s": t1 - t0, "pinocchio_s": t2 - t1,
                   "hits": sum(sum(x.cache_hits.values()) for x in st),
                   "misses": sum(sum(x.cache_misses.values()) for x in st)}))

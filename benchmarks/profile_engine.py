@@ -53,7 +53,6 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="time in the loop [s]")
     args = ap.parse_args(argv)
     os.environ["PINILC_CACHE_DIR"] = tempfile.mkdtemp(prefix="pinilc-profile-")
-    from pinilc.sim.engines import codegen
     from pinilc.sim.scenario import Scenario
     from pinilc.sim.simulate import run_experiment
 
@@ -67,7 +66,9 @@ def main(argv=None) -> int:
     while time.perf_counter() - t0 < args.seconds:
         run_experiment(scenario)
         runs += 1
-    lines = perf_map_lines(codegen.load_engine("compiled"))
+    from pinilc.sim.setup import prepare
+
+    lines = perf_map_lines(prepare(scenario).module)  # the variant the experiment ran
     path = f"/tmp/perf-{os.getpid()}.map"
     with open(path, "w", encoding="utf-8") as f:
         for i, (address, name) in enumerate(lines):

@@ -289,7 +289,8 @@ def test_cache_works_across_processes():
     run_experiment(short(duration=0.01, iterations=1, engine="compiled"))
     script = (
         NEW_PROCESS_RUN +
-        "st = codegen.load_engine('compiled').run_trial.stats\n"
+        "from pinilc.sim.setup import prepare\n"
+        "st = prepare(s).module.run_trial.stats  # the variant the run used\n"
         "print(sum(st.cache_hits.values()), sum(st.cache_misses.values()))\n")
     hits, misses = (int(x) for x in in_a_new_process(script).split()[-2:])
     assert hits >= 1 and misses == 0, f"second process: {hits} cache hits, {misses} misses"
@@ -302,7 +303,8 @@ def test_a_continuous_run_calls_only_its_entry_point_and_a_sampled_run_the_other
     ``run_sampled``."""
     script = (
         NEW_PROCESS_RUN +
-        "m = codegen.load_engine('compiled')\n"
+        "from pinilc.sim.setup import prepare\n"
+        "m = prepare(s).module  # the variant of the run's law and settings\n"
         "print(len(m.run_trial.overloads), len(m.run_sampled.overloads),\n"
         "      len(m.control_sample.overloads))\n"
         "run_experiment(s.replace(control_rate=2000.0))\n"

@@ -8,6 +8,10 @@ branch per kind, to the ``law`` / ``commit`` of the class's :attr:`~pinilc.contr
 Controller.law_module`) and compiled by numba like hand-written code. A kind outside the
 registry makes :func:`law` return ``(0.0, UNKNOWN_LAW, kind)`` (:mod:`pinilc.status`), which
 the step reports (:func:`failure_message`); nothing falls through to another law.
+
+:func:`module_source` writes the same dispatch as a module's text, for every law or for one
+(``only``: the other kinds are unknown laws there): :mod:`pinilc.sim.engines.codegen` compiles
+an engine for one law from it.
 """
 
 from __future__ import annotations
@@ -30,11 +34,16 @@ def law_module(cls):
     return importlib.import_module(cls.law_module or cls.__module__)
 
 
-def dispatch_source(controllers=None) -> tuple[str, dict]:
+def dispatch_source(controllers=None, only=None) -> tuple[str, dict]:
     """The source of :func:`law` and :func:`commit` for the registry ``controllers`` (default:
     :data:`~pinilc.control.CONTROLLERS`) and the globals it names (``law_<kind>``,
-    ``commit_<kind>``)."""
+    ``commit_<kind>``). With ``only`` (a registry name) the source has that law's branch alone:
+    every other kind is an unknown law."""
     controllers = CONTROLLERS if controllers is None else controllers
+    if only is not None and only not in controllers:
+        from pinilc.errors import InvalidParameterError
+
+        raise InvalidParameterError("law", only, "one of " + ", ".join(controllers))
     names: dict = {"UNKNOWN_LAW": status.UNKNOWN_LAW}
     law_lines = [f"def law({_LAW_ARGS}):",
                  '    """The law of ``P.kind`` (see :mod:`pinilc.control.base`)."""',
@@ -43,7 +52,9 @@ def dispatch_source(controllers=None) -> tuple[str, dict]:
                     '    """The commit of ``P.kind``: the command into ``u``, the memory row '
                     '``k`` updated."""',
                     "    kind = P.kind"]
-    for kind, cls in enumerate(controllers.values()):
+    for kind, (name, cls) in enumerate(controllers.items()):
+        if only is not None and name != only:
+            continue
         module = law_module(cls)
         names[f"law_{kind}"] = module.law
         names[f"commit_{kind}"] = module.commit
@@ -54,6 +65,24 @@ def dispatch_source(controllers=None) -> tuple[str, dict]:
                          "        return"]
     law_lines.append("    return 0.0, UNKNOWN_LAW, float(kind)  # not a law of the registry")
     return "\n".join(law_lines + ["", ""] + commit_lines) + "\n", names
+
+
+def module_source(only=None, controllers=None) -> str:
+    """The text of a module holding :func:`law` and :func:`commit` (numba functions) for
+    every law of ``controllers`` (default: the registry) or, with ``only``, for that law alone
+    (:func:`dispatch_source`): each law's functions imported from its module by name."""
+    controllers = CONTROLLERS if controllers is None else controllers
+    source, names = dispatch_source(controllers, only)
+    lines = ['"""The law dispatch of pinilc.control.laws, for '
+             + ("every law" if only is None else f"the law {only!r} alone") + '."""', "",
+             "from pinilc.jit import jit"]
+    for kind, (name, cls) in enumerate(controllers.items()):
+        if only is None or name == only:
+            module = law_module(cls).__name__
+            lines.append(f"from {module} import commit as commit_{kind}, law as law_{kind}")
+    lines += ["", f"UNKNOWN_LAW = {int(names['UNKNOWN_LAW'])}", "", ""]
+    return "\n".join(lines) + source.replace("\ndef ", "\n@jit\ndef ").replace(
+        "def law(", "@jit\ndef law(", 1)
 
 
 def _build():
@@ -77,4 +106,4 @@ def failure_message(kind: int, value: float) -> str:
 
 
 __all__ = ["LAWS", "SOURCE", "commit", "dispatch_source", "failure_message", "law",
-           "law_module"]
+           "law_module", "module_source"]

@@ -21,16 +21,13 @@ import time
 import numpy as np
 
 from pinilc import status
-from pinilc.control import make_controller
 from pinilc.errors import SimulationError
 from pinilc.sim import work
 from pinilc.sim.disturbance import draw_amplitudes
-from pinilc.sim.engines import codegen, select_engine
 from pinilc.sim.entries import array_entries
-from pinilc.sim.plants import build_plant
 from pinilc.sim.results import Experiment, Trial
 from pinilc.sim.runtime import ControllerFault
-from pinilc.sim.trial import TrialSetup
+from pinilc.sim.setup import prepare
 
 
 class BuiltinPlant:
@@ -38,28 +35,19 @@ class BuiltinPlant:
     Python under a held command: ``reset``, then ``advance(u, steps)`` per control period."""
 
     def __init__(self, scenario):
-        if scenario.control_rate is None:
-            scenario = scenario.replace(control_rate=1.0 / scenario.dt)
-        self.scenario = scenario
-        plant = build_plant(scenario)
-        nominal = build_plant(scenario, nominal=True) if scenario.mismatched else plant
-        ctrl = make_controller(scenario, nominal)  # only for the settings' law flags
-        engine = select_engine(scenario, plant=plant, nominal=nominal)
-        self.engine = engine
-        self._module = codegen.load_engine(engine)
-        self._setup = setup = TrialSetup(scenario, plant, nominal, ctrl)
-        self.plant = plant
+        run = prepare(scenario, role="plant")  # at its control rate (1 / dt when it has none)
+        self.scenario = run.scenario
+        self.engine = run.engine
+        self._module = run.module
+        self._setup = setup = run.trial
+        self.plant = run.plant
         self.n = setup.n
-        self.timestep = float(scenario.dt)
+        self.timestep = float(run.scenario.dt)
         self._callback = None
-        if engine == "pinocchio":
+        if run.engine == "pinocchio":
             import weakref
 
-            from pinilc.sim.engines.pinocchio import Dynamics
-
-            cb = Dynamics(plant, nominal, 0, setup.work, setup.nominal_arrays, None)
-            cb.__enter__()
-            self._callback = weakref.finalize(self, cb.__exit__, None, None, None)
+            self._callback = weakref.finalize(self, run.open_dynamics().close)
         self._W = setup.work
         self._entries = array_entries(self._module)
         self._mem = np.zeros((1, 1))

@@ -79,14 +79,12 @@ from time import perf_counter
 import numpy as np
 
 from pinilc import status
-from pinilc.control import make_controller
 from pinilc.errors import InvalidParameterError, PinilcError, ResultFormatError
 from pinilc.sim import learned_state, servo
-from pinilc.sim.engines import codegen, select_engine
 from pinilc.sim.entries import array_entries, measurement
 from pinilc.sim.learned_state import STATE_FORMAT, STATE_SCHEMA
-from pinilc.sim.plants import build_plant
-from pinilc.sim.trial import TrialSetup, status_message
+from pinilc.sim.setup import prepare
+from pinilc.sim.trial import status_message
 from pinilc.validation import check_positive
 
 #: what a fault does (``on_fault``)
@@ -156,9 +154,8 @@ class ServoController:
         from pinilc.model.plant import coordinate_units
         if on_fault not in FAULT_POLICIES:
             raise InvalidParameterError("on_fault", on_fault, "one of 'raise', 'hold'")
-        if scenario.control_rate is None:
-            # the controller runs at a rate; without one, at every integration step
-            scenario = scenario.replace(control_rate=1.0 / scenario.dt)
+        run = prepare(scenario, role="controller")
+        scenario = run.scenario  # at its control rate (1 / dt when it has none)
         self.scenario = scenario
         self.on_fault = on_fault
         if deadline is not None:
@@ -168,14 +165,13 @@ class ServoController:
         self.deadline = deadline
         self._on_build = on_build
         self._built = False
-        nominal = build_plant(scenario, nominal=True)
+        nominal = run.nominal
         self.nominal = nominal
-        ctrl = make_controller(scenario, nominal)
-        servo.apply_gains(ctrl, scenario, nominal)
+        ctrl = run.controller
         self.law = ctrl
-        self.engine = select_engine(scenario, plant=nominal, nominal=nominal)
-        self._module = codegen.load_engine(self.engine)
-        setup = TrialSetup(scenario, nominal, nominal, ctrl)
+        self.engine = run.engine
+        self._module = run.module
+        setup = run.trial
         self._setup = setup
         self.n = setup.n
         self.hold = setup.hold
@@ -204,13 +200,8 @@ class ServoController:
         # under "hold" every command returned is saturated at the safe command's limits
         self._bounded = on_fault == "hold" and bool(np.isfinite(self.safe_limit).any())
         self._callback = None
-        if self.engine == "pinocchio":
-            from pinilc.sim.engines.pinocchio import Dynamics
-
-            cb = Dynamics(nominal, nominal, setup.settings.needs, setup.controller_work,
-                          setup.nominal_arrays, ctrl.columns)
-            cb.__enter__()
-            self._callback = weakref.finalize(self, cb.__exit__, None, None, None)
+        if run.engine == "pinocchio":
+            self._callback = weakref.finalize(self, run.open_dynamics().close)
         S = setup.controller_settings
         # the records as one-element arrays to the array entries (pinilc.sim.entries)
         self._entries = array_entries(self._module)

@@ -1,28 +1,26 @@
 """Running an experiment: the iteration loop around the one trial driver, on either engine.
 
-:func:`run_experiment` builds the plant (and, under model mismatch, the nominal model the
-controller believes in), the controller, the step's settings (:class:`~pinilc.sim.trial.
-TrialSetup`) and the disturbance draws, then runs the trials on the engine that
-:func:`pinilc.sim.engines.select_engine` names. Both engines are the same compiled driver
+:func:`run_experiment` sets the run up (:func:`pinilc.sim.setup.prepare`: the plant and,
+under model mismatch, the nominal model the controller believes in, the controller, the step's
+settings and the engine :func:`pinilc.sim.engines.select_engine` names, for the controller's
+law) and draws the disturbances, then runs the trials. Both engines are the same compiled driver
 (:mod:`pinilc.sim.engines.kernel`) over the same step (:mod:`pinilc.sim.step`, whose docstring
 describes the discretisation); they differ only in where M(q) and the bias come from.
 """
 
 from __future__ import annotations
 
-import contextlib
 import time
 
-from pinilc.control import make_controller
 from pinilc.model.plant import Plant
 from pinilc.sim import servo
 from pinilc.sim.disturbance import draw_amplitudes
-from pinilc.sim.engines import build, codegen, select_engine
-from pinilc.sim.engines.pinocchio import Dynamics
+from pinilc.sim.engines import build
 from pinilc.sim.plants import build_plant
 from pinilc.sim.results import Experiment
 from pinilc.sim.scenario.tables import EXTERNAL_PLANTS
-from pinilc.sim.trial import Q_LIMIT, V_LIMIT, TrialSetup
+from pinilc.sim.setup import prepare
+from pinilc.sim.trial import Q_LIMIT, V_LIMIT
 
 
 def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | None = None,
@@ -52,31 +50,12 @@ def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | Non
     if scenario.plant in EXTERNAL_PLANTS:
         return _run_on_external(scenario, plant, nominal, controller, progress, on_build)
     t0 = time.perf_counter()
-    plant = build_plant(scenario) if plant is None else plant
-    if nominal is None and scenario.mismatched:
-        nominal = build_plant(scenario, nominal=True)  # the controller keeps the nominal model
-    nominal = plant if nominal is None else nominal
-    engine = select_engine(scenario, plant=plant, nominal=nominal)
-    ctrl = make_controller(scenario, nominal) if controller is None else controller
-    if controller is None:
-        servo.apply_gains(ctrl, scenario, nominal)  # servo_bandwidth (off by default)
-    setup = TrialSetup(scenario, plant, nominal, ctrl)
-    driver = codegen.load_engine(engine)
+    run = prepare(scenario, plant=plant, nominal=nominal, controller=controller)
+    ctrl, setup, engine = run.controller, run.trial, run.engine
     ctrl.begin_experiment(setup.n_steps, scenario.iterations)
     amps = draw_amplitudes(scenario.iterations, scenario.disturbance_amplitude, scenario.seed)
-    callbacks = contextlib.ExitStack()
-    if engine == "pinocchio":
-        cols = ctrl.columns
-        needs = setup.settings.needs
-        callbacks.enter_context(Dynamics(plant, nominal, needs, setup.work,
-                                         setup.nominal_arrays, cols))
-        if setup.hold:
-            # the sampled controller's record: the nominal model at its measured state
-            callbacks.enter_context(Dynamics(nominal, nominal, needs, setup.controller_work,
-                                             setup.nominal_arrays, cols))
-    with callbacks:
-        trials, status, message = _run_trials(scenario, setup, ctrl, driver, amps, progress,
-                                               on_build)
+    with run.open_dynamics():
+        trials, status, message = _run_trials(scenario, run, amps, progress, on_build)
     # what the controller's setup reports (the regressor ILC's unadapted directions)
     message = "; ".join(m for m in (message, ctrl.setup_note) if m)
     return Experiment(scenario=scenario, trials=trials, status=status, message=message,
@@ -108,7 +87,8 @@ def _run_on_external(scenario, plant, nominal, controller, progress, on_build=No
     return run_loop(ctrl, external, progress=progress)
 
 
-def _run_trials(scenario, setup, ctrl, driver, amps, progress, on_build):
+def _run_trials(scenario, run_setup, amps, progress, on_build):
+    setup, ctrl, driver = run_setup.trial, run_setup.controller, run_setup.module
     trials = []
     status, message = "ok", ""
     # the sampled regime is an entry of its own: a continuous run never compiles it
@@ -120,10 +100,7 @@ def _run_trials(scenario, setup, ctrl, driver, amps, progress, on_build):
             progress(i, 0.0)
         dm = float(amps[i - 1])
         rec, theta = setup.new_records()
-        args = (setup.settings.record, setup.controller_settings.record, setup.law.record,
-                setup.work.record, setup.controller_work.record, setup.nominal_arrays.record,
-                ctrl.mem_prev, ctrl.mem, ctrl.state, setup.table, rec, theta, setup.par,
-                setup.npar, dm, setup.records_theta)
+        args = run_setup.trial_args(dm, rec, theta)
         if i == 1:
             build.ensure_built(driver, args, on_build, entry)
         result = run(*args)

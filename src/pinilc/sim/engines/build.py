@@ -19,16 +19,17 @@ build, if due, under a lock on the engine module (``fcntl.flock`` on
 ``<cache>/locks/<module>.lock``), so that parallel processes (a study's pool, a sweep's
 workers, pytest-xdist) build each signature once: the others wait and load it from the cache.
 It calls ``on_build(engine)`` first -- where the command line prints :func:`build_note` -- and
-keeps the measured time (``<cache>/build_seconds.json``) for the next note's estimate,
-:func:`expected_seconds`. The builder writes its pid and start time into the lock file; a
-process that finds the lock held says so (``on_wait``, by default :func:`print_wait_note` when
-``on_build`` is given) before it waits.
+keeps the measured time (``<cache>/build_seconds.json``, one entry per variant and entry point,
+:func:`build_key`) for the next note's estimate, :func:`expected_seconds`. The builder writes
+its pid and start time into the lock file; a process that finds the lock held says so
+(``on_wait``, by default :func:`print_wait_note` when ``on_build`` is given) before it waits.
 """
 
 from __future__ import annotations
 
 import ast
 import contextlib
+import contextvars
 import functools
 import hashlib
 import json
@@ -51,6 +52,11 @@ except ImportError:  # pragma: no cover - Windows: no lock, parallel builds may 
 #: continuous driver in its own process on a quiet 2-core machine (2026-12-20, numba's compile
 #: events: compiled 72-76 s, Pinocchio 69 s)
 DEFAULT_SECONDS = {"compiled": 75.0, "pinocchio": 70.0}
+#: build time [s] of an engine's variant for one law (``engine/law/folds``,
+#: :func:`pinilc.sim.engines.codegen.variant_name`) when none was measured on this machine: the
+#: costliest continuous one, eq. (7) implicit, in a fresh cache (2026-12-21, 2-core machine,
+#: 38 s of CPU; benchmarks/bench_build.py); the Pinocchio engine's taken to be the same
+VARIANT_SECONDS = {"compiled": 40.0, "pinocchio": 40.0}
 #: the measured build times, in the cache directory
 RECORD_NAME = "build_seconds.json"
 #: the cached entry points of an engine module (:mod:`pinilc.sim.engines.kernel`): continuous
@@ -202,10 +208,12 @@ def is_cached(driver, args, entry: str = ENTRY_POINT) -> bool:
             or sig in cached_signatures(driver.__file__, entry))
 
 
-def is_built(engine: str, entry: str = ENTRY_POINT) -> bool:
-    """Whether numba's cache holds any compiled ``entry`` of ``engine`` (a first call of a new
-    signature may still compile; :func:`is_cached` tells for given arguments)."""
-    return bool(cached_signatures(codegen.engine_path(engine), entry))
+def is_built(engine: str, entry: str = ENTRY_POINT, law: str | None = None,
+             folds=None) -> bool:
+    """Whether numba's cache holds any compiled ``entry`` of ``engine`` (for every law, or its
+    variant for ``law`` with ``folds``; a first call of a new signature may still compile:
+    :func:`is_cached` tells for given arguments)."""
+    return bool(cached_signatures(codegen.engine_path(engine, law=law, folds=folds), entry))
 
 
 #: how long a process that finds the build lock held, but no builder named in it, keeps trying
@@ -336,7 +344,7 @@ def ensure_built(driver, args, on_build=None, entry: str = ENTRY_POINT,
         on_wait = print_wait_note
     dispatcher = getattr(driver, entry)
     sig = signature(driver, args, entry)
-    key = build_key(driver.ENGINE, entry)
+    key = build_key(getattr(driver, "VARIANT", driver.ENGINE), entry)
     waiting = None if on_wait is None else functools.partial(on_wait, driver.ENGINE)
     with _module_lock(Path(driver.__file__), waiting) as lock:
         if sig in cached_signatures(driver.__file__, entry):  # built by another process meanwhile
@@ -344,7 +352,11 @@ def ensure_built(driver, args, on_build=None, entry: str = ENTRY_POINT,
             return None
         lock.announce(key)
         if on_build is not None:
-            on_build(driver.ENGINE)
+            token = _BUILDING.set(key)  # the note's estimate is this variant's
+            try:
+                on_build(driver.ENGINE)
+            finally:
+                _BUILDING.reset(token)
         t0 = time.perf_counter()
         dispatcher.compile(sig)  # numba saves it in the cache, still under the lock
         seconds = time.perf_counter() - t0
@@ -396,9 +408,13 @@ def check_cache() -> Path:
     return path
 
 
+#: the build key of the build whose ``on_build`` runs (for :func:`build_note`'s estimate)
+_BUILDING: contextvars.ContextVar = contextvars.ContextVar("pinilc_building", default=None)
+
+
 def build_key(engine: str, entry: str = ENTRY_POINT) -> str:
-    """The name a build's time is kept under: the engine, or ``engine:entry`` for an entry
-    other than the continuous driver."""
+    """The name a build's time is kept under: the engine (or its variant, ``engine/law``), or
+    ``engine:entry`` for an entry other than the continuous driver."""
     return engine if entry == ENTRY_POINT else f"{engine}:{entry}"
 
 
@@ -418,7 +434,9 @@ def expected_seconds(engine: str) -> tuple[float, str]:
     measured = _records().get(engine)
     if measured is not None:
         return measured, "its last build on this machine"
-    return DEFAULT_SECONDS[engine.split(":")[0]], "measured on a 2-core machine"
+    variant = engine.split(":")[0]
+    base, _, law = variant.partition("/")
+    return (VARIANT_SECONDS if law else DEFAULT_SECONDS)[base], "measured on a 2-core machine"
 
 
 def record_build(engine: str, seconds: float) -> None:
@@ -430,8 +448,15 @@ def record_build(engine: str, seconds: float) -> None:
 
 
 def build_note(engine: str) -> str:
-    """The sentence announcing a build of ``engine``."""
-    seconds, source = expected_seconds(engine)
+    """The sentence announcing a build of ``engine`` (within :func:`ensure_built`'s
+    ``on_build``, the estimate and the law are those of the variant being built)."""
+    key = _BUILDING.get()
+    if key is None or key.split(":")[0].partition("/")[0] != engine:
+        key = engine
+    seconds, source = expected_seconds(key)
+    law = key.split(":")[0].partition("/")[2]
+    if law:
+        source += f", for the law {law!r}"
     return (f"building the {engine} engine once for this machine, about {seconds:.0f} s "
             f"({source}); later runs load it from {codegen.cache_dir()}")
 
@@ -472,6 +497,7 @@ def print_wait_note(engine: str, holder: dict | None = None, stream=None) -> Non
 
 
 __all__ = ["CACHE_PROBE_BYTES", "DEFAULT_SECONDS", "ENTRY_POINT", "ENTRY_POINTS", "RECORD_NAME",
+           "VARIANT_SECONDS",
            "WAIT_GRACE", "build_key", "build_note", "cached_signatures", "check_cache",
            "ensure_built", "expected_seconds",
            "index_files", "is_built", "is_cached", "lock_holder", "lock_path", "print_note",

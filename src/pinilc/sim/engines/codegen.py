@@ -28,6 +28,23 @@ in a tree), so an edit of a docstring or a comment keeps the key and the machine
 already written under a key is kept, not rewritten (numba would see a new file and compile
 again). :mod:`pinilc.sim.engines.build` tells from numba's cache files whether a build is due.
 
+**Variants: one law, its settings folded.** ``load_engine(engine, law=name, folds=...)`` loads
+the *variant* of the engine for one law of the registry: the law dispatch it compiles
+(:func:`pinilc.control.laws.module_source` with ``only``, a module ``pinilc_law_<law>_<hash>``)
+has that law's branch alone, and a record whose ``P.kind`` is another law gets
+``UNKNOWN_LAW``. The step's modules that reach the dispatch or read a setting it folds
+(:data:`LAW_CALLERS`) are written beside it with their imports of the dispatch and of each
+other redirected to the copies (:func:`variant_sources`), and each ``S.<field>`` of ``folds``
+(:data:`FOLDABLE`) reading a module constant, so that numba prunes the branches a run cannot
+take (and does not compile the solvers only they call); the engine module's import of the step
+is redirected the same way. Every copy ends with the digest of every compiled source and is
+named by the hash of its text, and the engine module's key covers its text (which names the
+copies) and every compiled source, so each variant is cached under its own key. The copies
+that do not reach the dispatch (the solvers) and the dispatch itself are cached by numba
+function by function, so a variant of another law with the same folds loads the solvers.
+``load_engine(engine)`` (no law) is the engine for every law, nothing folded: the driver's text
+with the engine's line alone.
+
 The cache directory is ``$PINILC_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/pinilc/engines``
 (default ``~/.cache/pinilc/engines``); without a usable home directory (``HOME`` unset and a
 uid without a passwd entry, as in a container run with ``--user``) or a writable one, a folder
@@ -128,6 +145,19 @@ def _is_module(name: str) -> bool:
 #: every module whose numba functions the driver compiles (part of the cache key): derived
 #: from the imports, :func:`kernel_sources`
 KERNEL_SOURCES = kernel_sources()
+#: the law dispatch the driver compiles
+LAWS_MODULE = "pinilc.control.laws"
+#: the modules of the step a variant compiles copies of, in import order (each imports only
+#: the dispatch and those before it): the ones that call the law dispatch (directly or through
+#: each other) and the ones that read a folded setting (:data:`FOLDABLE`)
+LAW_CALLERS = ("pinilc.sim.inclusion", "pinilc.sim.implicit", "pinilc.sim.step",
+               "pinilc.sim.servo")
+#: the settings fields (:func:`pinilc.sim.work.settings_dtype`, booleans) a variant may fold
+#: into constants, with their letters in a variant's name (upper case: True): in the copies of
+#: :data:`LAW_CALLERS` every ``S.<field>`` reads a module constant instead, so numba prunes
+#: the branches not taken before it types them (the solvers they call are not compiled)
+FOLDABLE = {"implicit": "i", "use_tanh": "t", "switching": "s", "symmetric": "y",
+            "limited": "l"}
 
 
 def cache_dir() -> Path:
@@ -445,15 +475,198 @@ def cached_dynamics_source() -> str:
     return text
 
 
-def engine_source(engine: str = "compiled") -> str:
-    """The engine module's text: the driver's, under a do-not-edit header, with the engine's
-    line of where ``dynamics`` comes from."""
+def _engine_line(engine: str) -> str | None:
+    """The engine's line of where ``dynamics`` comes from (None: the driver's own)."""
     if engine == "compiled":
-        line = f"from {dynamics_module_name()} import {', '.join(GENERATED)}  {ENGINE_MARK}"
-    elif engine == "pinocchio":
-        line = None  # the driver's own line
-    else:
-        raise InvalidParameterError("engine", engine, "'compiled' or 'pinocchio'")
+        return f"from {dynamics_module_name()} import {', '.join(GENERATED)}  {ENGINE_MARK}"
+    if engine == "pinocchio":
+        return None  # the driver's own line
+    raise InvalidParameterError("engine", engine, "'compiled' or 'pinocchio'")
+
+
+def redirect_imports(text: str, renames: dict[str, str]) -> str:
+    """``text`` with its module-level imports of the modules in ``renames`` (``{pinilc module:
+    generated module}``) importing the generated ones instead; every other line as it was.
+
+    ``from a import b`` where ``a`` is renamed imports from the new module; where ``a.b`` is
+    renamed, ``b`` becomes ``import <new> as b`` (the other names of the line stay).
+
+    Raises
+    ------
+    ModelError
+        If ``text`` imports a renamed module in a form not covered (``import a.b``).
+    """
+    tree = ast.parse(text)
+    lines = text.split("\n")
+    edits = []
+    for node in tree.body:
+        if isinstance(node, ast.Import):
+            if any(a.name in renames for a in node.names):
+                raise ModelError("engine variant", f"line {node.lineno}: write the import of "
+                                 "a step module as 'from ... import ...'")
+            continue
+        if not isinstance(node, ast.ImportFrom) or node.level or node.module is None:
+            continue
+        base = node.module
+        names = [(a.name, a.asname) for a in node.names]
+        if base in renames:
+            new = ["from " + renames[base] + " import " + ", ".join(
+                n if a is None else f"{n} as {a}" for n, a in names)]
+        else:
+            moved = [(n, a) for n, a in names if f"{base}.{n}" in renames]
+            if not moved:
+                continue
+            kept = [(n, a) for n, a in names if (n, a) not in moved]
+            new = ["from " + base + " import " + ", ".join(
+                n if a is None else f"{n} as {a}" for n, a in kept)] if kept else []
+            new += [f"import {renames[f'{base}.{n}']} as {a or n}" for n, a in moved]
+        comment = lines[node.end_lineno - 1].partition("#")[2]
+        if comment and new:
+            new[-1] += "  #" + comment
+        edits.append((node.lineno - 1, node.end_lineno, new))
+    for start, end, new in sorted(edits, reverse=True):
+        lines[start:end] = new
+    return "\n".join(lines)
+
+
+def _short_hash(text: str) -> str:
+    return hashlib.sha256(normalised_source(text).encode("utf-8")).hexdigest()[:12]
+
+
+def law_tag(law: str) -> str:
+    """A law's name as it appears in file names (letters, digits and ``_``)."""
+    return "".join(c if c.isalnum() or c == "_" else "_" for c in law)
+
+
+def _folds(folds) -> tuple[tuple[str, bool], ...]:
+    """``folds`` (a mapping or pairs of :data:`FOLDABLE` fields and values) in a canonical
+    order."""
+    items = dict(folds or {})
+    unknown = sorted(set(items) - set(FOLDABLE))
+    if unknown:
+        raise InvalidParameterError("folds", unknown, "fields of " + ", ".join(FOLDABLE))
+    return tuple((f, bool(items[f])) for f in FOLDABLE if f in items)
+
+
+def fold_tag(folds) -> str:
+    """The letters of ``folds`` (:data:`FOLDABLE`; upper case: True), '' for none."""
+    return "".join(FOLDABLE[f].upper() if v else FOLDABLE[f] for f, v in _folds(folds))
+
+
+def fold_settings(text: str, folds) -> str:
+    """``text`` with every ``S.<field>`` of ``folds`` reading the module constant
+    ``FOLD_<field>`` (defined at its end)."""
+    folds = _folds(folds)
+    if not folds:
+        return text
+    import re
+
+    for field, _ in folds:
+        text = re.sub(rf"\bS\.{field}\b", f"FOLD_{field}", text)
+    tree = ast.parse(text)
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and node.attr in FOLDABLE
+                and isinstance(node.ctx, ast.Store)):  # pragma: no cover - never written
+            raise ModelError("engine variant", f"line {node.lineno} writes a setting")
+    lines = ["", "", "# the settings this variant folds (pinilc.sim.engines.codegen)"]
+    lines += [f"FOLD_{field} = {value}" for field, value in folds]
+    return text.rstrip("\n") + "\n" + "\n".join(lines) + "\n"
+
+
+def cached_jit_line() -> str:
+    """The assignment of :data:`pinilc.jit.jit` (its one statement of the step's compile
+    options) with ``cache=True``: the decorator of a shared copy's numba functions."""
+    tree = ast.parse(_source_text("pinilc.jit"))
+    for node in tree.body:
+        if (isinstance(node, ast.Assign) and [getattr(t, "id", None) for t in node.targets]
+                == ["jit"] and isinstance(node.value, ast.Call)):
+            call = node.value
+            call.keywords = [k for k in call.keywords if k.arg != "cache"]
+            call.keywords.append(ast.keyword(arg="cache", value=ast.Constant(True)))
+            return "jit = " + ast.unparse(call)
+    raise ModelError("pinilc.jit", "has no 'jit = njit(...)' statement")  # pragma: no cover
+
+
+def _cached_decorator(text: str) -> str:
+    """``text`` with its ``jit`` (imported from :mod:`pinilc.jit`) numba's on-disk cached
+    form (:func:`cached_jit_line`)."""
+    tree = ast.parse(text)
+    lines = text.split("\n")
+    for node in tree.body:
+        if (isinstance(node, ast.ImportFrom) and node.module == "pinilc.jit" and not node.level
+                and any(a.name == "jit" and a.asname is None for a in node.names)):
+            kept = [a.name if a.asname is None else f"{a.name} as {a.asname}"
+                    for a in node.names if not (a.name == "jit" and a.asname is None)]
+            new = [f"from pinilc.jit import {', '.join(kept)}"] if kept else []
+            new += ["from numba import njit", cached_jit_line()]
+            lines[node.lineno - 1:node.end_lineno] = new
+            return "\n".join(lines)
+    return text
+
+
+def sources_digest(sources: dict[str, str] | None = None) -> bytes:
+    """The SHA-256 over every compiled source (``{module name: source text}``; default: the
+    installed files of :data:`KERNEL_SOURCES`), each in its :func:`normalised_source` form."""
+    if sources is None:
+        sources = {name: _source_text(name) for name in KERNEL_SOURCES}
+    h = hashlib.sha256()
+    for name in sorted(sources):
+        h.update(name.encode("utf-8"))
+        h.update(_digest(sources[name]))
+    return h.digest()
+
+
+def variant_sources(law: str, folds=None,
+                    sources: dict[str, str] | None = None) -> tuple[dict[str, str], dict[str, str]]:
+    """The generated modules of the variant for ``law`` (a registry name) with ``folds``
+    (:data:`FOLDABLE` fields and their values), in import order, and the renames they make.
+
+    Every module ends with ``SOURCES_KEY``, :func:`sources_digest` of ``sources``, and is
+    named by the hash of its text, so a change to any compiled source names new modules. The
+    copies that do not reach the dispatch (the solvers, :mod:`pinilc.sim.implicit`) are the
+    same text for every law: their numba functions are cached on disk by numba
+    (:func:`cached_jit_line`), so that the variants of other laws with the same folded
+    settings load them instead of compiling them; the law's dispatch is cached the same way,
+    for the law's variants with other settings.
+
+    Returns
+    -------
+    (modules, renames)
+        ``{generated module name: text}``: the law dispatch for ``law`` alone, then the copies
+        of :data:`LAW_CALLERS`, each importing the dispatch and the copies before it, with the
+        settings of ``folds`` folded; and ``{pinilc module: generated module name}``.
+    """
+    from pinilc.control import laws
+
+    tag = law_tag(law)
+    stamp = f'\n\nSOURCES_KEY = "{sources_digest(sources).hex()[:32]}"\n'
+    # the dispatch of one law, cached by numba: shared by the law's variants of other settings
+    text = _cached_decorator(laws.module_source(only=law)).rstrip("\n") + stamp
+    name = f"pinilc_law_{tag}_{_short_hash(text)}"
+    modules = {name: text}
+    renames = {LAWS_MODULE: name}
+    bound = {LAWS_MODULE}  # the modules that reach the dispatch
+    for caller in LAW_CALLERS:
+        text = redirect_imports(_source_text(caller), renames)
+        reach = _pinilc_imports(caller) & bound
+        if reach:
+            bound.add(caller)
+        else:
+            text = _cached_decorator(text)
+        text = fold_settings(text, folds).rstrip("\n") + stamp
+        short = caller.rpartition(".")[2]
+        name = (f"pinilc_{short}_{tag}_{_short_hash(text)}" if reach
+                else f"pinilc_{short}_{_short_hash(text)}")
+        modules[name] = text
+        renames[caller] = name
+    return modules, renames
+
+
+def engine_source(engine: str = "compiled", law: str | None = None, folds=None) -> str:
+    """The engine module's text: the driver's, under a do-not-edit header, with the engine's
+    line of where ``dynamics`` comes from; for ``law`` (a registry name) also its import of the
+    step redirected to the law's copies (:func:`variant_sources`)."""
+    line = _engine_line(engine)
     template = KERNEL_TEMPLATE.read_text(encoding="utf-8")
     lines = template.split("\n")
     marked = [i for i, text in enumerate(lines) if text.endswith(ENGINE_MARK)]
@@ -461,10 +674,28 @@ def engine_source(engine: str = "compiled") -> str:
         raise ModelError(str(KERNEL_TEMPLATE), f"needs exactly one line marked {ENGINE_MARK!r}")
     if line is not None:
         lines[marked[0]] = line
-    header = (f"# Generated by pinilc.sim.engines.codegen: the {engine} engine (the driver of\n"
+    body = "\n".join(lines)
+    what = f"the {engine} engine"
+    if law is not None:
+        body = redirect_imports(body, variant_sources(law, folds)[1])
+        what += f" for the law {law!r} alone"
+        if fold_tag(folds):
+            what += f", settings {fold_tag(folds)} folded"
+    elif folds:
+        raise InvalidParameterError("folds", dict(folds), "none without a law")
+    header = (f"# Generated by pinilc.sim.engines.codegen: {what} (the driver of\n"
               "# pinilc/sim/engines/kernel.py, its line marked 'engine: dynamics' the engine's).\n"
               "# Do not edit; delete the cache directory to rebuild.\n")
-    return header + "\n".join(lines)
+    return header + body
+
+
+def variant_name(engine: str, law: str | None = None, folds=None) -> str:
+    """The name of an engine's variant: ``engine``, or ``engine/law`` for one law's, with
+    ``/<letters>`` of its folded settings (:func:`fold_tag`)."""
+    if law is None:
+        return engine
+    tag = fold_tag(folds)
+    return f"{engine}/{law}/{tag}" if tag else f"{engine}/{law}"
 
 
 def _key_text(engine: str, text: str) -> str:
@@ -490,22 +721,22 @@ def engine_key(text: str, sources: dict[str, str] | None = None) -> str:
         16 hex digits of the SHA-256 of every :func:`normalised_source` (docstrings, comments
         and layout do not count).
     """
-    if sources is None:
-        sources = {name: _source_text(name) for name in KERNEL_SOURCES}
     h = hashlib.sha256(_digest(text))
-    for name in sorted(sources):
-        h.update(name.encode("utf-8"))
-        h.update(_digest(sources[name]))
+    h.update(sources_digest(sources))
     return h.hexdigest()[:16]
 
 
-def engine_path(engine: str = "compiled", text: str | None = None) -> Path:
-    """Where the engine module is stored."""
-    text = engine_source(engine) if text is None else text
-    return cache_dir() / f"pinilc_{engine}_{engine_key(_key_text(engine, text))}.py"
+def engine_path(engine: str = "compiled", text: str | None = None,
+                law: str | None = None, folds=None) -> Path:
+    """Where the engine module (for every law, or its variant for ``law`` alone with
+    ``folds``) is stored."""
+    text = engine_source(engine, law, folds) if text is None else text
+    stem = engine if law is None else "_".join(x for x in (engine, law_tag(law),
+                                                            fold_tag(folds)) if x)
+    return cache_dir() / f"pinilc_{stem}_{engine_key(_key_text(engine, text))}.py"
 
 
-def write_engine(engine: str = "compiled") -> Path:
+def write_engine(engine: str = "compiled", law: str | None = None, folds=None) -> Path:
     """Write the engine module into the cache directory unless it holds the same code.
 
     A file under the same key whose text differs only in docstrings, comments or layout is
@@ -517,8 +748,8 @@ def write_engine(engine: str = "compiled") -> Path:
     pathlib.Path
         The module's path (:func:`engine_path`).
     """
-    text = engine_source(engine)
-    path = engine_path(engine, text)
+    text = engine_source(engine, law, folds)
+    path = engine_path(engine, text, law, folds)
     if not _holds_same_code(path, text):
         atomic_write(path, text)
     return path
@@ -541,14 +772,27 @@ def _holds_same_code(path: Path, text: str) -> bool:
 _LOCK = threading.Lock()
 
 
-def load_engine(engine: str = "compiled") -> ModuleType:
+def load_engine(engine: str = "compiled", law: str | None = None, folds=None) -> ModuleType:
     """Write (if absent) and import an engine module; numba compiles it lazily, cached on disk.
+
+    Parameters
+    ----------
+    engine : str
+        ``"compiled"`` or ``"pinocchio"``.
+    law : str, optional
+        A registry name (:data:`pinilc.control.CONTROLLERS`): the engine's variant that
+        compiles that law alone (see the module docstring). Default: every law.
+    folds : mapping, optional
+        With ``law``: settings (:data:`FOLDABLE`) the variant takes as constants; it must run
+        only records with these values (:mod:`pinilc.sim.setup` picks them from the records).
 
     Returns
     -------
     module
-        With ``run_trial`` (the driver) and ``dynamics``; the compiled one also the generated
-        ``mass_matrix``, ``bias``, ``coriolis``, ``gravity``, ``regressor``.
+        With ``run_trial`` (the driver), ``dynamics``, ``ENGINE``, ``VARIANT``
+        (:func:`variant_name`) and ``FOLDS`` (the folded settings, a dict); the compiled one
+        also the generated ``mass_matrix``, ``bias``,
+        ``coriolis``, ``gravity``, ``regressor``.
 
     Raises
     ------
@@ -556,21 +800,27 @@ def load_engine(engine: str = "compiled") -> ModuleType:
         If numba is not installed.
     """
     with _LOCK:  # threads of one process (e.g. a threaded Dask worker) share one module
-        return _load_engine(engine)
+        return _load_engine(engine, law, _folds(folds) if law is not None else folds)
 
 
-@functools.lru_cache(maxsize=4)
-def _load_engine(engine: str) -> ModuleType:
+@functools.lru_cache(maxsize=64)
+def _load_engine(engine: str, law: str | None = None, folds=None) -> ModuleType:
     try:
         import numba  # noqa: F401
     except ImportError as e:  # pragma: no cover - numba is a dependency
         raise OptionalDependencyError("numba", "fast", f"The {engine} engine") from e
+    _engine_line(engine)  # an unknown engine is refused before anything is written
     if engine == "compiled":
         _import_file(cache_dir() / f"{dynamics_module_name()}.py", cached_dynamics_source())
-    path = write_engine(engine)
+    if law is not None:
+        for name, text in variant_sources(law, folds)[0].items():
+            _import_file(cache_dir() / f"{name}.py", text)
+    path = write_engine(engine, law, folds)
     module = _exec_file(path)
     if getattr(module, "ENGINE", None) != engine:  # pragma: no cover - driver broken
         raise ModelError(str(path), f"its dynamics are not the {engine} engine's")
+    module.VARIANT = variant_name(engine, law, folds)
+    module.FOLDS = dict(folds or ())
     return module
 
 
@@ -600,7 +850,9 @@ def _exec_file(path: Path) -> ModuleType:
     return module
 
 
-__all__ = ["CACHE_ENV", "ENGINE_MARK", "GENERATED", "KERNEL_ROOTS", "KERNEL_SOURCES", "cache_dir",
-           "cached_dynamics_source", "dynamics_module_name", "dynamics_source", "engine_key",
-           "engine_path", "engine_source", "kernel_sources", "load_engine", "normalised_source",
-           "write_engine"]
+__all__ = ["CACHE_ENV", "ENGINE_MARK", "FOLDABLE", "GENERATED", "KERNEL_ROOTS",
+           "KERNEL_SOURCES", "LAWS_MODULE", "LAW_CALLERS", "cache_dir", "cached_dynamics_source",
+           "cached_jit_line", "dynamics_module_name", "dynamics_source", "engine_key",
+           "engine_path", "engine_source", "fold_settings", "fold_tag", "kernel_sources",
+           "law_tag", "load_engine", "normalised_source", "redirect_imports", "sources_digest",
+           "variant_name", "variant_sources", "write_engine"]

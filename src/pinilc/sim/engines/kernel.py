@@ -9,7 +9,8 @@ evaluated inside the loop
 :func:`pinilc.sim.engines.pinocchio.dynamics`). It caches the module under a key of its text and
 of every source it compiles. The driver is the same for both engines: everything a step does is
 in :mod:`pinilc.sim.step`. As it stands this file is the Pinocchio engine's text (its line imports
-Pinocchio's ``dynamics``), valid Python with no placeholder.
+Pinocchio's ``dynamics``), valid Python with no placeholder. An engine's variant for one law
+also has its import of ``servo`` and ``step`` redirected to the variant's copies of them.
 """
 
 from __future__ import annotations
