@@ -120,7 +120,7 @@ def test_folded_settings_read_constants_in_the_copies():
 def test_the_set_up_folds_what_the_records_hold():
     for kw in ({}, {"sign": "tanh"}, {"scheme": "explicit", "controller": "pd"}):
         sc = Scenario.paper().replace(duration=0.01, iterations=1, **kw)
-        run = run_setup.prepare(sc)
+        run = run_setup.prepare(sc, variant=True)
         S = run.trial.settings.record
         assert run.module.FOLDS == {f: bool(S[f]) for f in codegen.FOLDABLE}, kw
         assert run.module.VARIANT == codegen.variant_name("compiled", sc.controller,
