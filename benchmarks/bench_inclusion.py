@@ -28,14 +28,14 @@ import time
 import numpy as np
 from numba import njit
 
-from pinilc.sim.inclusion import (
+from pinilc.sim.kernel.inclusion import (
     ENUMERATION_MAX_N,
     SIGN_TOL,
     SOLVED,
     active_set_sign_inclusion,
     enumerate_sign_patterns,
 )
-from pinilc.sim.solvers import system_record
+from pinilc.sim.kernel.solvers import system_record
 
 #: the step size of the synthetic integration [s]
 H = 1e-3

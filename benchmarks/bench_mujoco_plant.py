@@ -18,7 +18,7 @@ import time
 import mujoco
 import numpy as np
 
-from pinilc.sim.mujoco_plant import MujocoPlant
+from pinilc.sim.plants.mujoco_plant import MujocoPlant
 from pinilc.sim.scenario import Scenario
 
 

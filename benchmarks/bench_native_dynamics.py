@@ -30,11 +30,11 @@ from pinilc.control.base import NEED_BIAS, NEED_MASS, nominal_dtype
 from pinilc.model import chain
 from pinilc.model.robots import available_robots
 from pinilc.records import Record
-from pinilc.sim import work
 from pinilc.sim.engines import native
 from pinilc.sim.engines.pinocchio import Dynamics
-from pinilc.sim.plants import build_plant
-from pinilc.sim.runtime import ServoController
+from pinilc.sim.kernel import work
+from pinilc.sim.plants.build import build_plant
+from pinilc.sim.runtime.controller import ServoController
 from pinilc.sim.scenario import Scenario
 
 BLOCKS = 7

@@ -30,8 +30,8 @@ import numpy as np
 import pinocchio as pin
 
 from pinilc.model.robots import available_robots
-from pinilc.sim.loop import BuiltinPlant, run_loop
-from pinilc.sim.runtime import ServoController
+from pinilc.sim.runtime.controller import ServoController
+from pinilc.sim.runtime.loop import BuiltinPlant, run_loop
 from pinilc.sim.scenario import Scenario
 
 
@@ -148,7 +148,7 @@ def main(engine: str = "auto", latency_only: bool = False) -> None:
               f"{'met' if us <= target else 'NOT met'})")
     latency_table(engine)
     try:
-        from pinilc.sim.mujoco_plant import MujocoPlant
+        from pinilc.sim.plants.mujoco_plant import MujocoPlant
     except ImportError:
         print("mujoco not installed: loop comparison skipped")
         return

@@ -27,9 +27,9 @@ import time
 from numba import njit
 
 from pinilc.control import laws, make_controller
-from pinilc.sim import implicit, step
 from pinilc.sim.engines import codegen
-from pinilc.sim.plants import build_plant
+from pinilc.sim.kernel import implicit, step
+from pinilc.sim.plants.build import build_plant
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.trial import TrialSetup
 

@@ -98,7 +98,7 @@ def recv_exact(sock, size: int) -> bytes:
 
 # ---------------------------------------------------------------------------- the controller
 def controller_main(args) -> int:
-    from pinilc.sim.runtime import ServoController
+    from pinilc.sim.runtime.controller import ServoController
 
     sock = socket.socket(fileno=int(args.fd))
     ctrl = ServoController.from_scenario(scenario_of(args), on_fault="hold")
@@ -155,9 +155,9 @@ class Plant:
     def __init__(self, scenario):
         import mujoco
 
-        from pinilc.sim.mujoco_plant import MujocoPlant
-        from pinilc.sim.plants import build_plant
-        from pinilc.sim.trajectory import trajectory_of
+        from pinilc.sim.plants.build import build_plant
+        from pinilc.sim.plants.mujoco_plant import MujocoPlant
+        from pinilc.sim.trajectories.motion import trajectory_of
 
         self.mujoco = mujoco
         self.model = MujocoPlant.from_scenario(scenario).model

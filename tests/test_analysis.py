@@ -16,7 +16,7 @@ from pinilc.model.parameters import ArmParameters
 from pinilc.model.transmission import ScrewNut
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
-from pinilc.sim.trajectory import PaperTrajectory
+from pinilc.sim.trajectories.motion import PaperTrajectory
 
 #: eq. (4) grid entries vs ScrewNut evaluated one by one (same arithmetic: rounding only)
 RTOL_LAMBDA = 1e-14

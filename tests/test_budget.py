@@ -7,7 +7,7 @@ import pytest
 
 from pinilc.model.robots import available_robots
 from pinilc.sim import budget
-from pinilc.sim.results import ARRAY_FIELDS, METRIC_NAMES
+from pinilc.sim.results.experiment import ARRAY_FIELDS, METRIC_NAMES
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from pinilc.cli import main
-from pinilc.sim.results import Experiment
+from pinilc.sim.results.experiment import Experiment
 
 
 def run_cli(*args):

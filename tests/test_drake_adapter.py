@@ -70,7 +70,7 @@ def _python_loop(scenario, trials):
     """The same trials as a Python loop over DrakePlant: ``step`` at t_j = j T, then the
     plant advanced T / h steps under the command."""
     from pinilc import ServoController
-    from pinilc.sim.drake_plant import DrakePlant
+    from pinilc.sim.plants.drake_plant import DrakePlant
 
     ctrl = ServoController.from_scenario(scenario)
     plant = DrakePlant.from_scenario(scenario)
@@ -142,8 +142,8 @@ def _own_plant(scenario):
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
 
-    from pinilc.sim.plants import build_plant
-    from pinilc.sim.simulator_urdf import drake_urdf, root_link
+    from pinilc.sim.plants.build import build_plant
+    from pinilc.sim.plants.simulator_urdf import drake_urdf, root_link
 
     nominal = build_plant(scenario, nominal=True)
     plant = MultibodyPlant(time_step=scenario.dt)
@@ -277,7 +277,7 @@ def test_the_system_refuses_a_motor_torque_and_an_unknown_port():
 
     from pinilc import ServoController
     from pinilc.drake import ServoControllerSystem
-    from pinilc.sim.drake_plant import DrakePlant
+    from pinilc.sim.plants.drake_plant import DrakePlant
 
     plant = DrakePlant.from_scenario(Scenario(coordinate="direct")).plant
     ctrl = ServoController.from_scenario(Scenario(coordinate="direct", control_rate=1000.0))

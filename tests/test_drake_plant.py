@@ -1,5 +1,5 @@
-"""The Drake plant (pinilc.sim.drake_plant): the scenario's true plant in a second independent
-simulator, driven by pinilc.ServoController through run_loop as MuJoCo's is.
+"""The Drake plant (pinilc.sim.plants.drake_plant): the scenario's true plant in a second
+independent simulator, driven by pinilc.ServoController through run_loop as MuJoCo's is.
 
 Its references are Pinocchio's CRBA / RNEA / ABA (the rigid-body dynamics), the MuJoCo plant
 (the same experiments on another simulator) and pinilc's own plant (what MuJoCo cannot model).
@@ -18,8 +18,8 @@ pytest.importorskip("mujoco")
 
 from pinilc.errors import InvalidParameterError, OptionalDependencyError  # noqa: E402
 from pinilc.model.robots import available_robots  # noqa: E402
-from pinilc.sim.drake_plant import DrakePlant  # noqa: E402
-from pinilc.sim.results import Experiment  # noqa: E402
+from pinilc.sim.plants.drake_plant import DrakePlant  # noqa: E402
+from pinilc.sim.results.experiment import Experiment  # noqa: E402
 from pinilc.sim.scenario import Scenario  # noqa: E402
 from pinilc.sim.simulate import build_plant, run_experiment  # noqa: E402
 

@@ -1,7 +1,7 @@
 """The two engines against each other, the generated dynamics against Pinocchio, the solvers,
 the engine policy and the engine cache.
 
-Both engines run the same compiled driver and step (pinilc.sim.step) and the same laws; they
+Both engines run the same compiled driver and step (pinilc.sim.kernel.step) and the same laws; they
 differ only in where M(q) and the bias come from (the code generated from the SymPy model, or
 Pinocchio's CRBA / nonLinearEffects and the nominal model's terms). Short trials (0.05-0.3 s,
 2 iterations) keep the file fast.
@@ -40,12 +40,12 @@ from pinilc.model.arm import Arm
 from pinilc.model.plant import COORDINATES
 from pinilc.model.regressor import arm_base_parameters
 from pinilc.sim.engines import ENGINES, codegen, compiled_refusal, select_engine
-from pinilc.sim.inclusion import solve_linear
-from pinilc.sim.results import ARRAY_FIELDS, METRIC_NAMES
+from pinilc.sim.kernel.inclusion import solve_linear
+from pinilc.sim.kernel.solvers import decoupled_solve, linear_solve, sign_inclusion, tanh_equation
+from pinilc.sim.kernel.step import SCHEMES, SIGNS
+from pinilc.sim.results.experiment import ARRAY_FIELDS, METRIC_NAMES
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
-from pinilc.sim.solvers import decoupled_solve, linear_solve, sign_inclusion, tanh_equation
-from pinilc.sim.step import SCHEMES, SIGNS
 
 RTOL_SGN = 1e-10
 RTOL_TANH = 1e-6

@@ -7,10 +7,10 @@ import pytest
 
 from pinilc.control import make_controller
 from pinilc.model.robots import available_robots, load_robot
-from pinilc.sim.excitation import excitation_condition, optimise_exciting
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import build_plant
-from pinilc.sim.trajectory import SineTrajectory, check_limits, trajectory_of
+from pinilc.sim.trajectories.excitation import excitation_condition, optimise_exciting
+from pinilc.sim.trajectories.motion import SineTrajectory, check_limits, trajectory_of
 
 pytestmark = pytest.mark.skipif(not available_robots().get("ur5"),
                                 reason="example-robot-data is not installed")

@@ -15,7 +15,7 @@ import scipy.io
 
 from pinilc.errors import InvalidParameterError, OptionalDependencyError, ResultFormatError
 from pinilc.output import export
-from pinilc.sim.results import Experiment, Trial
+from pinilc.sim.results.experiment import Experiment, Trial
 from pinilc.sim.scenario import Scenario
 
 JOINT_FIELDS = ("q", "v", "qd", "vd", "e", "edot", "tau")

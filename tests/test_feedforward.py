@@ -16,7 +16,7 @@ from pinilc.control import make_controller
 from pinilc.control.feedforward import LearnedFeedforward, q_pole, zero_phase
 from pinilc.errors import ScenarioError
 from pinilc.model.robots import available_robots
-from pinilc.sim.plants import build_plant
+from pinilc.sim.plants.build import build_plant
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
 

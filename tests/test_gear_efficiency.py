@@ -11,7 +11,7 @@ import pytest
 from pinilc.errors import InvalidParameterError, ScenarioError
 from pinilc.model.robots import available_robots
 from pinilc.model.transmission import Gear, ScrewNut
-from pinilc.sim.plants import build_plant
+from pinilc.sim.plants.build import build_plant
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
 
@@ -143,9 +143,9 @@ def test_the_engine_and_mujoco_agree_on_a_lossy_gear(control_rate):
     friction constraint, the command of the same step) in pinilc's loop; both far from the
     lossless run. The sampled regime is the servo loop MuJoCo runs."""
     pytest.importorskip("mujoco")
-    from pinilc.sim.loop import run_loop
-    from pinilc.sim.mujoco_plant import MujocoPlant
-    from pinilc.sim.runtime import ServoController
+    from pinilc.sim.plants.mujoco_plant import MujocoPlant
+    from pinilc.sim.runtime.controller import ServoController
+    from pinilc.sim.runtime.loop import run_loop
 
     sc = _geared(control_rate=1000.0, dt=1e-4)
     regime = sc if control_rate else sc.replace(control_rate=None)

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from pinilc.sim.inclusion import (
+from pinilc.sim.kernel.inclusion import (
     ENUMERATION_MAX_N,
     SIGN_TOL,
     SINGULAR,
@@ -36,7 +36,7 @@ from pinilc.sim.inclusion import (
     enumerate_sign_patterns,
     solve_sign_inclusion,
 )
-from pinilc.sim.solvers import sign_inclusion, system_record
+from pinilc.sim.kernel.solvers import sign_inclusion, system_record
 
 RTOL_W = 1e-10
 ATOL_SIGMA = 1e-10

@@ -112,8 +112,8 @@ def test_the_feed_forward_ilc_laws_share_one_law():
 
 
 def test_servo_bandwidth_sets_the_gains_of_a_law_that_declares_them():
-    from pinilc.sim.plants import build_plant
-    from pinilc.sim.servo import apply_gains
+    from pinilc.sim.kernel.servo import apply_gains
+    from pinilc.sim.plants.build import build_plant
 
     sc = Scenario.paper().replace(servo_bandwidth=[20.0, 20.0, 20.0], control_rate=2000.0,
                                   servo_law="implicit")
@@ -202,9 +202,10 @@ def test_the_engine_key_covers_the_dispatch_and_every_registered_law(monkeypatch
 
 def test_the_regressor_ilc_default_motion_is_the_papers_to_the_bit():
     """RegressorILC's default desired motion (control/ holds no import of sim/) gives the
-    numbers of pinilc.sim.trajectory.PaperTrajectory, and from_scenario takes the scenario's."""
+    numbers of pinilc.sim.trajectories.motion.PaperTrajectory, and from_scenario takes the
+    scenario's."""
     from pinilc.control.regressor_ilc import PaperMotion
-    from pinilc.sim.trajectory import PaperTrajectory
+    from pinilc.sim.trajectories.motion import PaperTrajectory
 
     t = np.linspace(0.0, 4.0, 4001)
     for name in ("position", "velocity", "acceleration"):

@@ -15,9 +15,9 @@ import pytest
 
 from pinilc import cli
 from pinilc.errors import InvalidParameterError, PinilcError, ResultFormatError
-from pinilc.sim import learned_state
-from pinilc.sim.loop import BuiltinPlant
-from pinilc.sim.runtime import ServoController
+from pinilc.sim.runtime import learned_state
+from pinilc.sim.runtime.controller import ServoController
+from pinilc.sim.runtime.loop import BuiltinPlant
 from pinilc.sim.scenario import SCENARIO_KEYS, Scenario
 
 #: a short sampled controller whose trials run to their end (as tests/test_runtime.py's SAFE)
@@ -27,7 +27,7 @@ SAFE = dict(duration=0.3, dt=5e-5, control_rate=2000.0, disturbance_amplitude=0.
 
 def _logged_trial(ctrl, plant):
     """Run one trial of ``ctrl`` on ``plant`` and return its log."""
-    from pinilc.sim.log_learning import TrialLog
+    from pinilc.sim.runtime.log_learning import TrialLog
 
     q0, v0, _ = ctrl.desired(0.0)
     plant.reset(q0, v0)
@@ -92,7 +92,7 @@ def test_learn_refuses_the_same_log_twice_naming_its_trial(learnt, tmp_path, cap
     learnt_once = state.read_bytes()
     assert ServoController.load(state).learnt_logs[0]["trial"] == 2
     # the same data in another format is the same log
-    from pinilc.sim.log_learning import read_log
+    from pinilc.sim.runtime.log_learning import read_log
 
     again = read_log(log)
     np.savez(tmp_path / "trial2.npz", t=again.t, q=again.q, v=again.v, u=again.u)
@@ -119,7 +119,7 @@ def test_learn_writes_the_table_then_the_state_and_names_both(learnt, tmp_path, 
 def test_learn_passes_force_and_units_factor_on(learnt, tmp_path, capsys):
     """A log without units whose commands are 1000 x the controller's is refused unless
     --force, or a --units-factor above the ratio."""
-    from pinilc.sim.log_learning import read_log
+    from pinilc.sim.runtime.log_learning import read_log
 
     state, log = _copy(learnt, tmp_path)
     before = state.read_bytes()
@@ -228,7 +228,7 @@ def test_the_identity_holds_every_controller_key_and_no_other():
 
 
 def test_a_trajectory_file_counts_by_its_content_not_its_path(tmp_path):
-    from pinilc.sim.trajectory import PaperTrajectory
+    from pinilc.sim.trajectories.motion import PaperTrajectory
 
     t = np.linspace(0.0, 0.5, 501)
     q = PaperTrajectory().position(t)

@@ -23,14 +23,14 @@ from pinilc.errors import (
     ResourceLimitError,
     ResultFormatError,
 )
-from pinilc.sim.log_learning import (
+from pinilc.sim.runtime.controller import ServoController
+from pinilc.sim.runtime.log_learning import (
     LOG_ROW_MARGIN,
     TrialLog,
     check_log,
     learn_from_log,
     read_log,
 )
-from pinilc.sim.runtime import ServoController
 from pinilc.sim.scenario import Scenario
 
 SAFE = dict(duration=0.3, dt=5e-5, iterations=3, control_rate=2000.0, servo_law="implicit")

@@ -13,7 +13,7 @@ from test_result_integrity import TINY, fake, restamp
 
 from pinilc import cli
 from pinilc.errors import ResultFormatError, ScenarioError
-from pinilc.sim.results import Experiment
+from pinilc.sim.results.experiment import Experiment
 from pinilc.sim.scenario import Scenario
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from pinilc.control import make_controller
-from pinilc.sim.plants import build_plant
+from pinilc.sim.plants.build import build_plant
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.trial import TrialSetup
 

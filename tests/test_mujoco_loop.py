@@ -1,5 +1,5 @@
 """The learning controller on a plant nobody here wrote: pinilc.ServoController in an outer
-loop over MuJoCo's mj_step (pinilc.sim.mujoco_plant), with its own nominal model only."""
+loop over MuJoCo's mj_step (pinilc.sim.plants.mujoco_plant), with its own nominal model only."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pytest
 pytest.importorskip("mujoco")
 
 from pinilc.model.robots import available_robots  # noqa: E402
-from pinilc.sim.loop import run_loop  # noqa: E402
-from pinilc.sim.mujoco_plant import MujocoPlant  # noqa: E402
-from pinilc.sim.runtime import ServoController  # noqa: E402
+from pinilc.sim.plants.mujoco_plant import MujocoPlant  # noqa: E402
+from pinilc.sim.runtime.controller import ServoController  # noqa: E402
+from pinilc.sim.runtime.loop import run_loop  # noqa: E402
 from pinilc.sim.scenario import Scenario  # noqa: E402
 
 
@@ -57,7 +57,7 @@ def test_the_ur5_learns_on_mujoco_with_heavier_links():
 def test_plant_mujoco_gives_the_same_result_directory(tmp_path):
     """`plant = "mujoco"` through run_experiment (what `pinilc simulate --set plant=mujoco`
     calls): a result that saves, loads back and names MuJoCo as its engine."""
-    from pinilc.sim.results import Experiment
+    from pinilc.sim.results.experiment import Experiment
     from pinilc.sim.simulate import run_experiment
 
     sc = Scenario.paper().replace(plant="mujoco", duration=0.3, dt=1e-4, iterations=2,

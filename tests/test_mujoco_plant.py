@@ -1,4 +1,5 @@
-"""The MuJoCo plant (pinilc.sim.mujoco_plant): the scenario's true plant in another simulator.
+"""The MuJoCo plant (pinilc.sim.plants.mujoco_plant): the scenario's true plant in another
+simulator.
 
 Its references are pinilc's Plant / Robot (Pinocchio's CRBA and ABA) and the screw's textbook
 relations: T = F r Lambda (eq. (3)) with Lambda by the nut's direction, and the self-locking
@@ -18,7 +19,7 @@ pytest.importorskip("mujoco")
 from pinilc.errors import InvalidParameterError, ModelError, ShapeError, SimulationError  # noqa: E402
 from pinilc.model.plant import Plant  # noqa: E402
 from pinilc.model.robot import Robot  # noqa: E402
-from pinilc.sim.mujoco_plant import MujocoPlant, mujoco_urdf  # noqa: E402
+from pinilc.sim.plants.mujoco_plant import MujocoPlant, mujoco_urdf  # noqa: E402
 from pinilc.sim.scenario import Scenario  # noqa: E402
 from pinilc.sim.simulate import build_plant  # noqa: E402
 
@@ -168,7 +169,7 @@ def test_self_locking_band_holds_the_nut(coordinate):
 
 def test_aided_step_takes_the_lambda_of_the_direction_over_the_step():
     """T < 0 on a nut creeping up: with Lambda_u the step would end moving down, so the step is
-    redone with Lambda_d (pinilc.sim.step's rule); the accelerations are then Lambda_d's."""
+    redone with Lambda_d (pinilc.sim.kernel.step's rule); the accelerations are then Lambda_d's."""
     _, mj, plant = _plants()
     q = np.array([0.0, 0.3, -0.4])
     v = np.array([1e-6 * plant.scale, 0.5, 0.2])
@@ -218,7 +219,8 @@ STICK_SLIP_TOL = 1e-9
 @pytest.mark.parametrize("coordinate", ["screw_angle", "nut_position"])
 def test_stick_slip_motion_follows_pinilcs_rule(coordinate):
     """T(t) crossing both edges of the band, a disturbance, the arm moving: MuJoCo's stick and
-    slip against pinilc.sim.step's rule (Lambda of the current direction, else the other, else
+    slip against pinilc.sim.kernel.step's rule (Lambda of the current direction, else the other,
+    else
     the nut holds for the step) written here with Plant.forward_dynamics."""
     _, mj, plant = _plants(coordinate=coordinate)
     h = mj.timestep

@@ -25,10 +25,10 @@ from pinilc.model import chain
 from pinilc.model.robots import ROBOTS, available_robots, load_robot
 from pinilc.model.transmission import efficiency_gain
 from pinilc.records import Record
-from pinilc.sim import work
 from pinilc.sim.engines import ENGINES, codegen, native, select_engine
 from pinilc.sim.engines.pinocchio import Dynamics
-from pinilc.sim.plants import build_plant
+from pinilc.sim.kernel import work
+from pinilc.sim.plants.build import build_plant
 from pinilc.sim.scenario import Scenario
 
 #: ||a - b|| / ||b|| allowed between the native and Pinocchio's numbers
@@ -233,7 +233,7 @@ def test_servo_runs_on_the_native_engine_match_the_pinocchio_engine(robot):
 
 
 def test_servo_controller_on_the_native_engine_matches_the_pinocchio_engine():
-    from pinilc.sim.runtime import ServoController
+    from pinilc.sim.runtime.controller import ServoController
 
     base = Scenario.paper().replace(robot="ur5", duration=0.05, dt=1e-4, control_rate=1000.0,
                                     servo_law="implicit")

@@ -1,7 +1,7 @@
 """What only the simulated plant has: joint damping and Coulomb friction, a payload.
 
 ``plant_damping``, ``plant_coulomb``, ``plant_payload_mass`` and ``plant_payload_com`` perturb
-the true plant (:func:`pinilc.sim.plants.build_plant`) and never the nominal model the
+the true plant (:func:`pinilc.sim.plants.build.build_plant`) and never the nominal model the
 controller believes in. References: Pinocchio's RNEA / CRBA on a model to which the payload is
 added by hand, and MuJoCo's passive forces and mass matrix.
 """
@@ -16,7 +16,7 @@ from pinilc.errors import InvalidParameterError, ScenarioError
 from pinilc.model.robot import PAYLOAD_RADIUS
 from pinilc.model.robots import available_robots, load_robot
 from pinilc.sim.engines import compiled_refusal, select_engine
-from pinilc.sim.plants import build_plant
+from pinilc.sim.plants.build import build_plant
 from pinilc.sim.scenario import SCENARIO_KEYS, Scenario
 
 needs_ur5 = pytest.mark.skipif(available_robots().get("ur5") is None,
@@ -166,7 +166,7 @@ def _controller_view(scenario, q, v):
     """The controller's records and its command at one state (ServoController), and the
     records run_experiment gives the controller (TrialSetup with the nominal model)."""
     from pinilc.control import make_controller
-    from pinilc.sim.runtime import ServoController
+    from pinilc.sim.runtime.controller import ServoController
     from pinilc.sim.trial import TrialSetup
 
     ctrl = ServoController.from_scenario(scenario)
@@ -254,7 +254,7 @@ def test_mujoco_has_the_same_friction_and_payload():
     pytest.importorskip("mujoco")
     import mujoco
 
-    from pinilc.sim.mujoco_plant import MujocoPlant
+    from pinilc.sim.plants.mujoco_plant import MujocoPlant
 
     s = Scenario.paper().replace(**UR5_KEYS)
     plant, mj = build_plant(s), MujocoPlant.from_scenario(s)
@@ -286,7 +286,7 @@ def test_mujoco_paper_arm_payload_and_the_nuts_dry_friction():
     and the nut's Coulomb friction under the screw's: 200 N hold the nut (weight about 135 N)
     with no motor torque in screw_angle."""
     pytest.importorskip("mujoco")
-    from pinilc.sim.mujoco_plant import MujocoPlant
+    from pinilc.sim.plants.mujoco_plant import MujocoPlant
 
     s = Scenario.paper().replace(**PAPER_KEYS)
     plant, mj = build_plant(s), MujocoPlant.from_scenario(s)

@@ -18,7 +18,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from pinilc.errors import InvalidParameterError  # noqa: E402
 from pinilc.output import plots  # noqa: E402
-from pinilc.sim.results import Experiment, Trial  # noqa: E402
+from pinilc.sim.results.experiment import Experiment, Trial  # noqa: E402
 from pinilc.sim.scenario import Scenario  # noqa: E402
 
 K = 201  # samples per synthetic trial

@@ -145,7 +145,7 @@ TINY = dict(iterations=2, duration=0.05, dt=1e-3, output_rate=100.0)
 def test_memory_estimate_is_the_recorded_arrays(controller):
     """The stored-trial estimate is exactly the bytes of the arrays a real run keeps."""
     from pinilc.sim import budget
-    from pinilc.sim.results import ARRAY_FIELDS, METRIC_NAMES
+    from pinilc.sim.results.experiment import ARRAY_FIELDS, METRIC_NAMES
     from pinilc.sim.scenario import Scenario
     from pinilc.sim.simulate import run_experiment
 

@@ -20,8 +20,8 @@ from planar_arm import planar_urdf
 
 from pinilc import cli
 from pinilc.errors import ResultFormatError
-from pinilc.sim import resultfiles
-from pinilc.sim.results import ARRAY_FIELDS, Experiment, Trial, array_widths
+from pinilc.sim.results import files as resultfiles
+from pinilc.sim.results.experiment import ARRAY_FIELDS, Experiment, Trial, array_widths
 from pinilc.sim.scenario import Scenario
 
 TINY = dict(duration=0.05, dt=1e-3, output_rate=100.0, iterations=2)

@@ -1,5 +1,5 @@
-"""Result files (pinilc.sim.results, pinilc.files): checked loads, saves that never lose the
-previous result, refused output locations, stale temporaries.
+"""Result files (pinilc.sim.results.experiment, pinilc.files): checked loads, saves that never
+lose the previous result, refused output locations, stale temporaries.
 
 The experiments here are built by hand (arrays of the right shapes on a tiny scenario's
 output grid), so no simulation runs.
@@ -18,8 +18,8 @@ import pytest
 
 from pinilc import files
 from pinilc.errors import InvalidParameterError, OutputError, ResultFormatError
-from pinilc.sim import resultfiles
-from pinilc.sim.results import ARRAY_WIDTHS, Experiment, Trial, check_result_dir
+from pinilc.sim.results import files as resultfiles
+from pinilc.sim.results.experiment import ARRAY_WIDTHS, Experiment, Trial, check_result_dir
 from pinilc.sim.scenario import Scenario
 
 #: the tiny scenario: 50 steps, an output sample every 10 steps -> 5 samples per trial
@@ -265,13 +265,14 @@ def test_atomic_write_disk_errors_are_output_errors(tmp_path, monkeypatch):
 
 
 def test_trial_metrics_add_in_order_as_the_compiled_step():
-    """pinilc.sim.results.trial_metrics is the compiled step's definition (step.errors and
+    """pinilc.sim.results.experiment.trial_metrics is the compiled step's definition (step.errors
+    and
     step.finish): the maximum from 0 that a NaN does not enter, the squares added one sample
     after the other (numpy's own sum pairs them, and differs in the last bits for one joint),
     RMS = sqrt(sum / N)."""
     import math
 
-    from pinilc.sim.results import metric_sums, metrics_from_sums, trial_metrics
+    from pinilc.sim.results.experiment import metric_sums, metrics_from_sums, trial_metrics
 
     rng = np.random.default_rng(3)
     e, ed = rng.standard_normal((100_001, 1)), rng.standard_normal((100_001, 1))
@@ -299,7 +300,8 @@ def test_experiment_ok_plant_and_engine_and_their_old_names():
     ``plant`` defaults to the engine, and KNOWN_ENGINES is a deprecated name of KNOWN_PLANTS."""
     import warnings
 
-    from pinilc.sim import resultload, results
+    from pinilc.sim.results import experiment as results
+    from pinilc.sim.results import load as resultload
 
     exp = make_experiment()
     with warnings.catch_warnings():

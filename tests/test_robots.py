@@ -16,7 +16,12 @@ from pinilc.model.robot import Robot
 from pinilc.model.robots import ROBOTS, available_robots, load_robot
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import build_plant, run_experiment
-from pinilc.sim.trajectory import FileTrajectory, SineTrajectory, check_limits, trajectory_of
+from pinilc.sim.trajectories.motion import (
+    FileTrajectory,
+    SineTrajectory,
+    check_limits,
+    trajectory_of,
+)
 
 
 def write(tmp_path, text, name="arm.urdf"):
@@ -325,7 +330,7 @@ def test_cli_lists_the_robots(capsys):
 
 
 def test_saved_robot_result_loads_back(tmp_path):
-    from pinilc.sim.results import Experiment
+    from pinilc.sim.results.experiment import Experiment
 
     s = Scenario.paper().replace(robot="ur5", controller="pd", iterations=2, duration=0.2,
                                  dt=1e-3, output_rate=100.0)
@@ -403,7 +408,7 @@ def test_regressor_ilc_at_its_default_rate_learns_on_badly_excited_motions(durat
     # itself has rho above STEP_RHO_MAX (measured 3.83), the UR5's 50 ms motion not (0.925)
     assert "the update's step was normalised to r = 1.9 at" in exp.message, exp.message
     from pinilc.control.regressor_ilc import STEP_RHO_MAX, RegressorILC
-    from pinilc.sim.plants import build_plant
+    from pinilc.sim.plants.build import build_plant
 
     rho = RegressorILC.from_scenario(s, build_plant(s, nominal=True)).step_rho
     assert rho == pytest.approx(3.83 if robot == "panda" else 0.925, rel=2e-2)
@@ -428,7 +433,7 @@ def test_loading_a_result_whose_robot_is_gone_says_so(tmp_path, monkeypatch):
     installed) says exactly that, not "not a valid scenario"."""
     from pinilc.errors import OptionalDependencyError
     from pinilc.model import robots
-    from pinilc.sim.results import Experiment
+    from pinilc.sim.results.experiment import Experiment
 
     urdf = tmp_path / "planar2.urdf"
     urdf.write_text(planar_urdf(), encoding="utf-8")

@@ -12,8 +12,8 @@ import pytest
 
 from pinilc.errors import InvalidParameterError, ResultFormatError
 from pinilc.model.robots import available_robots
-from pinilc.sim.loop import BuiltinPlant, run_loop
-from pinilc.sim.runtime import ControllerFault, ServoController, TrialStateError
+from pinilc.sim.runtime.controller import ControllerFault, ServoController, TrialStateError
+from pinilc.sim.runtime.loop import BuiltinPlant, run_loop
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
 
@@ -288,8 +288,8 @@ def test_save_during_a_trial_writes_the_last_committed_state(tmp_path):
 _CHILD = r'''
 import sys, time
 from pathlib import Path
-from pinilc.sim.loop import BuiltinPlant
-from pinilc.sim.runtime import ServoController
+from pinilc.sim.runtime.loop import BuiltinPlant
+from pinilc.sim.runtime.controller import ServoController
 from pinilc.sim.scenario import Scenario
 
 path = Path(sys.argv[1])
@@ -353,7 +353,7 @@ def test_a_killed_process_resumes_from_its_last_committed_trial(tmp_path):
 
 def _logged_trial(ctrl, plant):
     """Run one trial of ``ctrl`` on ``plant`` and return its log (what a real loop records)."""
-    from pinilc.sim.log_learning import TrialLog
+    from pinilc.sim.runtime.log_learning import TrialLog
 
     q0, v0, _ = ctrl.desired(0.0)
     plant.reset(q0, v0)
@@ -379,7 +379,7 @@ def test_learning_from_a_log_equals_the_simulators_next_memory(tmp_path, fmt):
     that only had trial 1: the same memory as the controller that ran trial 2 itself, and
     the same through the command line."""
     from pinilc import cli
-    from pinilc.sim.log_learning import learn_from_log, read_log
+    from pinilc.sim.runtime.log_learning import learn_from_log, read_log
 
     sc = Scenario.paper().replace(duration=0.3, dt=5e-5, control_rate=2000.0,
                                   disturbance_amplitude=0.0, servo_law="implicit")
@@ -410,7 +410,7 @@ def test_learning_from_a_log_equals_the_simulators_next_memory(tmp_path, fmt):
 
 
 def test_a_log_that_does_not_match_is_refused(tmp_path):
-    from pinilc.sim.log_learning import TrialLog, learn_from_log
+    from pinilc.sim.runtime.log_learning import TrialLog, learn_from_log
 
     sc = Scenario.paper().replace(**SAFE)
     ctrl = ServoController.from_scenario(sc)
@@ -431,7 +431,7 @@ def test_a_log_that_does_not_match_is_refused(tmp_path):
         assert ctrl.iteration == 0, name
     csv = tmp_path / "bad.csv"
     csv.write_text("t,q1,q2,q3,v1,v2,v3,x1,x2,x3\n0,0,0,0,0,0,0,0,0,0\n")
-    from pinilc.sim.log_learning import read_log
+    from pinilc.sim.runtime.log_learning import read_log
 
     with pytest.raises(ResultFormatError, match="x1"):
         read_log(csv)
@@ -469,7 +469,7 @@ def test_every_status_has_one_message():
     in the law's words, an unknown kind naming the registry."""
     from pinilc import status
     from pinilc.control import CONTROLLERS
-    from pinilc.sim import work
+    from pinilc.sim.kernel import work
     from pinilc.sim.trial import status_message
 
     W = work.make_work(3)
@@ -511,8 +511,8 @@ def test_a_new_process_loads_the_array_entries_from_the_cache():
     script = (
         "import numpy as np\n"
         "from pinilc.sim.engines import codegen\n"
-        "from pinilc.sim.loop import BuiltinPlant, run_loop\n"
-        "from pinilc.sim.runtime import ServoController\n"
+        "from pinilc.sim.runtime.loop import BuiltinPlant, run_loop\n"
+        "from pinilc.sim.runtime.controller import ServoController\n"
         "from pinilc.sim.scenario import Scenario\n"
         "sc = Scenario.paper().replace(duration=0.01, iterations=1, control_rate=1000.0,\n"
         "                              engine='compiled')\n"
@@ -537,7 +537,7 @@ def test_the_status_table_has_a_name_and_a_message_for_every_code():
     unknown law's equal to the law registry's own words)."""
     from pinilc import status
     from pinilc.control import laws
-    from pinilc.sim import work
+    from pinilc.sim.kernel import work
     from pinilc.sim.trial import status_message
 
     codes = {v for k, v in vars(status).items() if k.isupper() and isinstance(v, int)}
@@ -565,7 +565,7 @@ def test_the_status_table_has_a_name_and_a_message_for_every_code():
     for code in codes - {status.UNKNOWN_LAW}:
         fields = {f: sample[f] for f in status.FIELDS[code] if f != "iterations"}
         if code == status.NEWTON_FAILED:
-            from pinilc.sim.inclusion import TANH_MAX_ITER
+            from pinilc.sim.kernel.inclusion import TANH_MAX_ITER
             fields["iterations"] = TANH_MAX_ITER
         want = status.message(code, **fields)
         assert status_message(code, W, 1e-3, "at: ", "after: ", bad=1) == \
@@ -599,14 +599,15 @@ class _Unrecorded:
 
 
 def test_the_trial_metrics_agree_to_the_bit_in_every_form():
-    """One run, its metrics in every form equal to the bit to pinilc.sim.results.trial_metrics
+    """One run, its metrics in every form equal to the bit to
+    pinilc.sim.results.experiment.trial_metrics
     of its errors: the compiled step's (a BuiltinPlant trial: every plant step and the final
     state, the controller sampling each step), the controller's TrialReport (over its samples)
     and run_loop on a plant that records nothing (over the samples, numpy), whose Experiment
     names that plant and the controller's engine."""
     import warnings
 
-    from pinilc.sim.results import METRIC_NAMES, trial_metrics
+    from pinilc.sim.results.experiment import METRIC_NAMES, trial_metrics
 
     sc = Scenario.paper().replace(duration=0.2, dt=5e-5, iterations=1, control_rate=20000.0,
                                   output_rate=20000.0, servo_law="implicit",

@@ -2,7 +2,7 @@
 
 ``pinilc.model.transmission.screw_force_coefficients`` / ``screw_nut_force`` /
 ``self_locking_band`` and ``Plant.nut_force_split`` (with ``Plant.to_nut`` / ``from_nut``, the
-coordinate map) are what :class:`pinilc.sim.mujoco_plant.MujocoPlant` applies to the screw
+coordinate map) are what :class:`pinilc.sim.plants.mujoco_plant.MujocoPlant` applies to the screw
 joint: checked bit for bit against it, and against eq. (3) (``ScrewNut.nut_force``).
 """
 
@@ -24,8 +24,8 @@ from pinilc.sim.simulate import build_plant
 
 mujoco = pytest.importorskip("mujoco")
 
-from pinilc.sim.mujoco_plant import MujocoPlant  # noqa: E402
-from pinilc.sim.simulator_urdf import mujoco_urdf  # noqa: E402
+from pinilc.sim.plants.mujoco_plant import MujocoPlant  # noqa: E402
+from pinilc.sim.plants.simulator_urdf import mujoco_urdf  # noqa: E402
 
 #: the split a T / r - (b T / r) sgn(x') against T / (r Lambda) (a few roundings apart)
 SPLIT_RTOL = 1e-12

@@ -1,4 +1,4 @@
-"""Servo-rate control (pinilc.sim.servo): the implicit sampled-data law, the delay,
+"""Servo-rate control (pinilc.sim.kernel.servo): the implicit sampled-data law, the delay,
 the encoder, the Q-filter, the gains by bandwidth, and the keys' checks."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pinilc.errors import ScenarioError
-from pinilc.sim import servo
+from pinilc.sim.kernel import servo
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import build_plant, run_experiment
 
@@ -56,7 +56,7 @@ def test_implicit_at_every_step_is_the_continuous_implicit_step():
 def test_the_servo_prediction_through_the_screw_is_the_step(coordinate):
     """Through the screw (Lambda by the direction over the step): at f_c = 1/dt with the
     nominal model = the plant and no disturbance, the sampled implicit law (the controller's
-    prediction by pinilc.sim.implicit.solve_directional with the nominal matrices) reproduces
+    prediction by pinilc.sim.kernel.implicit.solve_directional with the nominal matrices) reproduces
     the continuous implicit step over a trial in which the nut moves up and down. (This trial
     never sticks: without the disturbance the solved velocity passes through zero at the
     reversal; the stick branch is the same function, not compared here.)"""
@@ -111,7 +111,7 @@ def test_the_delay_changes_the_result_and_is_compensated_by_the_predictor():
 
 # ------------------------------------------------------------------ encoder, Q-filter, gains
 def test_the_sampled_controller_measures_what_the_encoder_gives():
-    """One sampled path (pinilc.sim.servo.measure): with 0 counts the measurement is the
+    """One sampled path (pinilc.sim.kernel.servo.measure): with 0 counts the measurement is the
     plant's state, unchanged (the run equals the zero-order hold evaluated at the true
     state, recomputed here independently of the kernel from the recorded trial); with counts
     the measurement is quantised and the run differs."""

@@ -12,9 +12,9 @@ import pytest
 from pinilc.control import AdaptiveILC, make_controller
 from pinilc.model import paper
 from pinilc.model.plant import Plant
+from pinilc.sim.kernel.solvers import sign_inclusion
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import build_plant, run_experiment
-from pinilc.sim.solvers import sign_inclusion
 from pinilc.sim.trial import evaluate_law
 
 COORDS = ("screw_angle", "nut_position", "direct")

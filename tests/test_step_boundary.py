@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pinilc.sim.loop import BuiltinPlant, run_loop
-from pinilc.sim.runtime import ControllerFault, ServoController
+from pinilc.sim.runtime.controller import ControllerFault, ServoController
+from pinilc.sim.runtime.loop import BuiltinPlant, run_loop
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
 from pinilc.sim.trial import V_LIMIT

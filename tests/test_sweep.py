@@ -37,7 +37,7 @@ from pinilc.errors import (  # noqa: E402
 )
 from pinilc.experiments import sweep  # noqa: E402
 from pinilc.model.robots import available_robots  # noqa: E402
-from pinilc.sim.results import METRIC_NAMES  # noqa: E402
+from pinilc.sim.results.experiment import METRIC_NAMES  # noqa: E402
 from pinilc.sim.scenario import Scenario  # noqa: E402
 from pinilc.sim.simulate import run_experiment  # noqa: E402
 

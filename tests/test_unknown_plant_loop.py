@@ -1,7 +1,7 @@
 """The learning controller in a raw ``mujoco.mj_step`` loop, on plants its model does not have.
 
 No pinilc code steps the plant: the MjModel is the scenario's true plant (the UR5's URDF with
-the plant-only keys applied by :class:`pinilc.sim.mujoco_plant.MujocoPlant`'s constructor:
+the plant-only keys applied by :class:`pinilc.sim.plants.mujoco_plant.MujocoPlant`'s constructor:
 masses, joint damping as ``dof_damping``, dry friction as ``dof_frictionloss``, a payload
 merged into the last body), and the loop below sets ``qfrc_applied`` and calls ``mj_step``
 itself. The controller is :class:`pinilc.ServoController` with the learned feedforward at
@@ -31,7 +31,7 @@ TRIALS = 20
 
 def _raw_loop(scenario, trials):
     from pinilc import ServoController
-    from pinilc.sim.mujoco_plant import MujocoPlant
+    from pinilc.sim.plants.mujoco_plant import MujocoPlant
 
     ctrl = ServoController.from_scenario(scenario)
     model = MujocoPlant.from_scenario(scenario).model  # the true plant, as an MjModel

@@ -103,8 +103,8 @@ SCRIPT = r"""
 import json, sys
 import numpy as np
 from pinilc.control import CONTROLLERS
-from pinilc.sim.loop import BuiltinPlant, run_loop
-from pinilc.sim.runtime import ServoController
+from pinilc.sim.runtime.loop import BuiltinPlant, run_loop
+from pinilc.sim.runtime.controller import ServoController
 from pinilc.sim.scenario import load_scenario
 from pinilc.sim.simulate import run_experiment
 

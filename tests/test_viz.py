@@ -73,7 +73,7 @@ def _long_experiment(experiment, duration=4.0, dt=1e-5):
 # ----------------------------------------------------------------------------- laziness
 def test_package_imports_without_meshcat():
     code = ("import sys; sys.modules['meshcat'] = None\n"
-            "import pinilc, pinilc.output.viz, pinilc.sim.simulate, pinilc.sim.results\n"
+            "import pinilc, pinilc.output.viz, pinilc.sim.simulate, pinilc.sim.results.experiment\n"
             "import pinilc.output.plots\n"
             "from pinilc.errors import OptionalDependencyError\n"
             "try:\n    pinilc.output.viz.Viewer()\nexcept OptionalDependencyError as e:\n"

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from numba.core import event
 
-from pinilc.sim.runtime import ServoController
+from pinilc.sim.runtime.controller import ServoController
 from pinilc.sim.scenario import load_scenario
 
 CASES = {
@@ -58,7 +58,7 @@ def test_the_throw_away_sample_leaves_no_trace(robot):
 
 
 def test_warm_up_inside_a_trial_is_refused():
-    from pinilc.sim.runtime import TrialStateError
+    from pinilc.sim.runtime.controller import TrialStateError
 
     ctrl = ServoController.from_scenario(load_scenario("paper", CASES["paper"]))
     ctrl.start_trial()

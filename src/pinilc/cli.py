@@ -99,8 +99,8 @@ def _check_motion(scenario) -> None:
     limits, or a sine motion outside them (an ``exciting`` one is built inside them)."""
     if scenario.trajectory_form in ("paper", "exciting"):
         return
-    from pinilc.sim.plants import build_plant
-    from pinilc.sim.trajectory import trajectory_of
+    from pinilc.sim.plants.build import build_plant
+    from pinilc.sim.trajectories.motion import trajectory_of
 
     trajectory_of(scenario, build_plant(scenario, nominal=True))
 
@@ -193,9 +193,9 @@ def cmd_learn(args) -> int:
 
     from pinilc.errors import OutputError, ResultFormatError
     from pinilc.files import atomic_write, check_new_file, remove_stale, user_path
-    from pinilc.sim import learned_state
-    from pinilc.sim.log_learning import learn_from_log, memory_table, read_log
-    from pinilc.sim.runtime import ServoController
+    from pinilc.sim.runtime import learned_state
+    from pinilc.sim.runtime.controller import ServoController
+    from pinilc.sim.runtime.log_learning import learn_from_log, memory_table, read_log
     from pinilc.sim.scenario import load_scenario
 
     def same(a: Path, b: Path) -> bool:
@@ -312,7 +312,7 @@ def cmd_learn(args) -> int:
 def cmd_simulate(args) -> int:
     from pinilc.sim import budget
     from pinilc.sim.progress import ProgressBar
-    from pinilc.sim.results import check_result_dir
+    from pinilc.sim.results.experiment import check_result_dir
     from pinilc.sim.scenario import load_scenario
     from pinilc.sim.simulate import run_experiment
 
@@ -354,7 +354,7 @@ def cmd_reproduce(args) -> int:
 def cmd_export(args) -> int:
     from pinilc.files import check_new_file, check_output_dir
     from pinilc.output import export
-    from pinilc.sim.results import Experiment
+    from pinilc.sim.results.experiment import Experiment
 
     if args.csv is None and args.mat is None:
         print("pinilc export: give --csv DIR and/or --mat FILE", file=sys.stderr)
@@ -382,7 +382,7 @@ def cmd_view(args) -> int:
     import signal
 
     from pinilc.output.viz import Viewer, auto_lift_scale, experiment_robot, export_html
-    from pinilc.sim.results import Experiment
+    from pinilc.sim.results.experiment import Experiment
 
     exp = Experiment.load(args.result)
     arm = experiment_robot(exp)  # the paper's arm, or the URDF robot the result ran on

@@ -1,6 +1,7 @@
 """pinilc's run-time controller as a Drake system: :class:`ServoControllerSystem`, a
-``LeafSystem`` around a :class:`~pinilc.sim.runtime.ServoController`, and :func:`build_diagram`,
-the scenario's true plant as a Drake ``MultibodyPlant`` wired to it in a ``Diagram``.
+``LeafSystem`` around a :class:`~pinilc.sim.runtime.controller.ServoController`, and
+:func:`build_diagram`, the scenario's true plant as a Drake ``MultibodyPlant`` wired to it in a
+``Diagram``.
 
 ::
 
@@ -30,13 +31,13 @@ generalised forces (``port = "generalized_force"``, size ``num_velocities``, for
 ``get_applied_generalized_force_input_port``) or the actuation (``port = "actuation"``, size
 ``num_actuated_dofs``, for ``get_actuation_input_port``; each joint driven by exactly one
 actuator). pinilc's joints are found in the plant by name (as
-:class:`~pinilc.sim.drake_plant.DrakePlant` finds them): joint j's position is
+:class:`~pinilc.sim.plants.drake_plant.DrakePlant` finds them): joint j's position is
 ``joint.position_start()`` of the state, its velocity ``num_positions + joint.velocity_start()``,
 its command the joint's velocity index, or its actuator's ``input_start()``; every other entry
 of the output is 0. The units are the scenario's (rad, m; N m, N): the controllers of the
 coordinate ``direct`` or of a robot without a screw (on the screw's coordinates
 ``screw_angle`` and ``nut_position`` the command is a motor torque, which a ``MultibodyPlant``
-cannot take without the screw's law, :class:`~pinilc.sim.drake_plant.DrakePlant`'s).
+cannot take without the screw's law, :class:`~pinilc.sim.plants.drake_plant.DrakePlant`'s).
 
 The command is a zero-order hold, as on a real servo: it is the system's discrete state (n
 values, pinilc's order), and the output reads only that state. Sample j (t_j = j T, T =
@@ -48,18 +49,18 @@ updates due at the same instant all on the state before any of them, so an updat
 reach the plant one step h late; the periodic update is therefore due h / 2 before t_j (offset
 T - h / 2), when the plant's state is already that of t_j and no plant step lies between (a
 plant step h longer than T is refused). The controller's own delay, servo law and timing
-rules are its own (:mod:`pinilc.sim.runtime`): the system only calls it at the sample instants.
-After the trial's last sample the command is held and the controller not called.
+rules are its own (:mod:`pinilc.sim.runtime.controller`): the system only calls it at the sample
+instants. After the trial's last sample the command is held and the controller not called.
 
 The trial is the user's, between simulations: :meth:`ServoControllerSystem.start_trial` (a
 context) starts the controller's trial, sets the held command to 0, the context's time to 0
 and the plant's joints to the desired start (q_d(0), q'_d(0)); :meth:`end_trial` commits what
-the trial learned and returns the :class:`~pinilc.sim.runtime.TrialReport`. Call the
+the trial learned and returns the :class:`~pinilc.sim.runtime.controller.TrialReport`. Call the
 simulator's ``Initialize()`` after ``start_trial`` (:meth:`run_trial` does all of it).
 
 The diagram
 -----------
-:func:`build_diagram` builds :class:`~pinilc.sim.drake_plant.DrakePlant`'s ``MultibodyPlant``
+:func:`build_diagram` builds :class:`~pinilc.sim.plants.drake_plant.DrakePlant`'s ``MultibodyPlant``
 of the scenario's true plant (the same URDF text and model: locked joints, masses, damping,
 gears' inertias, payload; discrete, step ``dt``) in a ``DiagramBuilder``, with a
 ``ServoControllerSystem`` of the scenario's controller connected both ways through the applied
@@ -94,7 +95,7 @@ def _pydrake():
 def joint_indices(plant, joint_names, model_instance=None):
     """(positions, velocities): the indices in the plant's state [q; v] of each joint of
     ``joint_names`` (pinilc's order), found by name as
-    :class:`~pinilc.sim.drake_plant.DrakePlant` finds them; each a one-coordinate joint.
+    :class:`~pinilc.sim.plants.drake_plant.DrakePlant` finds them; each a one-coordinate joint.
 
     Raises
     ------
@@ -161,7 +162,7 @@ def command_indices(plant, joint_names, port: str, model_instance=None):
 
 
 def _check_controller(ctrl) -> None:
-    from pinilc.sim.runtime import ServoController
+    from pinilc.sim.runtime.controller import ServoController
 
     if not isinstance(ctrl, ServoController):
         raise InvalidParameterError("controller", type(ctrl).__name__,
@@ -171,7 +172,8 @@ def _check_controller(ctrl) -> None:
         raise InvalidParameterError(
             "coordinate", nominal.coordinate, "'direct' (the nut force) on a robot with a "
             "screw: a MultibodyPlant takes generalised forces, not the motor torque of the "
-            "screw's coordinates (pinilc.sim.drake_plant.DrakePlant applies the screw's law)",
+            "screw's coordinates (pinilc.sim.plants.drake_plant.DrakePlant applies the screw's "
+            "law)",
             "ServoControllerSystem")
 
 
@@ -181,8 +183,8 @@ def _system_class():
     from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
     class ServoControllerSystem(LeafSystem):
-        """A :class:`~pinilc.sim.runtime.ServoController` as a Drake ``LeafSystem`` (see the
-        module docstring :mod:`pinilc.drake`).
+        """A :class:`~pinilc.sim.runtime.controller.ServoController` as a Drake ``LeafSystem``
+        (see the module docstring :mod:`pinilc.drake`).
 
         Parameters
         ----------
@@ -285,7 +287,7 @@ def _system_class():
 
         def end_trial(self):
             """Commit the trial's learning; the controller's
-            :class:`~pinilc.sim.runtime.TrialReport`."""
+            :class:`~pinilc.sim.runtime.controller.TrialReport`."""
             return self.controller.end_trial()
 
         def run_trial(self, simulator):
@@ -310,7 +312,7 @@ def _system_class():
 def _refuse_for_diagram(scenario) -> None:
     """What DrakePlant applies from Python before every step, which a diagram of a
     MultibodyPlant alone does not hold."""
-    from pinilc.sim.plants import build_plant
+    from pinilc.sim.plants.build import build_plant
 
     ctx = "pinilc.drake.build_diagram"
     if scenario.control_rate is None:
@@ -342,7 +344,7 @@ def _refuse_for_diagram(scenario) -> None:
 def build_diagram(scenario, *, on_fault: str = "raise", timestep=None,
                   approximation: str = "sap"):
     """(diagram, plant, system): the scenario's true plant as a discrete ``MultibodyPlant``
-    (:class:`~pinilc.sim.drake_plant.DrakePlant`'s, step ``timestep``, default ``dt``) and a
+    (:class:`~pinilc.sim.plants.drake_plant.DrakePlant`'s, step ``timestep``, default ``dt``) and a
     :class:`ServoControllerSystem` of its controller (``ServoController.from_scenario``,
     ``on_fault``) in a ``Diagram``: the plant's state into the system, the system's command
     into the plant's applied generalised forces. The diagram exports the system's output
@@ -359,8 +361,8 @@ def build_diagram(scenario, *, on_fault: str = "raise", timestep=None,
     from pydrake.multibody.tree import BodyIndex
     from pydrake.systems.framework import DiagramBuilder
 
-    from pinilc.sim.drake_plant import DrakePlant
-    from pinilc.sim.runtime import ServoController
+    from pinilc.sim.plants.drake_plant import DrakePlant
+    from pinilc.sim.runtime.controller import ServoController
     from pinilc.sim.scenario import Scenario, load_scenario
 
     if not isinstance(scenario, Scenario):

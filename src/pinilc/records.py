@@ -2,7 +2,7 @@
 
 numba passes a record by pointer and reads its fields (scalars and fixed-size nested arrays)
 by name with no reference counting; the Python side reads and writes the same memory through
-views. The step's settings and work arrays (:mod:`pinilc.sim.step`) and the laws' parameters
+views. The step's settings and work arrays (:mod:`pinilc.sim.kernel.step`) and the laws' parameters
 (:mod:`pinilc.control.base`) are such records.
 
 Every per-joint field is :func:`width` wide (at least :data:`WIDTH` entries): an arm of n <=

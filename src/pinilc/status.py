@@ -5,8 +5,8 @@ and :func:`pinilc.sim.trial.status_message` fills it from a work record.
 
 Plain integer constants: numba folds them into the compiled code, and a law (``control/``)
 and the step (``sim/``) return the same numbers, so a code crosses every layer unchanged.
-The solvers of :mod:`pinilc.sim.inclusion` keep their own three-valued result (solved, no
-solution, singular), mapped to these in one place (:func:`pinilc.sim.implicit.failure_code`).
+The solvers of :mod:`pinilc.sim.kernel.inclusion` keep their own three-valued result (solved, no
+solution, singular), mapped to these in one place (:func:`pinilc.sim.kernel.implicit.failure_code`).
 """
 
 from __future__ import annotations

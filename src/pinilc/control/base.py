@@ -399,7 +399,7 @@ class Controller(abc.ABC):
 
     def law_params(self, plant):
         """The numba-side settings of this law (a :func:`law_params_dtype` record, see
-        :class:`pinilc.sim.step.Record`) for the simulated ``plant`` (whose Lambdas the laws
+        :class:`pinilc.sim.kernel.step.Record`) for the simulated ``plant`` (whose Lambdas the laws
         are given each step, as ``lam``)."""
         n = self.n
         fields = dict(kind=self.kind, n=n, tj=-1, nscale=1.0, nradius=0.0)

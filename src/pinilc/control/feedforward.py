@@ -15,7 +15,7 @@ measures, after each sample, the torque the nominal model lacked over it,
     r_i(t_j) = u_i(t_j) - b^(t_j) - M^(t_j) (v(t_j+1) - v(t_j)) / T
 
 (u the command applied over the sample, M^ and b^ = C^ q' + G^ the nominal model at the
-measured state t_j, in the coordinate's command units: :func:`pinilc.sim.servo.sample`), and
+measured state t_j, in the coordinate's command units: :func:`pinilc.sim.kernel.servo.sample`), and
 adds its learned estimate f to the command of every later trial::
 
     u_i(t_j) = law_i(t_j) + f_i(t_j),     f_{i+1} = Q[(1 - g) f_i + g r_i]
@@ -48,7 +48,7 @@ checks the arithmetic), which matters because one trial's r carries the noise of
 difference of the measured positions over T (with an encoder of step dq, about dq / T^2); the
 default cut-off, 20 Hz, keeps Q's band far below a 1 kHz control rate.
 
-Where it lives: the residual r is measured in :func:`pinilc.sim.servo.sample` (the sampled
+Where it lives: the residual r is measured in :func:`pinilc.sim.kernel.servo.sample` (the sampled
 controller, which has the nominal model's M^, b^ at every sample), f is added to the command
 there (:func:`add`) and taken out of the prediction (:func:`remove`); :class:`LearnedFeedforward`
 owns the settings and the update between trials (NumPy). The memory holds 2 n columns after the

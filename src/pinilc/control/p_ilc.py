@@ -6,7 +6,7 @@
 the learning on the position error e (P-type; Arimoto's D-type learns on e', see
 :mod:`pinilc.control.arimoto_ilc`) with the learning gain L_p = ``ilc_position_gain`` per joint
 and Q the zero-phase first-order low pass of ``q_filter_cutoff`` that the simulator applies to
-every learning memory between trials (:func:`pinilc.sim.servo.q_filter`; 0 = Q = 1). The
+every learning memory between trials (:func:`pinilc.sim.kernel.servo.q_filter`; 0 = Q = 1). The
 Q-filter trades the final error for robustness: with Q < 1 the learnt v stays bounded where the
 unfiltered update would amplify what it cannot invert (Bristow, Tharayil & Alleyne, IEEE CSM
 26(3), 2006). v is stored on the integration grid.

@@ -111,7 +111,7 @@ DEFAULT_RATES = {"paper": 20.0, "robot": 100.0}
 class PaperMotion:
     """The desired motion of §III.B, q_d = (sin(pi t / 4), sin(2 pi t), cos(2 pi t)), with its
     derivatives: the default of :class:`RegressorILC` (the same numbers as
-    :class:`pinilc.sim.trajectory.PaperTrajectory`'s ``position``, ``velocity`` and
+    :class:`pinilc.sim.trajectories.motion.PaperTrajectory`'s ``position``, ``velocity`` and
     ``acceleration``)."""
 
     w1 = math.pi / 4.0

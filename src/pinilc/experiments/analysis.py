@@ -149,7 +149,7 @@ def transmission_grid(frictions, thread_angles, screw: ScrewNut | None = None) -
 
 # --------------------------------------------------------------------------- eq. (5) along q_d
 def _desired(t, trajectory):
-    from pinilc.sim.trajectory import PaperTrajectory
+    from pinilc.sim.trajectories.motion import PaperTrajectory
 
     traj = PaperTrajectory() if trajectory is None else trajectory
     t = _time_axis(t)
@@ -179,7 +179,7 @@ def eq5_along_trajectory(t, errata=None, *, params: ArmParameters | None = None,
         Joint-1 coordinate; q1d = sin(pi t / 4) is taken in its unit.
     trajectory : optional
         An object with ``position``, ``velocity``, ``acceleration`` of t (default
-        :class:`pinilc.sim.trajectory.PaperTrajectory`).
+        :class:`pinilc.sim.trajectories.motion.PaperTrajectory`).
     l3 : float, optional
         The undefined l3 [m] of the printed m33 (see :func:`pinilc.model.paper.mass_matrix`).
 

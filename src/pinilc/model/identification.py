@@ -11,14 +11,14 @@ the samples of a measured motion gives an ordinary least-squares problem; its co
 scaled to unit norm before the solve (the base parameters' units span kg to kg m^2, which
 otherwise dominates the condition number) and :attr:`Identification.condition` is the
 condition number of the scaled stack: a motion that excites every parameter (the trajectory
-``"exciting"``, :mod:`pinilc.sim.excitation`) keeps it moderate. The standard errors are the
-classical ones, sigma^2 (Y^T Y)^-1 with sigma^2 the residual variance, which hold when the
+``"exciting"``, :mod:`pinilc.sim.trajectories.excitation`) keeps it moderate. The standard errors
+are the classical ones, sigma^2 (Y^T Y)^-1 with sigma^2 the residual variance, which hold when the
 residual is white; an integration or differentiation error that is not white makes them
 optimistic.
 
 :func:`identify` takes sampled q, q', q'', tau (Pinocchio's coordinates: joint torques);
-:func:`identify_trial` takes a :class:`pinilc.sim.results.Trial` of a robot whose command is
-the joint torque (a URDF robot), differentiating q' for q'' by central differences.
+:func:`identify_trial` takes a :class:`pinilc.sim.results.experiment.Trial` of a robot whose command
+is the joint torque (a URDF robot), differentiating q' for q'' by central differences.
 """
 
 from __future__ import annotations

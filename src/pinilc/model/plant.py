@@ -32,7 +32,7 @@ evaluates it at the step's measured velocity and the command of the step before)
 A plant may differ from the model its controller believes in by what only it has
 (``extra_viscous``, ``extra_coulomb``: joint-side friction in Pinocchio's coordinates, added
 like a gear's; ``payload``: a mass on the last moving link); the nominal model is built without
-them (:func:`pinilc.sim.plants.build_plant`).
+them (:func:`pinilc.sim.plants.build.build_plant`).
 """
 
 from __future__ import annotations
@@ -254,7 +254,7 @@ class Plant:
         band held by the friction. In ``direct`` (the command is the nut force) and without a
         screw: ``(command, 0.0)``. ``velocity``: the nut's (its sign only). With
         :meth:`to_nut` / :meth:`from_nut` (the coordinate map) it is what
-        :class:`~pinilc.sim.mujoco_plant.MujocoPlant` applies to the screw joint."""
+        :class:`~pinilc.sim.plants.mujoco_plant.MujocoPlant` applies to the screw joint."""
         if not self.transmission:
             return float(command), 0.0
         from pinilc.model.transmission import screw_nut_force

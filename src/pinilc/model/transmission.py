@@ -341,7 +341,7 @@ def screw_force_coefficients(lambda_up: float, lambda_down: float) -> tuple[floa
 
     They split eq. (3) for a motor torque T into a force and a Coulomb friction on the nut,
     F = T / (r Lambda) = a T / r - (b T / r) sgn(x') for x' != 0 (Lambda_u up, Lambda_d down):
-    :func:`screw_nut_force`. The MuJoCo plant (:mod:`pinilc.sim.mujoco_plant`) takes its two
+    :func:`screw_nut_force`. The MuJoCo plant (:mod:`pinilc.sim.plants.mujoco_plant`) takes its two
     coefficients from here.
 
     Parameters
@@ -563,7 +563,7 @@ class Gear:
     * backward (u q' < 0, the load drives the motor): the joint feels u / eta_b.
 
     Both forms are one expression, the split the MuJoCo plant uses for the screw
-    (:mod:`pinilc.sim.mujoco_plant`): with c_f = 1 - eta_f and c_b = 1 / eta_b - 1,
+    (:mod:`pinilc.sim.plants.mujoco_plant`): with c_f = 1 - eta_f and c_b = 1 / eta_b - 1,
 
         tau_joint = (1 - beta) u - alpha |u| sgn(q'),  alpha = (c_f + c_b) / 2,
         beta = (c_f - c_b) / 2,

@@ -1,7 +1,8 @@
-"""Time series of an :class:`~pinilc.sim.results.Experiment` for other tools: CSV, MATLAB, pandas.
+"""Time series of an :class:`~pinilc.sim.results.experiment.Experiment` for other tools: CSV,
+MATLAB, pandas.
 
-:meth:`Experiment.save <pinilc.sim.results.Experiment.save>` keeps pinilc's own format (npz and
-metrics); the functions here write the stored samples of every trial in formats that
+:meth:`Experiment.save <pinilc.sim.results.experiment.Experiment.save>` keeps pinilc's own format
+(npz and metrics); the functions here write the stored samples of every trial in formats that
 spreadsheets, MATLAB/Simulink (the paper's environment) and pandas read directly.
 
 Columns
@@ -255,7 +256,7 @@ def to_mat(experiment, path) -> Path:
     Layout (``S = load(path)``):
 
     * ``S.schema`` = ``'pinilc.timeseries/1'``, ``S.coordinate``, ``S.status``, ``S.message``,
-      ``S.seed``, ``S.engine``, ``S.plant`` (:class:`~pinilc.sim.results.Experiment`'s),
+      ``S.seed``, ``S.engine``, ``S.plant`` (:class:`~pinilc.sim.results.experiment.Experiment`'s),
       ``S.scenario`` (the scenario as TOML text, if available);
     * ``S.trials`` -- a 1 x n cell array; ``S.trials{i}`` is a struct with ``iteration``,
       ``status``, ``message``, ``disturbance_amplitude``, ``t`` (K x 1) and one field per

@@ -5,8 +5,8 @@ Nothing is run: the estimate follows from the scenario's keys.
 Memory of one experiment [B]
     * stored trials: ``iterations x samples x floats per sample x 8``, where ``samples`` =
       ceil(n_steps / output_stride) is the output grid of one trial and ``floats per sample``
-      is the sum of :func:`pinilc.sim.results.array_widths` for the robot's n joints and the
-      learning memory's width over the arrays a trial records (theta only for the adaptive
+      is the sum of :func:`pinilc.sim.results.experiment.array_widths` for the robot's n joints and
+      the learning memory's width over the arrays a trial records (theta only for the adaptive
       ILC: 1 + its psi's columns), plus the 4 metrics of each joint;
     * one trial's record buffer (the engines fill a buffer and copy it into the Trial);
     * the learning memory on the integration grid and the law's state: the controller's
@@ -272,7 +272,7 @@ def estimate(scenario) -> Estimate:
     """The :class:`~Estimate` of running ``scenario`` (a :class:`~pinilc.sim.scenario.Scenario`)."""
     from pinilc.control import CONTROLLERS
     from pinilc.sim.engines import select_engine
-    from pinilc.sim.results import METRIC_NAMES, array_widths
+    from pinilc.sim.results.experiment import METRIC_NAMES, array_widths
 
     n_steps = scenario.n_steps
     n = scenario.n_joints

@@ -10,11 +10,11 @@ Three callers share it, each with its role (:data:`ROLES`):
     mismatch, its nominal model; the callbacks fill the plant's record and, in the sampled
     regime, the sampled controller's.
 ``"controller"``
-    :class:`pinilc.sim.runtime.ServoController`: the nominal model only (it is the plant the
-    records are made for too), at the scenario's control rate (1 / dt when it has none); the
+    :class:`pinilc.sim.runtime.controller.ServoController`: the nominal model only (it is the plant
+    the records are made for too), at the scenario's control rate (1 / dt when it has none); the
     callback fills the sampled controller's record.
 ``"plant"``
-    :class:`pinilc.sim.loop.BuiltinPlant`: the scenario's plant at the scenario's control
+    :class:`pinilc.sim.runtime.loop.BuiltinPlant`: the scenario's plant at the scenario's control
     rate; the callback fills the plant's record (no nominal terms).
 
 The engine module is, by default, the engine's module for every law
@@ -39,9 +39,9 @@ from types import ModuleType
 
 from pinilc.control import CONTROLLERS, make_controller
 from pinilc.errors import InvalidParameterError
-from pinilc.sim import servo
 from pinilc.sim.engines import codegen, select_engine
-from pinilc.sim.plants import build_plant
+from pinilc.sim.kernel import servo
+from pinilc.sim.plants.build import build_plant
 from pinilc.sim.trial import TrialSetup
 
 #: the environment variable that makes engine variants the default (module docstring)
@@ -121,7 +121,7 @@ def prepare(scenario, *, role: str = "experiment", plant=None, nominal=None,
 
     ``plant``, ``nominal`` and ``controller`` override what the scenario names (role
     ``"experiment"`` only): a given controller is used as it is (its gains untouched), one
-    made here gets the scenario's servo-bandwidth gains (:func:`pinilc.sim.servo.
+    made here gets the scenario's servo-bandwidth gains (:func:`pinilc.sim.kernel.servo.
     apply_gains`).
 
     Raises

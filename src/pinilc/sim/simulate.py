@@ -4,8 +4,8 @@
 under model mismatch, the nominal model the controller believes in, the controller, the step's
 settings and the engine :func:`pinilc.sim.engines.select_engine` names, for the controller's
 law) and draws the disturbances, then runs the trials. Both engines are the same compiled driver
-(:mod:`pinilc.sim.engines.kernel`) over the same step (:mod:`pinilc.sim.step`, whose docstring
-describes the discretisation); they differ only in where M(q) and the bias come from.
+(:mod:`pinilc.sim.engines.kernel`) over the same step (:mod:`pinilc.sim.kernel.step`, whose
+docstring describes the discretisation); they differ only in where M(q) and the bias come from.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ from __future__ import annotations
 import time
 
 from pinilc.model.plant import Plant
-from pinilc.sim import servo
 from pinilc.sim.disturbance import draw_amplitudes
 from pinilc.sim.engines import build
-from pinilc.sim.plants import build_plant
-from pinilc.sim.results import Experiment
+from pinilc.sim.kernel import servo
+from pinilc.sim.plants.build import build_plant
+from pinilc.sim.results.experiment import Experiment
 from pinilc.sim.scenario.tables import EXTERNAL_PLANTS
 from pinilc.sim.setup import prepare
 from pinilc.sim.trial import Q_LIMIT, V_LIMIT
@@ -25,7 +25,8 @@ from pinilc.sim.trial import Q_LIMIT, V_LIMIT
 
 def run_experiment(scenario, *, plant: Plant | None = None, nominal: Plant | None = None,
                    controller=None, progress=None, on_build=None) -> Experiment:
-    """Run all trials of ``scenario`` and return the :class:`~pinilc.sim.results.Experiment`.
+    """Run all trials of ``scenario`` and return the
+    :class:`~pinilc.sim.results.experiment.Experiment`.
 
     Parameters
     ----------
@@ -66,17 +67,17 @@ def _run_on_external(scenario, plant, nominal, controller, progress, on_build=No
     """``plant = "mujoco"`` or ``"drake"``: the scenario's controller (:class:`pinilc.sim.
     runtime.ServoController`, its nominal model only) in an outer loop over an external
     simulator of the scenario's true plant: MuJoCo's ``mj_step``
-    (:class:`pinilc.sim.mujoco_plant.MujocoPlant`) or Drake's discrete ``MultibodyPlant``
-    (:class:`pinilc.sim.drake_plant.DrakePlant`)."""
+    (:class:`pinilc.sim.plants.mujoco_plant.MujocoPlant`) or Drake's discrete ``MultibodyPlant``
+    (:class:`pinilc.sim.plants.drake_plant.DrakePlant`)."""
     from pinilc.errors import InvalidParameterError
-    from pinilc.sim.loop import run_loop
-    from pinilc.sim.runtime import ServoController
+    from pinilc.sim.runtime.controller import ServoController
+    from pinilc.sim.runtime.loop import run_loop
 
     which = scenario.plant
     if which == "drake":
-        from pinilc.sim.drake_plant import DrakePlant as External
+        from pinilc.sim.plants.drake_plant import DrakePlant as External
     else:
-        from pinilc.sim.mujoco_plant import MujocoPlant as External
+        from pinilc.sim.plants.mujoco_plant import MujocoPlant as External
     for name, value in (("plant", plant), ("nominal", nominal), ("controller", controller)):
         if value is not None:
             raise InvalidParameterError(name, type(value).__name__, "None with plant = "

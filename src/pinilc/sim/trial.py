@@ -1,10 +1,10 @@
 """From a scenario to the step's settings, and from the driver's records to a Trial.
 
 Both engines run the same driver on the same records -- the step's settings and work arrays
-(:func:`pinilc.sim.step.settings_dtype`, :func:`~pinilc.sim.step.work_dtype`) and the law's
-parameters (:func:`pinilc.control.base.law_params_dtype`); this module builds
+(:func:`pinilc.sim.kernel.step.settings_dtype`, :func:`~pinilc.sim.kernel.step.work_dtype`) and the
+law's parameters (:func:`pinilc.control.base.law_params_dtype`); this module builds
 them (:class:`TrialSetup`), turns a finished trial's record array into a
-:class:`~pinilc.sim.results.Trial` and writes the message of a trial that stopped.
+:class:`~pinilc.sim.results.experiment.Trial` and writes the message of a trial that stopped.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from pinilc.control import laws
 from pinilc.control.base import fill_record, nominal_dtype
 from pinilc.control.feedforward import LearnedFeedforward
 from pinilc.records import Record
-from pinilc.sim import servo, step, work
-from pinilc.sim.inclusion import SIGN_TOL, TANH_MAX_ITER, TANH_TOL
-from pinilc.sim.results import Q_LIMIT, V_LIMIT, Trial  # noqa: F401 (the step's bounds)
-from pinilc.sim.trajectory import trajectory_of
+from pinilc.sim.kernel import servo, step, work
+from pinilc.sim.kernel.inclusion import SIGN_TOL, TANH_MAX_ITER, TANH_TOL
+from pinilc.sim.results.experiment import Q_LIMIT, V_LIMIT, Trial  # noqa: F401 (the step's bounds)
+from pinilc.sim.trajectories.motion import trajectory_of
 
 
 def _rod_parameters(arm) -> np.ndarray:
@@ -39,7 +39,7 @@ def steps_of(scenario) -> tuple[int, int]:
 
 
 def settings_for(scenario, model, nominal, ctrl, n_steps: int, stride: int, ff_col: int = -1):
-    """The settings record (:func:`pinilc.sim.work.settings_dtype`) of a trial whose screw,
+    """The settings record (:func:`pinilc.sim.kernel.work.settings_dtype`) of a trial whose screw,
     Lambdas, coordinate scale and rotor are ``model``'s (the plant for the step, the nominal
     model for the sampled controller) and whose controller believes in ``nominal``;
     ``ff_col`` the learned feedforward's first memory column (-1: off)."""

@@ -42,7 +42,7 @@ actuator       rotor inertia, torque limits and a sampled-data controller
 robots         the paper's experiment on the UR5 and the Panda (eq. (7)
                generalised, regressor ILC, PD+, computed torque, +-20 % masses)
 servo_rate     eq. (7) at 1-10 kHz: zero-order hold against the implicit law
-               (pinilc.sim.servo), delay 0 and 1, 100 iterations
+               (pinilc.sim.kernel.servo), delay 0 and 1, 100 iterations
 mujoco         pinilc.ServoController on MuJoCo against the built-in plant: the
                paper's arm (3 coordinates), the UR5 and the Panda, +-20 % masses
 unknown_plant  1 kHz with a one-sample delay on MuJoCo and Drake: masses, damping,

@@ -33,7 +33,7 @@ def torque_need(scenario: Scenario) -> np.ndarray:
     """max_t |u| of inverse dynamics along the desired motion plus the disturbance amplitude,
     per joint, in the coordinate's command units (the smallest limit that can track)."""
     from pinilc.sim.simulate import build_plant
-    from pinilc.sim.trajectory import PaperTrajectory
+    from pinilc.sim.trajectories.motion import PaperTrajectory
 
     plant = build_plant(scenario)
     tr = PaperTrajectory()
@@ -54,7 +54,7 @@ def sampled_gain_bound(scenario: Scenario) -> dict:
     """
     from pinilc.control import make_controller
     from pinilc.sim.simulate import build_plant
-    from pinilc.sim.trajectory import PaperTrajectory
+    from pinilc.sim.trajectories.motion import PaperTrajectory
 
     plant = build_plant(scenario)
     ctrl = make_controller(scenario.replace(controller="adaptive_ilc", adaptation="plain"),

@@ -1,10 +1,10 @@
 """Study ``mujoco``: the learning controller on a plant pinilc did not write.
 
 The same experiments run twice: on pinilc's own plant (the simulator's sampled regime) and on
-MuJoCo (``plant = "mujoco"``: :class:`pinilc.sim.runtime.ServoController` in an outer loop over
-``mj_step``, :mod:`pinilc.sim.mujoco_plant`), with the same controller, settings, disturbance
-draws and nominal model. The paper's arm in its three joint-1 coordinates (eq. (7) with the
-implicit servo law at 2 kHz), and the UR5 and the Panda (eq. (7) generalised at 1 kHz), nominal
+MuJoCo (``plant = "mujoco"``: :class:`pinilc.sim.runtime.controller.ServoController` in an outer
+loop over ``mj_step``, :mod:`pinilc.sim.plants.mujoco_plant`), with the same controller, settings,
+disturbance draws and nominal model. The paper's arm in its three joint-1 coordinates (eq. (7) with
+the implicit servo law at 2 kHz), and the UR5 and the Panda (eq. (7) generalised at 1 kHz), nominal
 and with +-20 % link masses (the controller keeps the nominal model).
 """
 

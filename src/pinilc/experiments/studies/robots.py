@@ -1,6 +1,6 @@
 """Study ``robots``: the paper's experiment transplanted to the UR5 and the Panda.
 
-Each robot follows the paper's sinusoids mapped onto it (:class:`pinilc.sim.trajectory.
+Each robot follows the paper's sinusoids mapped onto it (:class:`pinilc.sim.trajectories.motion.
 SineTrajectory`: one sinusoid per joint inside the URDF's limits) for 10 iterations at
 dt = 1 ms, with eq. (7) generalised (psi from the regressor of C q'_d + G), the full-dynamics
 regressor ILC, PD+ and computed torque (the paper's Kp = Kd = 10 each), on the nominal plant and

@@ -49,7 +49,7 @@ def summarise(exp, ctrl=None, keep=(1, -1)) -> dict:
     previous trial. ``keep`` iterations also carry decimated time series (t, e, e', tau,
     theta).
     """
-    from pinilc.sim.results import METRIC_NAMES
+    from pinilc.sim.results.experiment import METRIC_NAMES
 
     trials = exp.trials
     out = {"scenario": exp.scenario.to_dict(), "status": exp.status, "message": exp.message,
@@ -219,7 +219,7 @@ def integration_floor(sc: Scenario) -> np.ndarray:
     tracks exactly: dt/2 (max q'_d - q'_d(0) spread), per joint, in the coordinate's units
     (the scenario's desired motion on its robot)."""
     from pinilc.sim.simulate import build_plant
-    from pinilc.sim.trajectory import PaperTrajectory, trajectory_of
+    from pinilc.sim.trajectories.motion import PaperTrajectory, trajectory_of
 
     tr = (PaperTrajectory() if sc.trajectory_form == "paper"
           else trajectory_of(sc, build_plant(sc, nominal=True)))

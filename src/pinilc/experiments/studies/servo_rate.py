@@ -1,5 +1,5 @@
 """Study ``servo_rate``: eq. (7) on a real servo, sampled at 1-10 kHz with a zero-order
-hold against the implicit discrete-time law of :mod:`pinilc.sim.servo`, in every joint-1
+hold against the implicit discrete-time law of :mod:`pinilc.sim.kernel.servo`, in every joint-1
 coordinate, with and without a one-sample computation delay, over 100 iterations with the
 paper's disturbance."""
 
@@ -144,7 +144,7 @@ def render(tables: dict) -> tuple[list[str], list]:
     L = [engines_line(tables["engines"]), ""]
     L.append(f"Plant step dt = {st['dt']:g} s, {n_it} iterations with the paper's disturbance "
              "(d_m uniform in [-1, 1] per iteration, seed 0) and gains (Kp = Kd = 10, Gamma = "
-             "15 I5). The laws (pinilc.sim.servo): `zoh eq. (7)` evaluates eq. (7) at the "
+             "15 I5). The laws (pinilc.sim.kernel.servo): `zoh eq. (7)` evaluates eq. (7) at the "
              "measured e, e' and holds it; `implicit` predicts the next-sample velocity error "
              "with the nominal model and solves the sign inclusion exactly (implicit "
              "discrete-time sliding mode); `+ observer` adds the last sample's prediction error "

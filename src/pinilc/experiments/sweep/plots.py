@@ -9,7 +9,7 @@ import numpy as np
 
 from pinilc.errors import InvalidParameterError
 from pinilc.experiments.sweep.store import SweepResult, _read_info, table_joints
-from pinilc.sim.results import METRIC_NAMES
+from pinilc.sim.results.experiment import METRIC_NAMES
 
 
 def plot_sweep(out: Path, metric: str = "max_abs_e", joint: int = 1,
@@ -30,7 +30,7 @@ def plot_sweep(out: Path, metric: str = "max_abs_e", joint: int = 1,
     out : pathlib.Path
         A finished sweep directory (``results.parquet`` and ``sweep.json``).
     metric : {"max_abs_e", "max_abs_edot", "rms_e", "rms_edot"}
-        Metric of :class:`pinilc.sim.results.Trial`.
+        Metric of :class:`pinilc.sim.results.experiment.Trial`.
     joint : {1, 2, 3}
         Joint (1 lift, 2 shoulder, 3 elbow).
     iteration : int

@@ -262,8 +262,8 @@ def _check_motions(points: list[SweepPoint]) -> None:
     Raises
     ------
     InvalidParameterError
-        From :func:`pinilc.sim.trajectory.trajectory_of`: the file cannot be read, covers less
-        than ``duration``, or the motion leaves a joint's limits.
+        From :func:`pinilc.sim.trajectories.motion.trajectory_of`: the file cannot be read, covers
+        less than ``duration``, or the motion leaves a joint's limits.
     """
     seen = set()
     for p in points:
@@ -274,8 +274,8 @@ def _check_motions(points: list[SweepPoint]) -> None:
         if key in seen:
             continue
         seen.add(key)
-        from pinilc.sim.plants import build_plant
-        from pinilc.sim.trajectory import trajectory_of
+        from pinilc.sim.plants.build import build_plant
+        from pinilc.sim.trajectories.motion import trajectory_of
 
         trajectory_of(sc, build_plant(sc, nominal=True))
 

@@ -43,9 +43,9 @@ engine              string     the engine that ran the point
 worker              string     "host:pid" of the process that ran it (empty if failed)
 ==================  =========  ===========================================================
 
-Metrics are those of :class:`pinilc.sim.results.Trial` (full-rate, joint 1 in the scenario's
-joint-1 coordinate units). A diverged experiment gives its trials up to the diverged one (that
-row has status "diverged" and the metrics up to the divergence); a failed point (an exception
+Metrics are those of :class:`pinilc.sim.results.experiment.Trial` (full-rate, joint 1 in the
+scenario's joint-1 coordinate units). A diverged experiment gives its trials up to the diverged one
+(that row has status "diverged" and the metrics up to the divergence); a failed point (an exception
 in the experiment, or a worker that died ``retries + 1`` times) gives one row with null
 iteration and metrics. Convert with :meth:`SweepResult.to_rows` (a list of dicts) or, if
 pandas is installed, ``result.table.to_pandas()``.
@@ -61,7 +61,7 @@ from pathlib import Path
 from pinilc.errors import OptionalDependencyError, OutputError, ResultFormatError
 from pinilc.experiments.sweep.plan import SweepPoint, _dict_id
 from pinilc.files import atomic_open, is_temp_name
-from pinilc.sim.results import METRIC_NAMES
+from pinilc.sim.results.experiment import METRIC_NAMES
 from pinilc.sim.scenario import SCENARIO_KEYS
 
 SWEEP_SCHEMA = "pinilc.experiments.sweep/1"

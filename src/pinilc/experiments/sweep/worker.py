@@ -19,7 +19,7 @@ import time
 
 from pinilc.experiments.sweep.plan import SweepPoint
 from pinilc.experiments.sweep.store import STATUSES
-from pinilc.sim.results import METRIC_NAMES
+from pinilc.sim.results.experiment import METRIC_NAMES
 from pinilc.sim.scenario import Scenario
 
 #: Exit code of a local-pool worker that found its driver gone.

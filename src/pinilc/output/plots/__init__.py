@@ -30,8 +30,8 @@ module      holds
 
 Units follow the experiment's joint-1 coordinate: ``screw_angle`` puts joint 1 in rad of screw
 rotation (eq. (8) literally), ``nut_position`` and ``direct`` in m of nut travel; joints 2 and 3
-are in rad. Only the attributes of :class:`~pinilc.sim.results.Trial` and
-:class:`~pinilc.sim.results.Experiment` listed in the data contract are used.
+are in rad. Only the attributes of :class:`~pinilc.sim.results.experiment.Trial` and
+:class:`~pinilc.sim.results.experiment.Experiment` listed in the data contract are used.
 """
 
 from __future__ import annotations

@@ -82,7 +82,7 @@ def build_animation(experiment, arm: Robot | None = None, iteration=None, fps: f
 
     Parameters
     ----------
-    experiment : pinilc.sim.results.Experiment
+    experiment : pinilc.sim.results.experiment.Experiment
         The result to play.
     arm : Robot, optional
         Model whose kinematics place the links (default: :func:`experiment_robot`).

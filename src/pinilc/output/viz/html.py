@@ -18,7 +18,7 @@ from pinilc.files import atomic_write
 from pinilc.output.viz.paths import _check_experiment, _selected_trials, experiment_robot
 from pinilc.output.viz.server import _meshcat
 from pinilc.output.viz.viewer import Viewer
-from pinilc.sim.results import Experiment
+from pinilc.sim.results.experiment import Experiment
 from pinilc.validation import check_positive
 
 __all__ = ["export_html", "html_commands"]

@@ -34,7 +34,7 @@ from pinilc.errors import InvalidParameterError, ModelError, ShapeError
 from pinilc.model.arm import TOOL_FRAME, Arm
 from pinilc.model.robot import Robot
 from pinilc.output.viz.geometry import reach
-from pinilc.sim.results import Experiment
+from pinilc.sim.results.experiment import Experiment
 from pinilc.validation import check_positive
 
 __all__ = ["LIFT_VISIBLE_FRACTION", "PATH_RATE", "actual_tool_path", "auto_lift_scale",
@@ -56,7 +56,7 @@ def experiment_robot(experiment) -> Robot:
 
     Parameters
     ----------
-    experiment : pinilc.sim.results.Experiment
+    experiment : pinilc.sim.results.experiment.Experiment
         The result.
 
     Returns
@@ -137,8 +137,8 @@ def _resample(t, q, times) -> np.ndarray:
 def _check_experiment(experiment) -> Experiment:
     if not isinstance(experiment, Experiment):
         raise InvalidParameterError("experiment", type(experiment).__name__,
-                                    "a pinilc.sim.results.Experiment (load a result directory "
-                                    "with Experiment.load)")
+                                    "a pinilc.sim.results.experiment.Experiment (load a "
+                                    "result directory with Experiment.load)")
     if not experiment.trials:
         raise InvalidParameterError("experiment", "an Experiment without trials",
                                     "an Experiment holding at least one trial")
@@ -236,7 +236,7 @@ def desired_tool_path(experiment, arm: Robot | None = None, lift_scale: float = 
 
     Parameters
     ----------
-    experiment : pinilc.sim.results.Experiment
+    experiment : pinilc.sim.results.experiment.Experiment
         The result.
     arm : Robot, optional
         The robot (default: :func:`experiment_robot`).
@@ -310,7 +310,7 @@ def tool_error(experiment, iteration: int, arm: Robot | None = None, *,
 
     Parameters
     ----------
-    experiment : pinilc.sim.results.Experiment
+    experiment : pinilc.sim.results.experiment.Experiment
         The result.
     iteration : int
         1-based iteration (negative counts from the end).

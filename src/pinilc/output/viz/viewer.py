@@ -391,7 +391,7 @@ class Viewer:
 
         Parameters
         ----------
-        experiment : pinilc.sim.results.Experiment
+        experiment : pinilc.sim.results.experiment.Experiment
             The result to play (the screw joint in its scenario's coordinate).
         iteration : int, optional
             1-based iteration (negative counts from the end); None plays every trial in turn.

@@ -1,8 +1,8 @@
 """The engines and the one policy that picks one.
 
 Both engines are the same compiled trial driver (:mod:`pinilc.sim.engines.kernel`) over the same
-step (:mod:`pinilc.sim.step`) and laws (:mod:`pinilc.control`); they differ only in where M(q)
-and the bias come from (:mod:`pinilc.sim.engines.codegen`):
+step (:mod:`pinilc.sim.kernel.step`) and laws (:mod:`pinilc.control`); they differ only in where
+M(q) and the bias come from (:mod:`pinilc.sim.engines.codegen`):
 
 ``compiled``
     code generated from the SymPy model (:mod:`pinilc.model.symbolic`), evaluated inside the

@@ -61,7 +61,8 @@ VARIANT_SECONDS = {"compiled": 40.0, "pinocchio": 40.0, "native": 40.0}
 RECORD_NAME = "build_seconds.json"
 #: the cached entry points of an engine module (:mod:`pinilc.sim.engines.kernel`): continuous
 #: control, the sampled regime (``control_rate``), and the run-time controller's sample
-#: (:class:`pinilc.sim.runtime.ServoController`, the array form of ``control_sample``); a run
+#: (:class:`pinilc.sim.runtime.controller.ServoController`, the array form of ``control_sample``); a
+# run
 #: compiles the one it calls
 ENTRY_POINTS = ("run_trial", "run_sampled", "control_sample_array")
 #: the default entry point (continuous control)

@@ -1,7 +1,7 @@
 """Building the engines: the driver written out whole per engine, cached on disk.
 
 An engine module is the text of :mod:`pinilc.sim.engines.kernel` (the trial driver: a short
-loop over :mod:`pinilc.sim.step`) under a do-not-edit header, with one line of its own: the
+loop over :mod:`pinilc.sim.kernel.step`) under a do-not-edit header, with one line of its own: the
 line marked ``# engine: dynamics``, which imports ``dynamics`` (M(q) and the bias) and ``ENGINE``:
 
 ``compiled``
@@ -85,8 +85,8 @@ KERNEL_TEMPLATE = Path(__file__).with_name("kernel.py")
 #: the native engine's dynamics and the module the generated block imports
 KERNEL_ROOTS = ("pinilc.sim.engines.kernel", "pinilc.sim.engines.pinocchio",
                 "pinilc.sim.engines.native", "pinilc.model.polarisation", "pinilc.status",
-                "pinilc.sim.work")
-# (pinilc.status: its codes are folded into the compiled code as constants; pinilc.sim.work:
+                "pinilc.sim.kernel.work")
+# (pinilc.status: its codes are folded into the compiled code as constants; pinilc.sim.kernel.work:
 # the records' layouts. Neither defines a numba function, so the closure's rule would miss
 # them.)
 
@@ -151,9 +151,9 @@ LAWS_MODULE = "pinilc.control.laws"
 #: the modules of the step a variant compiles copies of, in import order (each imports only
 #: the dispatch and those before it): the ones that call the law dispatch (directly or through
 #: each other) and the ones that read a folded setting (:data:`FOLDABLE`)
-LAW_CALLERS = ("pinilc.sim.inclusion", "pinilc.sim.implicit", "pinilc.sim.step",
-               "pinilc.sim.servo")
-#: the settings fields (:func:`pinilc.sim.work.settings_dtype`, booleans) a variant may fold
+LAW_CALLERS = ("pinilc.sim.kernel.inclusion", "pinilc.sim.kernel.implicit",
+               "pinilc.sim.kernel.step", "pinilc.sim.kernel.servo")
+#: the settings fields (:func:`pinilc.sim.kernel.work.settings_dtype`, booleans) a variant may fold
 #: into constants, with their letters in a variant's name (upper case: True): in the copies of
 #: :data:`LAW_CALLERS` every ``S.<field>`` reads a module constant instead, so numba prunes
 #: the branches not taken before it types them (the solvers they call are not compiled)
@@ -628,7 +628,7 @@ def variant_sources(law: str, folds=None,
 
     Every module ends with ``SOURCES_KEY``, :func:`sources_digest` of ``sources``, and is
     named by the hash of its text, so a change to any compiled source names new modules. The
-    copies that do not reach the dispatch (the solvers, :mod:`pinilc.sim.implicit`) are the
+    copies that do not reach the dispatch (the solvers, :mod:`pinilc.sim.kernel.implicit`) are the
     same text for every law: their numba functions are cached on disk by numba
     (:func:`cached_jit_line`), so that the variants of other laws with the same folded
     settings load them instead of compiling them; the law's dispatch is cached the same way,

@@ -8,8 +8,8 @@ evaluated inside the loop
 (``compiled``, a generated module of its own), or the call back into Pinocchio (``pinocchio``,
 :func:`pinilc.sim.engines.pinocchio.dynamics`). It caches the module under a key of its text and
 of every source it compiles. The driver is the same for both engines: everything a step does is
-in :mod:`pinilc.sim.step`. As it stands this file is the Pinocchio engine's text (its line imports
-Pinocchio's ``dynamics``), valid Python with no placeholder. An engine's variant for one law
+in :mod:`pinilc.sim.kernel.step`. As it stands this file is the Pinocchio engine's text (its line
+imports Pinocchio's ``dynamics``), valid Python with no placeholder. An engine's variant for one law
 also has its import of ``servo`` and ``step`` redirected to the variant's copies of them.
 """
 
@@ -19,8 +19,8 @@ import math
 
 from numba import njit
 
-from pinilc.sim import servo, step
 from pinilc.sim.engines.pinocchio import ENGINE, dynamics  # noqa: F401  # engine: dynamics
+from pinilc.sim.kernel import servo, step
 
 #: the driver is compiled once per machine and loaded from numba's cache after
 cached = njit(cache=True, nogil=True, error_model="numpy")
@@ -30,8 +30,9 @@ cached = njit(cache=True, nogil=True, error_model="numpy")
 def control_sample(S, P, X, nom, mem_prev, mem, state, table, npar, k, q, v):
     """The sampled controller at step k (a multiple of ``S.hold``), on its own record ``X``:
     measure (q, v), the nominal model's terms at the measured state, the law's command into
-    X.u_hold (:mod:`pinilc.sim.servo`). The simulator's sampled regime and the run-time
-    controller (:class:`pinilc.sim.runtime.ServoController`) both call this. Returns a status
+    X.u_hold (:mod:`pinilc.sim.kernel.servo`). The simulator's sampled regime and the run-time
+    controller (:class:`pinilc.sim.runtime.controller.ServoController`) both call this. Returns a
+    status
     of :mod:`pinilc.status`."""
     servo.measure(S, X, k, table, q, v)
     if S.needs != 0:
@@ -91,7 +92,7 @@ def control_sample_array(Sa, Pa, Xa, na, mem_prev, mem, state, table, npar, k, q
 
 @cached
 def servo_start_array(Sa, Xa):
-    """Reset the sampled controller's record for a trial (:func:`pinilc.sim.servo.start`)."""
+    """Reset the sampled controller's record for a trial (:func:`pinilc.sim.kernel.servo.start`)."""
     servo.start(Sa[0], Xa[0])
 
 
@@ -111,14 +112,15 @@ def plant_advance_array(Sa, Wa, na, table, par, k0, steps, dm, rec, theta, mem, 
 
 @cached
 def plant_finish_array(Sa, Wa, status, k_done):
-    """The plant's metrics of a finished trial (:func:`pinilc.sim.step.finish`)."""
+    """The plant's metrics of a finished trial (:func:`pinilc.sim.kernel.step.finish`)."""
     step.finish(Sa[0], Wa[0], status, k_done)
 
 
 @cached
 def run_trial(S, Sc, P, W, X, nom, mem_prev, mem, state, table, rec, theta, par, npar, dm,
               records_theta):
-    """One trial of ``S.n_steps`` steps under continuous control (see :mod:`pinilc.sim.step`).
+    """One trial of ``S.n_steps`` steps under continuous control (see
+    :mod:`pinilc.sim.kernel.step`).
     The sampled regime (``S.hold`` > 0) is :func:`run_sampled`, an entry of its own with the
     same arguments, so that a continuous run never compiles the sampled controller
     (``Sc`` and ``X`` are unused here).

@@ -1,8 +1,8 @@
 """The Pinocchio engine's dynamics: the compiled driver calls back into Pinocchio each step.
 
-The driver (:mod:`pinilc.sim.engines.kernel`) runs the step of :mod:`pinilc.sim.step` in numba;
-where the compiled engine evaluates its generated M(q) and bias, this engine's :func:`dynamics`
-(a numba function the engine module imports) leaves
+The driver (:mod:`pinilc.sim.engines.kernel`) runs the step of :mod:`pinilc.sim.kernel.step` in
+numba; where the compiled engine evaluates its generated M(q) and bias, this engine's
+:func:`dynamics` (a numba function the engine module imports) leaves
 numba for one Python call per step (``numba.objmode``), :func:`call`, which runs the callback
 of the current trial (:class:`Dynamics`): ``pin.crba`` (upper triangle, mirrored) and
 ``pin.nonLinearEffects`` of the plant at the state the step wrote into its work arrays (plus

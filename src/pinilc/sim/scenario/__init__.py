@@ -19,6 +19,7 @@ Examples
 from pinilc.control import ADAPTATIONS
 from pinilc.model.plant import COORDINATES, LAMBDA_CONVENTIONS
 from pinilc.sim.engines import ENGINES
+from pinilc.sim.kernel.step import SCHEMES, SIGNS
 from pinilc.sim.scenario.keys import MAX_JOINTS, KeySpec
 from pinilc.sim.scenario.load import SHIPPED_SCENARIOS, load_scenario, shipped_scenario_path
 from pinilc.sim.scenario.model import Scenario
@@ -32,7 +33,6 @@ from pinilc.sim.scenario.tables import (
     SEED_MAX,
 )
 from pinilc.sim.scenario.toml import TABLES, describe_keys, parse_override, toml_value
-from pinilc.sim.step import SCHEMES, SIGNS
 
 __all__ = [
     "ADAPTATIONS", "CONTROLLERS", "COORDINATES", "ENCODER_COUNTS_MAX", "ENGINES",

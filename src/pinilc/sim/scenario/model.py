@@ -293,9 +293,9 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
 
     def desired_motion(self, plant):
         """The desired motion q_d(t) in ``plant``'s coordinates (key ``trajectory``,
-        :func:`pinilc.sim.trajectory.trajectory_of`): what a law that needs it before the
+        :func:`pinilc.sim.trajectories.motion.trajectory_of`): what a law that needs it before the
         trials (the regressor ILC's gain) is given through the scenario."""
-        from pinilc.sim.trajectory import trajectory_of
+        from pinilc.sim.trajectories.motion import trajectory_of
 
         return trajectory_of(self, plant)
 

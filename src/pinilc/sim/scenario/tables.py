@@ -21,9 +21,9 @@ from pinilc.model.parameters import PAPER_ARM
 from pinilc.model.plant import COORDINATES, LAMBDA_CONVENTIONS
 from pinilc.model.transmission import LEAD_ANGLE_MODES, PAPER_SCREW
 from pinilc.sim.engines import ENGINES
+from pinilc.sim.kernel.servo import MAX_DELAY, SERVO_LAWS
+from pinilc.sim.kernel.step import SCHEMES, SIGNS
 from pinilc.sim.scenario.keys import MAX_JOINTS, NONNEG, POS, KeySpec, key, specs_of
-from pinilc.sim.servo import MAX_DELAY, SERVO_LAWS
-from pinilc.sim.step import SCHEMES, SIGNS
 
 #: Choices of the string keys: each registry is defined once, where its concept lives.
 CONTROLLERS = tuple(_CONTROLLER_CLASSES)
@@ -91,7 +91,7 @@ class ControllerKeys:
         "e' at this rate and held (zero-order hold) in between; none = continuous-time law at "
         "every step", unit="Hz", note="1/(control_rate dt) an integer in 1..duration/dt",
         none_means="law at every step", **POS)
-    # servo-rate control (pinilc.sim.servo): the sampled controller's law and realism
+    # servo-rate control (pinilc.sim.kernel.servo): the sampled controller's law and realism
     servo_law: str = key(
         "zoh", "str", "law of the sampled controller (control_rate): 'zoh' = eq. (7) at the "
         "measured e, e', held; 'implicit' = eq. (7) with the next-sample velocity error "
@@ -196,7 +196,7 @@ class PlantKeys:
         note="(0, 0, 0) while plant_payload_mass = 0")
     plant: str = key(
         "builtin", "str", "which simulator runs the plant: pinilc's own step, or MuJoCo or "
-        "Drake (pinilc.sim.drake_plant) through pinilc.ServoController", choices=PLANTS)
+        "Drake (pinilc.sim.plants.drake_plant) through pinilc.ServoController", choices=PLANTS)
     mujoco_timestep: float | None = key(
         None, "optional_float", "MuJoCo's integration step", unit="s",
         note="needs plant = 'mujoco'", none_means="dt", **POS)
@@ -299,8 +299,9 @@ class RobotKeys:
     trajectory: str = key(
         "auto", "str", "q_d(t): 'paper' (§III.B's sinusoids, 3 joints), 'sine' (q_i = c_i + a_i "
         "sin(2 pi f_i t + phi_i) inside the URDF's limits), 'exciting' (a Fourier series of "
-        "period duration chosen for cond(Fbar) inside the limits, pinilc.sim.excitation), a "
-        "CSV/NPZ file of (t, q_d), or 'auto' (paper on the paper's arm, sine elsewhere)")
+        "period duration chosen for cond(Fbar) inside the limits, "
+        "pinilc.sim.trajectories.excitation), a CSV/NPZ file of (t, q_d), or 'auto' (paper on "
+        "the paper's arm, sine elsewhere)")
     trajectory_center: tuple[float, ...] = key(
         (), "list", "c_i of trajectory = 'sine' (empty: mid-range, or the reference "
         "configuration)", unit="rad or m")

@@ -29,7 +29,7 @@ its path.
 (:func:`digest`).
 
 **Checks.** :func:`read_state` reads each array's ``.npy`` header before its data
-(:func:`pinilc.sim.resultfiles.read_arrays`, sizes bounded by :data:`MAX_META_BYTES` and
+(:func:`pinilc.sim.results.files.read_arrays`, sizes bounded by :data:`MAX_META_BYTES` and
 :data:`MAX_STATE_FLOATS`), then checks the format and schema, every field's type and bounds, the
 arrays' shapes against the identity, the digest, and that every number is finite and within
 :data:`MAX_ABS`. Anything else is one :class:`~pinilc.errors.ResultFormatError` line naming the
@@ -123,7 +123,8 @@ def trajectory_sha256(trajectory, control_rate: float, samples: int) -> str:
 def identity(scenario, robot: dict, trajectory, n: int, samples: int, law: str,
              memory_shape, state_size: int) -> dict:
     """The identity of a controller (see the module docstring): ``robot`` as
-    :func:`pinilc.sim.runtime.robot_identity` gives it, ``trajectory`` its desired motion,
+    :func:`pinilc.sim.runtime.controller.robot_identity` gives it, ``trajectory`` its desired
+    motion,
     ``memory_shape`` its memory on the control grid."""
     return dict(robot=json.loads(canonical(robot)),
                 trajectory_sha256=trajectory_sha256(trajectory, scenario.control_rate, samples),
@@ -228,7 +229,7 @@ def write(path, data: bytes) -> Path:
 
 # --------------------------------------------------------------------------- reading
 def _expect(key, shape, dtype):
-    """What :func:`pinilc.sim.resultfiles.read_arrays` may read of a state file: None, or the
+    """What :func:`pinilc.sim.results.files.read_arrays` may read of a state file: None, or the
     problem."""
     if key == "meta":
         if dtype != np.uint8 or len(shape) != 1 or not 2 <= shape[0] <= MAX_META_BYTES:
@@ -269,7 +270,7 @@ def read_state(path):
         schema, a field of the wrong type or out of bounds, arrays that do not match the
         identity or the digest, numbers not finite.
     """
-    from pinilc.sim.resultfiles import read_arrays
+    from pinilc.sim.results.files import read_arrays
 
     path = Path(path)
     if not path.exists():

@@ -3,11 +3,11 @@ simulator) commits its learning update into a learned state (``pinilc learn``).
 
 The log is what real controllers record per control period: the time since the trial began,
 the measured positions and velocities and the command applied. It is replayed through the
-controller's own :meth:`~pinilc.sim.runtime.ServoController.step` -- the same compiled law,
-servo and learning update as every other use -- at each recorded sample, and the trial is
-committed (:meth:`~pinilc.sim.runtime.ServoController.end_trial`). So learning from the log of
-a trial is identical to having run the controller in that loop (tested bit for bit against the
-simulator's own next-trial memory). The applied commands are not needed by the update (the laws
+controller's own :meth:`~pinilc.sim.runtime.controller.ServoController.step` -- the same compiled
+law, servo and learning update as every other use -- at each recorded sample, and the trial is
+committed (:meth:`~pinilc.sim.runtime.controller.ServoController.end_trial`). So learning from the
+log of a trial is identical to having run the controller in that loop (tested bit for bit against
+the simulator's own next-trial memory). The applied commands are not needed by the update (the laws
 learn from the errors); they are compared with the commands the controller computes and the
 largest difference is reported (a loop that saturated or overrode the command shows here).
 
@@ -15,7 +15,7 @@ Formats (one row per control sample, on the controller's time grid t_j = j T):
 
 * CSV: a header ``t, q1..qn, v1..vn, u1..un``, each name optionally followed by its unit
   in brackets (``q1 [rad]``, ``u1 [N m]``), which must then be the controller's
-  (:attr:`~pinilc.sim.runtime.ServoController.units`);
+  (:attr:`~pinilc.sim.runtime.controller.ServoController.units`);
 * NPZ: arrays ``t`` (N,), ``q``, ``v``, ``u`` (N, n), optionally ``units`` (a JSON text
   ``{"pos": [...], "vel": [...], "cmd": [...]}``).
 
@@ -30,7 +30,7 @@ before any data, up to a row limit: the controller's samples per trial plus
 :data:`LOG_ROW_MARGIN` when :func:`read_log` is given the controller, else
 :data:`MAX_LOG_NUMBERS` numbers in all. The file's size is checked against what that many
 rows can take (:data:`CHARS_PER_NUMBER` characters a number) before the data are read. An NPZ's
-``.npy`` headers are read first (:func:`pinilc.sim.resultfiles.read_arrays`), so no more than
+``.npy`` headers are read first (:func:`pinilc.sim.results.files.read_arrays`), so no more than
 the accepted shapes are decompressed. A UTF-8 byte-order mark and blank lines at the end are
 accepted. Every malformed log is one pinilc error: :class:`~pinilc.errors.ResultFormatError`
 for damaged or foreign content (not UTF-8, not CSV or NPZ, a repeated column, a complex, a
@@ -148,8 +148,8 @@ def row_limit(ctrl=None, columns: int | None = None) -> tuple[int, str]:
 
 def read_log(path, ctrl=None) -> TrialLog:
     """A :class:`TrialLog` from a CSV or NPZ file (see the module docstring), read in bounded
-    memory: with ``ctrl`` (the :class:`~pinilc.sim.runtime.ServoController` it is for) at most
-    its samples per trial plus :data:`LOG_ROW_MARGIN` rows, and its number of joints; without,
+    memory: with ``ctrl`` (the :class:`~pinilc.sim.runtime.controller.ServoController` it is for) at
+    most its samples per trial plus :data:`LOG_ROW_MARGIN` rows, and its number of joints; without,
     at most :data:`MAX_LOG_NUMBERS` numbers.
 
     Raises
@@ -376,7 +376,7 @@ _NPZ_MORE = (struct.error, OverflowError, TypeError, SyntaxError, RecursionError
 
 
 def _read_npz(path, f, size: int, ctrl) -> TrialLog:
-    from pinilc.sim.resultfiles import read_arrays
+    from pinilc.sim.results.files import read_arrays
 
     magic = f.read(6)
     if magic.startswith(b"\x93NUMPY"):
@@ -561,7 +561,7 @@ def check_log(ctrl, log: TrialLog, source="log") -> None:
 def learn_from_log(ctrl, log: TrialLog, source="log", *, force: bool = False,
                    units_factor: float = 10.0) -> dict:
     """Commit the learning update of the recorded trial ``log`` into ``ctrl`` (a
-    :class:`~pinilc.sim.runtime.ServoController`). Returns ``dict(report=TrialReport,
+    :class:`~pinilc.sim.runtime.controller.ServoController`). Returns ``dict(report=TrialReport,
     max_command_difference=...)`` (the largest |u_logged - u_controller| per joint).
 
     The log is replayed through ``ctrl.step`` first; nothing is committed until it is accepted.

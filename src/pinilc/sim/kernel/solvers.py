@@ -1,4 +1,4 @@
-"""The implicit step's solvers (:mod:`pinilc.sim.inclusion`) called from Python: NumPy arrays
+"""The implicit step's solvers (:mod:`pinilc.sim.kernel.inclusion`) called from Python: NumPy arrays
 in, arrays out, an exception where the compiled solver returns a failure status. For tests,
 notebooks and benchmarks; nothing the engines compile imports this module, so editing it does
 not rebuild them.
@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from pinilc.records import WIDTH
-from pinilc.sim.inclusion import (
+from pinilc.sim.kernel.inclusion import (
     NO_SOLUTION,
     SIGN_TOL,
     SINGULAR,

@@ -1,5 +1,6 @@
-"""The outer servo loop: a :class:`~pinilc.sim.runtime.ServoController` driving a plant it
-does not own, trial after trial, into an :class:`~pinilc.sim.results.Experiment`.
+"""The outer servo loop: a :class:`~pinilc.sim.runtime.controller.ServoController` driving a
+plant it does not own, trial after trial, into an
+:class:`~pinilc.sim.results.experiment.Experiment`.
 
 :class:`BuiltinPlant` is pinilc's own plant stepped from Python: the engine's compiled
 ``plant_advance`` (:mod:`pinilc.sim.engines.kernel`), the very function the simulator's sampled
@@ -9,9 +10,9 @@ on the same scenario bit for bit (tested): the controller and the plant are each
 
 Any object with ``reset(q, v, disturbance)``, ``advance(u, steps)``, ``t``, ``q``, ``v`` (and
 optionally ``nut_force``, ``lam``, ``timestep``) is a plant for :func:`run_loop`, e.g.
-:class:`pinilc.sim.mujoco_plant.MujocoPlant`. For such a plant the trial's arrays are the
+:class:`pinilc.sim.plants.mujoco_plant.MujocoPlant`. For such a plant the trial's arrays are the
 controller's samples (one row per control period) and its metrics are over those samples
-(:func:`pinilc.sim.results.trial_metrics`).
+(:func:`pinilc.sim.results.experiment.trial_metrics`).
 """
 
 from __future__ import annotations
@@ -23,11 +24,11 @@ import numpy as np
 
 from pinilc import status
 from pinilc.errors import SimulationError
-from pinilc.sim import work
 from pinilc.sim.disturbance import draw_amplitudes
-from pinilc.sim.entries import array_entries
-from pinilc.sim.results import Experiment, Trial, trial_metrics
-from pinilc.sim.runtime import ControllerFault
+from pinilc.sim.kernel import work
+from pinilc.sim.results.experiment import Experiment, Trial, trial_metrics
+from pinilc.sim.runtime.controller import ControllerFault
+from pinilc.sim.runtime.entries import array_entries
 from pinilc.sim.setup import prepare
 
 
@@ -127,11 +128,11 @@ class BuiltinPlant:
 
 def run_loop(controller, plant, iterations: int | None = None, *, progress=None) -> Experiment:
     """Run ``iterations`` trials (default: the scenario's) of ``controller`` (a
-    :class:`~pinilc.sim.runtime.ServoController`) on ``plant``: per control period
+    :class:`~pinilc.sim.runtime.controller.ServoController`) on ``plant``: per control period
     ``u = controller.step(t, q, v)`` and ``plant.advance(u, steps)``; after each trial
     ``controller.end_trial()``. The disturbance amplitudes are the scenario's seeded draws.
-    Returns the :class:`~pinilc.sim.results.Experiment` (``plant`` names what simulated the
-    plant: the engine of a :class:`BuiltinPlant`, else the plant's ``name``; ``engine`` is the
+    Returns the :class:`~pinilc.sim.results.experiment.Experiment` (``plant`` names what simulated
+    the plant: the engine of a :class:`BuiltinPlant`, else the plant's ``name``; ``engine`` is the
     controller's)."""
     t0 = time.perf_counter()
     sc = controller.scenario

@@ -64,8 +64,8 @@ damped Newton iterations.
 The one definition of these solvers: numba functions on a *system record* (:func:`system_dtype`:
 the problem A, beta, s, the hint and Newton's start, the solution and the scratch, any n), which
 numba passes by pointer: a call that passed the dozen arrays of a system cost about 100 ns,
-measured. Both engines run them (:mod:`pinilc.sim.implicit`); from Python,
-:mod:`pinilc.sim.solvers` wraps them for NumPy arrays. Systems of n <= 3 are solved with the
+measured. Both engines run them (:mod:`pinilc.sim.kernel.implicit`); from Python,
+:mod:`pinilc.sim.kernel.solvers` wraps them for NumPy arrays. Systems of n <= 3 are solved with the
 closed-form (Cramer) formulas, larger ones by Gaussian elimination with partial pivoting.
 Nothing here raises: every solver returns a status code
 (``SOLVED``, ``NO_SOLUTION``, ``SINGULAR``).
@@ -613,8 +613,8 @@ def solve_step(S, Y, n, gamma, has_hint):
     """The implicit step's problem of size n in the system record ``Y``, by the settings ``S``
     (no switching terms: linear; ``S.use_tanh``: the tanh equation from Y.w0; else the exact
     sign inclusion warm-started by Y.hint): returns a solver status. The one dispatch the step
-    (:mod:`pinilc.sim.step`) and the servo law (:mod:`pinilc.sim.servo`) call, through
-    :func:`pinilc.sim.implicit.solve_directional`."""
+    (:mod:`pinilc.sim.kernel.step`) and the servo law (:mod:`pinilc.sim.kernel.servo`) call, through
+    :func:`pinilc.sim.kernel.implicit.solve_directional`."""
     if not S.switching:
         if not solve_linear(Y.A, Y.beta, n, Y.w, Y.work):
             return SINGULAR

@@ -15,10 +15,10 @@ any plant can call (a MuJoCo loop, a vendor's torque callback, a test rig).
 
 **One definition.** :meth:`ServoController.step` calls the engine's compiled
 ``control_sample`` (:mod:`pinilc.sim.engines.kernel`): the same function, law, servo
-(:mod:`pinilc.sim.servo`: zero-order hold or the implicit law, delay, encoder, observer) and
+(:mod:`pinilc.sim.kernel.servo`: zero-order hold or the implicit law, delay, encoder, observer) and
 learning update the simulator's sampled regime runs. Driving pinilc's own plant from a Python
 loop over ``step`` reproduces :func:`pinilc.sim.simulate.run_experiment` bit for bit (tested,
-:mod:`pinilc.sim.loop`). The controller sees only its nominal model (built from the scenario
+:mod:`pinilc.sim.runtime.loop`). The controller sees only its nominal model (built from the scenario
 with ``nominal=True``: the scenario's robot, screw, Lambdas and masses as the controller
 believes them), never a plant's.
 
@@ -59,9 +59,10 @@ command at the same limits. Calling :meth:`step` outside a trial always raises.
 **What is learned is kept safe.** :meth:`end_trial` commits the trial's memory (and the law's
 state); a trial abandoned (:meth:`abort_trial`, or a new :meth:`start_trial`) commits nothing.
 :meth:`save` writes the last committed state atomically (never a half trial), with the
-scenario and the controller's identity (:mod:`pinilc.sim.learned_state`: the robot, the desired
-motion at the control instants, the law and every scenario key that changes what the controller
-computes; not ``dt`` nor the plant's keys), the logs learnt into it and a digest over all of it;
+scenario and the controller's identity (:mod:`pinilc.sim.runtime.learned_state`: the robot, the
+desired motion at the control instants, the law and every scenario key that changes what the
+controller computes; not ``dt`` nor the plant's keys), the logs learnt into it and a digest over all
+of it;
 :meth:`load` refuses a file made for another controller, naming each difference with both
 values, and a damaged, edited or older-schema file in one line
 (:class:`~pinilc.errors.ResultFormatError`).
@@ -81,10 +82,11 @@ import numpy as np
 
 from pinilc import status
 from pinilc.errors import InvalidParameterError, PinilcError, ResultFormatError
-from pinilc.sim import learned_state, servo
-from pinilc.sim.entries import array_entries, measurement
-from pinilc.sim.learned_state import STATE_FORMAT, STATE_SCHEMA
-from pinilc.sim.results import metrics_from_sums
+from pinilc.sim.kernel import servo
+from pinilc.sim.results.experiment import metrics_from_sums
+from pinilc.sim.runtime import learned_state
+from pinilc.sim.runtime.entries import array_entries, measurement
+from pinilc.sim.runtime.learned_state import STATE_FORMAT, STATE_SCHEMA
 from pinilc.sim.setup import prepare
 from pinilc.sim.trial import status_message
 from pinilc.validation import check_positive
@@ -113,8 +115,8 @@ class TrialReport:
     """What :meth:`ServoController.end_trial` returns: the trial's metrics over the samples
     the controller computed (``max_abs_e_samples``, ``max_abs_edot_samples``,
     ``rms_e_samples``, ``rms_edot_samples``: max|e|, max|e'|, RMS, per joint, of the errors it
-    measured; :class:`~pinilc.sim.results.Trial`'s ``max_abs_e`` ... of a simulated trial are
-    over every plant step instead), and the samples computed, missed and repeated, and every
+    measured; :class:`~pinilc.sim.results.experiment.Trial`'s ``max_abs_e`` ... of a simulated trial
+    are over every plant step instead), and the samples computed, missed and repeated, and every
     fault; and the time :meth:`ServoController.step` took in this trial (wall clock,
     ``time.perf_counter``, over every call): its median, 99th percentile and maximum [s], and
     the calls longer than the controller's ``deadline`` (0 without one). The names without
@@ -236,7 +238,7 @@ class ServoController:
         if run.engine == "pinocchio":
             self._callback = weakref.finalize(self, run.open_dynamics().close)
         S = setup.controller_settings
-        # the records as one-element arrays to the array entries (pinilc.sim.entries)
+        # the records as one-element arrays to the array entries (pinilc.sim.runtime.entries)
         self._entries = array_entries(self._module)
         self._args = (S.buffer, setup.law.buffer, setup.controller_work.buffer,
                       setup.nominal_arrays.buffer)
@@ -546,7 +548,8 @@ class ServoController:
 
     # ------------------------------------------------------------------ learned state
     def identity(self) -> dict:
-        """What a state file must match (:func:`pinilc.sim.learned_state.identity`): the robot,
+        """What a state file must match (:func:`pinilc.sim.runtime.learned_state.identity`): the
+        robot,
         the desired motion at the control instants, the samples, the law, the shapes of the
         memory (on the control grid) and the state, and every scenario key of role
         ``"controller"``; never ``dt`` or a key of the plant's."""
@@ -570,7 +573,8 @@ class ServoController:
     def learnt_logs(self) -> tuple:
         """The logs learnt into this state (``pinilc learn``, :meth:`record_log`), in order:
         dicts of ``trial`` (the trial each was learnt as), ``sha256``
-        (:func:`~pinilc.sim.learned_state.log_sha256`) and ``name``; saved and loaded with the
+        (:func:`~pinilc.sim.runtime.learned_state.log_sha256`) and ``name``; saved and loaded with
+        the
         state."""
         return tuple(dict(e) for e in self.__dict__.get("_logs", ()))
 
@@ -583,7 +587,8 @@ class ServoController:
 
     def record_log(self, sha256: str, name: str = "") -> None:
         """Record that the trial last committed (:attr:`iteration`) was learnt from the log
-        of this SHA-256 (:func:`~pinilc.sim.learned_state.log_sha256`); ``name`` is the log's
+        of this SHA-256 (:func:`~pinilc.sim.runtime.learned_state.log_sha256`); ``name`` is the
+        log's
         file name. A log already recorded, or a trial that already has a log, is refused."""
         logs = self.__dict__.setdefault("_logs", [])
         if self._in_trial or self.iteration < 1:
@@ -615,7 +620,7 @@ class ServoController:
 
     def save(self, path) -> Path:
         """Write the last committed learning state to ``path`` (``.npz``) atomically, after
-        removing the temporaries a killed save left there (:func:`pinilc.sim.learned_state.
+        removing the temporaries a killed save left there (:func:`pinilc.sim.runtime.learned_state.
         write`)."""
         return learned_state.write(path, self.state_bytes())
 
@@ -652,14 +657,14 @@ class ServoController:
         return ctrl
 
 
-#: the digest and the identity comparison of a state file (:mod:`pinilc.sim.learned_state`)
+#: the digest and the identity comparison of a state file (:mod:`pinilc.sim.runtime.learned_state`)
 _digest = learned_state.digest
 _differences = learned_state.differences
 
 
 def read_state(path):
     """(meta, memory on the control grid, state) of a state file, every field checked
-    (:func:`pinilc.sim.learned_state.read_state`); raises
+    (:func:`pinilc.sim.runtime.learned_state.read_state`); raises
     :class:`~pinilc.errors.ResultFormatError` for anything else."""
     return learned_state.read_state(path)
 

@@ -11,7 +11,7 @@ where the command u_k is the controller's law evaluated at the measured position
 e_k = q_d(t_k) - q_k and at the *end-of-step* velocity error w = q'_d(t_{k+1}) - v_{k+1}
 (``scheme = "implicit"``, the default). Every law is affine in w plus sign terms
 (:mod:`pinilc.control.base`), so the step is the algebraic inclusion solved exactly in
-:mod:`pinilc.sim.inclusion` -- for sgn(e') the implicit Euler discretisation of sliding-mode
+:mod:`pinilc.sim.kernel.inclusion` -- for sgn(e') the implicit Euler discretisation of sliding-mode
 control (Acary & Brogliato 2010): no numerical chattering, and a switching component can rest
 exactly on e'_j = 0. Why: in ``screw_angle`` coordinates m11 = M r^2 Lambda tan(delta) ~ 3.7e-5
 kg m^2, so the PD loop alone has a pole near -Kd / m11 ~ -2.7e5 1/s; an explicit scheme needs
@@ -21,7 +21,7 @@ The engines differ only in where M(q) and the bias C(q, q') q' + G(q) come from 
 coordinates, q1 = nut travel): Pinocchio's CRBA and ``nonLinearEffects``, or the code generated
 from the SymPy model (:mod:`pinilc.sim.engines`). The free acceleration is M^-1 (tau - bias),
 solved with a decoupled joint (the lift) alone when M's structure shows it
-(:func:`~pinilc.sim.inclusion.solve_decoupled`). The applied command and the accelerations
+(:func:`~pinilc.sim.kernel.inclusion.solve_decoupled`). The applied command and the accelerations
 satisfy RNEA(q_k, v_k, (v_{k+1} - v_k) / h) = u_k + d_k (tested).
 
 The screw-driven joint ``tj`` (the lift; none in a plant without screw): its coordinate is
@@ -49,7 +49,7 @@ Settings beyond the paper (all off by default)
   with e'(t_k)) and the command held (zero-order hold) and applied explicitly in between; the
   plant keeps its integration step dt.
   ``servo_law = "implicit"``, ``control_delay``, ``encoder_counts``: the sample's
-  work is done by :func:`pinilc.sim.servo.sample` (the implicit discrete-time law with the
+  work is done by :func:`pinilc.sim.kernel.servo.sample` (the implicit discrete-time law with the
   controller's nominal model, a delay queue, a quantised measurement); the held command is
   applied the same way.
 
@@ -77,7 +77,7 @@ import numpy as np
 from pinilc import status
 from pinilc.control import laws
 from pinilc.jit import jit_inline
-from pinilc.sim.implicit import (
+from pinilc.sim.kernel.implicit import (
     clip,
     free_acceleration,
     gain,
@@ -87,7 +87,7 @@ from pinilc.sim.implicit import (
     plant_explicit_step,
     sign_of,
 )
-from pinilc.sim.work import (
+from pinilc.sim.kernel.work import (
     OUT_FAIL,
     OUT_FORCE,
     OUT_GAMMA,

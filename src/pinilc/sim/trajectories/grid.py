@@ -1,6 +1,6 @@
 """The engines' table of a desired motion on the integration grid, for any motion given by its
 ``position``, ``velocity`` and ``acceleration`` (the file and the exciting trajectories; the
-paper's and the sine motion fill theirs in numba, :mod:`pinilc.sim.trajectory`).
+paper's and the sine motion fill theirs in numba, :mod:`pinilc.sim.trajectories.motion`).
 """
 
 from __future__ import annotations

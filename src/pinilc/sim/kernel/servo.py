@@ -1,18 +1,18 @@
 """Servo-rate control: the sampled-data laws beyond the zero-order hold of eq. (7).
 
 With ``control_rate`` f_c the controller runs every m = 1 / (f_c dt) plant steps, period
-T = m dt, and its command is held in between (:mod:`pinilc.sim.step`). ``servo_law`` picks
+T = m dt, and its command is held in between (:mod:`pinilc.sim.kernel.step`). ``servo_law`` picks
 what it computes at a sample t_k:
 
 ``"zoh"`` (default)
     eq. (7) (or any law) evaluated at the measured e(t_k), e'(t_k) (explicitly: sgn(e'(t_k)),
     the memory updated with e'(t_k)), delayed and quantised as the settings say.
 
-The controller works in a record of its own (:mod:`pinilc.sim.work`): :func:`measure` writes
+The controller works in a record of its own (:mod:`pinilc.sim.kernel.work`): :func:`measure` writes
 the measured state into it, the engine evaluates the nominal model's terms there, and
 :func:`sample` computes the command. It never writes the plant's state; the simulator's
 sampled regime (:mod:`pinilc.sim.engines.kernel`) and the run-time controller
-(:class:`pinilc.sim.runtime.ServoController`) call the same compiled ``control_sample``.
+(:class:`pinilc.sim.runtime.controller.ServoController`) call the same compiled ``control_sample``.
 ``"implicit"``
     the implicit discrete-time sliding-mode implementation (Acary, Brogliato & Orlov, IEEE TAC
     2012; Huber, Acary & Brogliato, IEEE TAC 2016) of eq. (7) at the control rate. The law is
@@ -27,7 +27,7 @@ sampled regime (:mod:`pinilc.sim.engines.kernel`) and the run-time controller
     which gives the inclusion 0 in A w - beta + s o Sgn(w) + gamma Sgn(w) |w|_1 with
     A = M^ / T + K, beta = M^ (q'_d(t_{k+1}) - v_k - T a^) / T, a^ = M^-1 (tau0 - b^ + d^): the one
     the simulator's implicit step solves, with T for h and the nominal model for the plant,
-    solved exactly by the same solvers (:mod:`pinilc.sim.inclusion`). Its linear part is
+    solved exactly by the same solvers (:mod:`pinilc.sim.kernel.inclusion`). Its linear part is
     stable at any T (A is SPD for every T > 0) and the sign term does not chatter: it can rest
     on w = 0. ``commit`` gets the solved w, sigma, so theta_i(t_k) = theta_{i-1}(t_k) +
     Gamma phi^T w (the learning update at the sample rate, with the predicted error, as the
@@ -80,7 +80,7 @@ import numpy as np
 from pinilc.control import feedforward, laws
 from pinilc.control.base import NEED_BIAS, NEED_MASS
 from pinilc.jit import jit, jit_inline
-from pinilc.sim.implicit import (
+from pinilc.sim.kernel.implicit import (
     clip,
     gain,
     law_lam,
@@ -89,8 +89,8 @@ from pinilc.sim.implicit import (
     nominal_explicit_step,
     sign_of,
 )
-from pinilc.sim.step import OK, errors, nut_coordinates
-from pinilc.sim.work import MAX_DELAY, OUT_FAIL, SLOTS
+from pinilc.sim.kernel.step import OK, errors, nut_coordinates
+from pinilc.sim.kernel.work import MAX_DELAY, OUT_FAIL, SLOTS
 
 #: the sampled-data laws (scenario key ``servo_law``)
 SERVO_LAWS = ("zoh", "implicit")
@@ -115,7 +115,7 @@ def encoder_steps(scenario, plant, n: int) -> np.ndarray:
 
 
 def settings_fields(scenario, plant, h: float, n: int) -> dict:
-    """The sampled controller's fields of the settings record (:func:`pinilc.sim.work.
+    """The sampled controller's fields of the settings record (:func:`pinilc.sim.kernel.work.
     settings_dtype`) for a scenario."""
     rate = scenario.control_rate
     hold = max(1, int(round(1.0 / (rate * h)))) if rate is not None else 0
@@ -194,7 +194,7 @@ def bandwidth_of(kp, kd, nominal, scenario=None) -> tuple[np.ndarray, np.ndarray
 
 
 def _diagonal_mass(nominal, scenario=None) -> np.ndarray:
-    from pinilc.sim.trajectory import PaperTrajectory, trajectory_of
+    from pinilc.sim.trajectories.motion import PaperTrajectory, trajectory_of
 
     tr = PaperTrajectory() if scenario is None else trajectory_of(scenario, nominal)
     q0 = tr.position(np.array([0.0]))[0]
@@ -248,7 +248,7 @@ def measure(S, X, k, table, q, v):
     encoder's step) and velocity (the backward difference of the quantised positions over T;
     the given one at t = 0 or without quantisation) into X.q, X.v (and X.sv_qm, X.sv_vm), the
     desired motion X.d = q_d(t_k), the errors X.e, X.ed, their metrics over the samples
-    (X.metrics, as :func:`pinilc.sim.step.begin` keeps the plant's) and the nut coordinates
+    (X.metrics, as :func:`pinilc.sim.kernel.step.begin` keeps the plant's) and the nut coordinates
     the nominal model is evaluated at."""
     n = S.n
     for j in range(3 * n):
@@ -399,7 +399,7 @@ def _queue(S, X, r):
 def _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom):
     """The implicit law's command for the sample jj samples after t_k (row r = k + jj m), from
     the state predicted over the jj queued commands (the nominal model's explicit step over T
-    per queued command, :func:`pinilc.sim.implicit.explicit_step`); queued. Returns a
+    per queued command, :func:`pinilc.sim.kernel.implicit.explicit_step`); queued. Returns a
     status."""
     n = S.n
     m = S.hold

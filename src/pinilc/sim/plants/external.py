@@ -1,7 +1,7 @@
 """What the plants of other simulators share: a pinilc plant's coordinates around an engine's.
 
-:class:`ExternalPlant` is the base of :class:`pinilc.sim.mujoco_plant.MujocoPlant` and
-:class:`pinilc.sim.drake_plant.DrakePlant`: the joint coordinates and command units of
+:class:`ExternalPlant` is the base of :class:`pinilc.sim.plants.mujoco_plant.MujocoPlant` and
+:class:`pinilc.sim.plants.drake_plant.DrakePlant`: the joint coordinates and command units of
 :class:`pinilc.model.plant.Plant` (the screw joint's y = scale x, the screw's Lambdas, the
 torque limits), the state read back in those coordinates, the reset's checks, and the
 arguments a twin of a pinilc plant or of a scenario's true plant is built from. Each engine
@@ -104,7 +104,7 @@ class ExternalPlant:
         """(the scenario's true plant, ``{mass_scale, torque_limit}`` for :meth:`from_plant`):
         a robot from a URDF takes ``plant_mass_scale`` in the engine (the paper's arm has it in
         its generated URDF); ``plant_length_scale`` refused on a robot from a URDF."""
-        from pinilc.sim.plants import build_plant
+        from pinilc.sim.plants.build import build_plant
 
         if not scenario.paper_robot and tuple(scenario.plant_length_scale) != (1.0, 1.0):
             raise InvalidParameterError(

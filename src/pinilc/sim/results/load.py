@@ -4,8 +4,9 @@ named as such), step and row counts, every array's ``.npy`` header before its da
 values (time grid, finiteness, e = q_d - q, bounds, metrics), and ``metrics.json`` and
 ``metrics.csv`` against the trials they summarise (their rows equal to the last bit to the
 metrics in ``trials.npz``, and the statuses, run id, coordinate and units). Every refusal is one
-:class:`~pinilc.errors.ResultFormatError` line. :meth:`pinilc.sim.results.Experiment.load`
-calls these; the layout on disk is :mod:`pinilc.sim.resultfiles`.
+:class:`~pinilc.errors.ResultFormatError` line.
+:meth:`pinilc.sim.results.experiment.Experiment.load` calls these; the layout on disk is
+:mod:`pinilc.sim.results.files`.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pinilc.errors import (
     ResultFormatError,
     ScenarioError,
 )
-from pinilc.sim import resultfiles as rf
+from pinilc.sim.results import files as rf
 
 METRIC_NAMES = ("max_abs_e", "max_abs_edot", "rms_e", "rms_edot")
 ARRAY_FIELDS = ("t", "q", "v", "qd", "vd", "e", "edot", "tau", "motor_torque", "nut_force", "lam",
@@ -523,7 +524,7 @@ def __getattr__(name):
     if name == "KNOWN_ENGINES":
         import warnings
 
-        warnings.warn("pinilc.sim.resultload.KNOWN_ENGINES is deprecated; use KNOWN_PLANTS "
+        warnings.warn("pinilc.sim.results.load.KNOWN_ENGINES is deprecated; use KNOWN_PLANTS "
                       "(what may simulate a plant) or ENGINE_NAMES (pinilc's engines)",
                       DeprecationWarning, stacklevel=2)
         return KNOWN_PLANTS

@@ -1,11 +1,11 @@
 """A scenario's true plant simulated by Drake: a second independent plant for run-time
 controllers.
 
-:class:`DrakePlant` has the interface of :class:`pinilc.sim.mujoco_plant.MujocoPlant`: it holds
-a Drake ``MultibodyPlant`` of the scenario's plant and advances it under a held command, in the
-scenario's joint coordinates and command units (those of :class:`pinilc.model.plant.Plant`):
+:class:`DrakePlant` has the interface of :class:`pinilc.sim.plants.mujoco_plant.MujocoPlant`: it
+holds a Drake ``MultibodyPlant`` of the scenario's plant and advances it under a held command, in
+the scenario's joint coordinates and command units (those of :class:`pinilc.model.plant.Plant`):
 ``reset(q, v, d_m)``, then ``advance(u, steps)`` once per control period, reading ``t``, ``q``,
-``v`` (and ``nut_force``, ``lam``) in between, so :func:`pinilc.sim.loop.run_loop` drives it
+``v`` (and ``nut_force``, ``lam``) in between, so :func:`pinilc.sim.runtime.loop.run_loop` drives it
 unchanged (``plant = "drake"``, extra ``pinilc[drake]``). It owns its plant and context: two
 plants run side by side.
 
@@ -16,7 +16,7 @@ masses and lengths; another robot: its file) is read by Drake's own URDF parser
 (``pydrake.multibody.parsing.Parser``) after :func:`drake_urdf` has removed every ``<visual>``
 and ``<collision>`` (no mesh is read, no contact can occur), ``<transmission>`` (no actuators
 from the file), the joints' ``<dynamics>`` and ``<safety_controller>``, and turned each locked
-joint into a fixed one at its reference value (:func:`pinilc.sim.mujoco_plant.mujoco_urdf`,
+joint into a fixed one at its reference value (:func:`pinilc.sim.plants.mujoco_plant.mujoco_urdf`,
 the value ``pinocchio.buildReducedModel`` used). The URDF's root link is welded to the world
 (Drake would make it a free body). The joint limits Drake's parser reads are removed (pinilc's
 plant enforces none). Gravity is (0, 0, -g). The plant is discrete, its time step the
@@ -31,7 +31,7 @@ Python before every step, so the URDF needs no actuators.
   moved by joint j (the bodies welded to joint j's child, up to the next moving joint) by the
   j-th scale, centres of mass kept (``RigidBody.SetMass`` on the context:
   :meth:`pinilc.model.robot.Robot.with_inertia_scale`); the paper's arm takes the scaled masses
-  and lengths into its URDF instead, as :func:`pinilc.sim.plants.build_plant` does.
+  and lengths into its URDF instead, as :func:`pinilc.sim.plants.build.build_plant` does.
 * Gears (``gear_*``): the rotor's reflected inertia N^2 J_m as the rotor inertia of a
   ``JointActuator`` added to the joint (gear ratio 1; Drake adds it to M's diagonal),
   ``gear_viscous`` as joint damping (``set_default_damping``), ``gear_coulomb`` as an applied
@@ -60,7 +60,7 @@ Lambda by the nut's direction: first that of the measured velocity at the start 
 (x' = 0 counting as up), and the step is redone with the other Lambda when the new velocity has
 the other sign; when it disagrees with both the nut sticks for that step (the joint is locked,
 ``Joint.Lock``: x' = 0, the other joints move with the reduced dynamics), as pinilc's step
-decides (:mod:`pinilc.sim.step`: current direction, other, else the stuck nut). For a nut
+decides (:mod:`pinilc.sim.kernel.step`: current direction, other, else the stuck nut). For a nut
 carrying the weight M g alone that holds it for M g r Lambda_d <= T <= M g r Lambda_u, the
 self-locking band. The rotor inertia J (``rotor_inertia``) is the reflected inertia
 J / (r^2 Lambda tan(delta)) of an actuator on the nut's joint, Lambda that of the attempt
@@ -75,7 +75,7 @@ nut sticks). Shared with pinilc: the URDF text and the locked joints' reference 
 bodies a mass scale applies to, the Lambdas, the screw law F = T / (r Lambda) and its rule for
 the direction (the step's, see above), the explicit Coulomb friction, the coordinate's scale
 and the disturbance d_m sin(t), all taken from the scenario's
-:func:`~pinilc.sim.plants.build_plant`.
+:func:`~pinilc.sim.plants.build.build_plant`.
 """
 
 from __future__ import annotations
@@ -91,8 +91,8 @@ from pinilc.errors import (
     SimulationError,
 )
 from pinilc.model.transmission import efficiency_gain
-from pinilc.sim.external_plant import ExternalPlant
-from pinilc.sim.simulator_urdf import drake_urdf, root_link
+from pinilc.sim.plants.external import ExternalPlant
+from pinilc.sim.plants.simulator_urdf import drake_urdf, root_link
 from pinilc.validation import (
     as_vector,
     check_choice,
@@ -122,7 +122,7 @@ def _drake():
 class DrakePlant(ExternalPlant):
     """A discrete Drake ``MultibodyPlant`` of a pinilc plant (see the module docstring).
 
-    Its constructor takes :class:`~pinilc.sim.external_plant.ExternalPlant`'s arguments (the
+    Its constructor takes :class:`~pinilc.sim.plants.external.ExternalPlant`'s arguments (the
     robot, its coordinates, the mass scale and torque limits), filled by :meth:`from_scenario`
     (the scenario's true plant) and :meth:`from_plant` (a Plant's twin), and Drake's:
 
@@ -149,7 +149,7 @@ class DrakePlant(ExternalPlant):
     Attributes
     ----------
     n, timestep
-        As :class:`~pinilc.sim.external_plant.ExternalPlant`.
+        As :class:`~pinilc.sim.plants.external.ExternalPlant`.
     plant, context : pydrake MultibodyPlant and its Context
         Drake's plant and this plant's own context.
     """
@@ -551,7 +551,7 @@ class DrakePlant(ExternalPlant):
     def lam(self) -> float:
         """Lambda of the last step: Lambda_u while the nut moved up, Lambda_d down; while it
         sticks, that of its direction before the step (at rest counts as up), as in
-        :mod:`pinilc.sim.step`. NaN in ``direct``, without a screw, or before a step."""
+        :mod:`pinilc.sim.kernel.step`. NaN in ``direct``, without a screw, or before a step."""
         if not (self.transmission and self._stepped):
             return math.nan
         return self.lambda_up if self._up else self.lambda_down

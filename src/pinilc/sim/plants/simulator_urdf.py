@@ -1,7 +1,7 @@
 """URDF text for other simulators' importers: the geometry removed, locked joints fixed.
 
-MuJoCo (:mod:`pinilc.sim.mujoco_plant`) and Drake (:mod:`pinilc.sim.drake_plant`) read the
-robot's own URDF text; pinilc hands them a copy without ``<visual>`` and ``<collision>`` (no
+MuJoCo (:mod:`pinilc.sim.plants.mujoco_plant`) and Drake (:mod:`pinilc.sim.plants.drake_plant`) read
+the robot's own URDF text; pinilc hands them a copy without ``<visual>`` and ``<collision>`` (no
 mesh is read, no contact can occur) in which each locked joint is a fixed joint at its
 reference value (the value ``pinocchio.buildReducedModel`` used): :func:`mujoco_urdf`, and for
 Drake also without transmissions, joint dynamics and safety controllers (:func:`drake_urdf`).
@@ -110,7 +110,7 @@ def drake_urdf(xml: str, locked=None, *, source: str = "URDF") -> str:
         The robot's URDF text.
     locked : mapping, optional
         ``{joint name: value}`` [rad or m] of joints to fix at that value
-        (:func:`pinilc.sim.mujoco_plant.mujoco_urdf`).
+        (:func:`pinilc.sim.plants.mujoco_plant.mujoco_urdf`).
     source : str
         Name of the robot in messages.
 

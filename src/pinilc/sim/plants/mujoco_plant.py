@@ -30,7 +30,7 @@ the mass and the inertia of every MuJoCo body moved by joint j (the bodies fused
 j's Pinocchio body) by the j-th scale, which is
 :meth:`pinilc.model.robot.Robot.with_inertia_scale` (centres of mass kept); the paper's arm
 takes the scaled masses and lengths into its URDF instead, as
-:func:`pinilc.sim.plants.build_plant` does. What only the plant has goes where pinilc's plant
+:func:`pinilc.sim.plants.build.build_plant` does. What only the plant has goes where pinilc's plant
 puts it (:class:`~pinilc.model.plant.Plant`'s ``extra_viscous``, ``extra_coulomb``,
 ``payload``): ``plant_damping`` is added to ``dof_damping`` and ``plant_coulomb`` to
 ``dof_frictionloss`` of MuJoCo's joint (on the screw joint the nut's slide, so N s/m and N
@@ -40,8 +40,8 @@ the payload (``plant_payload_mass`` at ``plant_payload_com`` in the frame of the
 joint's body, which is Pinocchio's joint frame) is merged into that body's mass, centre of
 mass and principal inertia (:func:`add_payload`). The integrator is MuJoCo's (``implicitfast`` by
 default; without damping and actuators it is the semi-implicit Euler step of
-:mod:`pinilc.sim.step`: free motion agrees with ``pin.aba`` so integrated to 1e-9, tested), the
-timestep the scenario's ``dt`` unless given. ``torque_limit`` clips the command before the
+:mod:`pinilc.sim.kernel.step`: free motion agrees with ``pin.aba`` so integrated to 1e-9, tested),
+the timestep the scenario's ``dt`` unless given. ``torque_limit`` clips the command before the
 disturbance is added, as the step does. MuJoCo's automatic reset on a bad state is off: a
 diverging plant raises :class:`~pinilc.errors.SimulationError` (MuJoCo also writes its
 warning to ``MUJOCO_LOG.TXT`` in the working directory).
@@ -68,8 +68,8 @@ acceleration -v / h), which alone lets a held nut creep at about (1 - d) / d * h
 0.2 s inside the band). For b T < 0 the term aids the motion (not a friction): the
 force is applied explicitly with the Lambda of the nut's direction over the step (that of the
 current velocity, x' = 0 counting as up; the step is redone with the other Lambda when the
-new velocity has the other sign, as :mod:`pinilc.sim.step` does). In ``direct`` the command is
-the nut force itself. The force and the friction of each step are those of
+new velocity has the other sign, as :mod:`pinilc.sim.kernel.step` does). In ``direct`` the command
+is the nut force itself. The force and the friction of each step are those of
 :func:`pinilc.model.transmission.screw_nut_force` (through
 :meth:`pinilc.model.plant.Plant.nut_force_split`), which a loop on ``mujoco.mj_step`` of
 one's own calls to put the screw into MuJoCo. The rotor inertia (``rotor_inertia``) would
@@ -88,7 +88,7 @@ Shared with pinilc: the URDF text and the locked joints' reference values, which
 scale applies to, the Lambdas (eq. (4) in :mod:`pinilc.model.transmission`, or the scenario's
 overrides), the screw law F = T / (r Lambda) itself (eq. (3)), the coordinate's scale, and the
 disturbance d_m sin(t) on every joint's command (eq. (6)), all taken from the scenario's
-:func:`~pinilc.sim.plants.build_plant`.
+:func:`~pinilc.sim.plants.build.build_plant`.
 """
 
 from __future__ import annotations
@@ -104,8 +104,8 @@ from pinilc.errors import (
     SimulationError,
 )
 from pinilc.model.transmission import screw_force_coefficients
-from pinilc.sim.external_plant import ExternalPlant
-from pinilc.sim.simulator_urdf import mujoco_urdf
+from pinilc.sim.plants.external import ExternalPlant
+from pinilc.sim.plants.simulator_urdf import mujoco_urdf
 from pinilc.validation import as_vector, check_choice, nonnegative_vector
 
 #: MuJoCo's integrators (the ``integrator`` argument, scenario key ``mujoco_integrator``)
@@ -121,7 +121,7 @@ FRICTION_IMPEDANCE = 0.9999
 NOSLIP_ITERATIONS = 50
 NOSLIP_TOLERANCE = 1e-12
 #: a nut slower than this [m/s] before a step in which it sticks counts as at rest (its
-#: reported Lambda is then Lambda_u, as for x' = 0 in pinilc.sim.step)
+#: reported Lambda is then Lambda_u, as for x' = 0 in pinilc.sim.kernel.step)
 REST_SPEED = 1e-9
 
 
@@ -178,7 +178,7 @@ def add_payload(model, body: int, mass: float, com) -> None:
 class MujocoPlant(ExternalPlant):
     """A plant simulated by MuJoCo, in a pinilc plant's coordinates (see the module docstring).
 
-    Parameters: :class:`~pinilc.sim.external_plant.ExternalPlant`'s (the robot, its
+    Parameters: :class:`~pinilc.sim.plants.external.ExternalPlant`'s (the robot, its
     coordinates, the mass scale and torque limits; :meth:`from_scenario` and
     :meth:`from_plant` fill them) and MuJoCo's own:
 
@@ -203,7 +203,7 @@ class MujocoPlant(ExternalPlant):
     Attributes
     ----------
     n, timestep
-        As :class:`~pinilc.sim.external_plant.ExternalPlant`.
+        As :class:`~pinilc.sim.plants.external.ExternalPlant`.
     model, data : mujoco.MjModel, mujoco.MjData
         MuJoCo's model and data (this plant's own).
     """
@@ -472,7 +472,7 @@ class MujocoPlant(ExternalPlant):
     def lam(self) -> float:
         """Lambda of the last step: Lambda_u while the nut moved up, Lambda_d down; while it
         sticks, that of its direction before the step (at rest, below :data:`REST_SPEED`,
-        counts as up), as in :mod:`pinilc.sim.step`. NaN in ``direct``, without a screw, or
+        counts as up), as in :mod:`pinilc.sim.kernel.step`. NaN in ``direct``, without a screw, or
         before a step."""
         if not (self.transmission and self._stepped):
             return math.nan

@@ -1,5 +1,5 @@
-"""The pieces of one step of a model, defined once: the plant's step (:mod:`pinilc.sim.step`)
-and the sampled controller's prediction with its nominal model (:mod:`pinilc.sim.servo`) both
+"""The pieces of one step of a model, defined once: the plant's step (:mod:`pinilc.sim.kernel.step`)
+and the sampled controller's prediction with its nominal model (:mod:`pinilc.sim.kernel.servo`) both
 call them.
 
 A *model* here is what the caller hands in: the inertia matrix ``Mx`` and the bias ``bx`` in nut
@@ -14,8 +14,8 @@ velocity, the control period T).
   of the implicit step, A = M_y / h + K, beta = M_y (q'_d(t + h) - v - h a) / h.
 * :func:`solve_directional`: the direction search of the screw's Lambda over the step (the
   current direction, then the other, else the nut sticks), each direction's system solved by
-  :func:`pinilc.sim.inclusion.solve_step`, and the stuck reduction (v_tj = 0, the system without
-  row and column tj).
+  :func:`pinilc.sim.kernel.inclusion.solve_step`, and the stuck reduction (v_tj = 0, the system
+  without row and column tj).
 * :func:`explicit_step`: the new velocity under a constant command with the same direction
   search (or the nut sticks: :func:`stick`).
 * :func:`sign_of`, :func:`clip`, :func:`gain`, :func:`lam`: the small pieces.
@@ -31,9 +31,9 @@ import math
 from pinilc import status
 from pinilc.control.base import mass_in_command_units
 from pinilc.jit import jit, jit_inline
-from pinilc.sim.inclusion import NO_SOLUTION, solve_decoupled, solve_step
-from pinilc.sim.inclusion import SINGULAR as SOLVER_SINGULAR
-from pinilc.sim.work import OUT_GAMMA
+from pinilc.sim.kernel.inclusion import NO_SOLUTION, solve_decoupled, solve_step
+from pinilc.sim.kernel.inclusion import SINGULAR as SOLVER_SINGULAR
+from pinilc.sim.kernel.work import OUT_GAMMA
 
 
 @jit

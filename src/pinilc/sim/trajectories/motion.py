@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pinilc.jit import jit
-from pinilc.sim.grid import sampled_table
+from pinilc.sim.trajectories.grid import sampled_table
 
 
 @jit
@@ -334,7 +334,7 @@ def trajectory_of(scenario, plant):
                                         scenario.trajectory_amplitude,
                                         scenario.trajectory_frequency, scenario.trajectory_phase)
     elif form == "exciting":
-        from pinilc.sim.excitation import exciting_trajectory
+        from pinilc.sim.trajectories.excitation import exciting_trajectory
 
         traj = exciting_trajectory(robot, scenario.duration)
         check_limits(traj, robot, scenario.duration)

@@ -4,14 +4,14 @@ Both are NumPy records (:class:`pinilc.records.Record`) with named fields: numba
 by pointer and its nested arrays carry no reference counts, so array accesses in the hot loop
 count no references (a tuple of arrays costs an increment and a decrement per access: 11 us per
 step instead of 0.4 us, measured). The solvers' systems are nested records of their own
-(:func:`pinilc.sim.inclusion.system_dtype`), passed to the solvers by pointer.
+(:func:`pinilc.sim.kernel.inclusion.system_dtype`), passed to the solvers by pointer.
 
-One settings dtype serves the plant's step (:mod:`pinilc.sim.step`) and the sampled controller
-(:mod:`pinilc.sim.servo`); one work dtype serves the plant's state *and* the controller's own
-record: in the sampled regime the controller works in a record of its own (measured state,
-errors, its law's numbers, its queue), so it never writes the plant's state, and a run-time
-controller outside the simulator (:class:`pinilc.sim.runtime.ServoController`) owns one exactly
-like it.
+One settings dtype serves the plant's step (:mod:`pinilc.sim.kernel.step`) and the sampled
+controller (:mod:`pinilc.sim.kernel.servo`); one work dtype serves the plant's state *and* the
+controller's own record: in the sampled regime the controller works in a record of its own (measured
+state, errors, its law's numbers, its queue), so it never writes the plant's state, and a run-time
+controller outside the simulator (:class:`pinilc.sim.runtime.controller.ServoController`) owns one
+exactly like it.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from pinilc.records import Fields, Record, width
-from pinilc.sim.inclusion import system_dtype
+from pinilc.sim.kernel.inclusion import system_dtype
 
 #: the largest ``control_delay`` [samples] (the command queue's length - 1)
 MAX_DELAY = 8
@@ -62,7 +62,7 @@ def settings_dtype(n: int) -> np.dtype:
         ("q_limit", "f8"), ("v_limit", "f8"),    # divergence bounds
         ("sign_tol", "f8"), ("tanh_tol", "f8"), ("tanh_iter", "i8"),  # solver settings
         ("needs", "i8"),         # the law's nominal-model needs (pinilc.control.base.NEED_*)
-        # the sampled controller (pinilc.sim.servo)
+        # the sampled controller (pinilc.sim.kernel.servo)
         ("servo_implicit", "?"),   # servo_law = "implicit"
         ("delay", "i8"),           # control_delay [samples]
     ):
@@ -91,7 +91,7 @@ def work_dtype(n: int) -> np.dtype:
         f.add(name, "f8", (n,), (w,))
     for name in ("Mx", "K", "My", "fail_A"):
         f.add(name, "f8", (n, n), (w, w))
-    # the solvers' systems (pinilc.sim.inclusion.system_dtype): the implicit step's, the
+    # the solvers' systems (pinilc.sim.kernel.inclusion.system_dtype): the implicit step's, the
     # reduced one of a stuck nut, and M x = r of the free acceleration (and of the stick)
     for name in ("sys", "red", "dec"):
         f.add(name, system_dtype(w))
@@ -103,7 +103,7 @@ def work_dtype(n: int) -> np.dtype:
     f.add("fail_n", "i8")                   # size of a NO_PATTERN system
     f.add("cb", "i8")                       # the Pinocchio engine's callback id
     f.add("ls", "f8", (64 + 4 * w * w + 32 * w,))  # the law's scratch
-    # the sampled controller's fields (pinilc.sim.servo): the command queue, the measured
+    # the sampled controller's fields (pinilc.sim.kernel.servo): the command queue, the measured
     # and predicted states, the observer
     for name in ("sv_u", "sv_w", "sv_sig"):
         f.add(name, "f8", (SLOTS, n), (SLOTS, w))

@@ -4,8 +4,8 @@
 (:mod:`pinilc.control.regressor_ilc`) to identify its base parameters as well as track. The
 series is periodic with the trial (Swevers et al. 1997, the standard of identification
 experiments), stays inside the URDF's position and velocity limits and the acceleration cap of
-the sine motion (:mod:`pinilc.sim.trajectory`), and is found by a seeded random search, so the
-same robot and duration give the same motion.
+the sine motion (:mod:`pinilc.sim.trajectories.motion`), and is found by a seeded random search, so
+the same robot and duration give the same motion.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pinilc.sim.grid import sampled_table
+from pinilc.sim.trajectories.grid import sampled_table
 
 #: the exciting motion's harmonics of the base frequency 1 / T, the share of the half-range
 #: and the amplitude caps [rad or m] of its excursion, its random candidates, the steps of the
@@ -29,7 +29,7 @@ EXCITING_SAMPLES = 120
 EXCITING_SEED = 21
 #: the share of the URDF's velocity limit used and the acceleration cap [rad/s^2 or m/s^2], as
 #: the sine motion's (``SINE_VELOCITY_SHARE``, ``SINE_MAX_ACCELERATION`` of
-#: :mod:`pinilc.sim.trajectory`, which imports this module)
+#: :mod:`pinilc.sim.trajectories.motion`, which imports this module)
 EXCITING_VELOCITY_SHARE = 0.5
 EXCITING_MAX_ACCELERATION = 10.0
 
@@ -125,7 +125,7 @@ def optimise_exciting(robot, duration: float, seed: int = EXCITING_SEED,
     ``EXCITING_SEARCH_STEPS`` random perturbations of the best, kept when they lower the
     condition number (a plain random search: the objective is cheap, non-smooth and
     multi-modal, and no gradient is needed). Centred at mid-range (the reference for an
-    unbounded joint; :func:`pinilc.sim.trajectory.trajectory_of` checks the limits).
+    unbounded joint; :func:`pinilc.sim.trajectories.motion.trajectory_of` checks the limits).
     """
     from pinilc.model.regressor import robot_base_parameters
 

@@ -15,7 +15,7 @@ Files written by :meth:`Experiment.save` into a result directory
     ``robot`` or a trajectory file it names is the copy in the result (below).
 ``input_robot.urdf``, ``input_trajectory.csv`` / ``.npz``
     Copies of the robot's URDF and of the trajectory file, when the scenario names files
-    (:mod:`pinilc.sim.resultfiles`; the meshes a URDF names are listed by SHA-256 only).
+    (:mod:`pinilc.sim.results.files`; the meshes a URDF names are listed by SHA-256 only).
 ``summary.json``
     ``{"schema": "pinilc.experiment/2", "run_id", "status", "message", "seed", "wall_time",
     "engine", "plant", "external_plant", "iterations", "trial_meta": [{"iteration",
@@ -70,8 +70,8 @@ from pinilc.files import (
 )
 from pinilc.files import atomic_write as _atomic_write
 from pinilc.model.plant import joint1_units
-from pinilc.sim import resultfiles as rf
-from pinilc.sim.resultload import (  # the loading checks and the layout's names
+from pinilc.sim.results import files as rf
+from pinilc.sim.results.load import (  # the loading checks and the layout's names
     ARRAY_FIELDS,
     ARRAY_WIDTHS,
     ENGINE_NAMES,
@@ -102,7 +102,7 @@ from pinilc.sim.resultload import (  # the loading checks and the layout's names
 def metric_sums(e, ed) -> np.ndarray:
     """The running record (4, n) of the errors ``e``, ``ed`` (N, n), taken in order: max|e|,
     max|e'|, the sums of e^2 and e'^2, as the compiled step keeps it
-    (:func:`pinilc.sim.step.errors`: a maximum from 0 that a NaN does not enter, sums added
+    (:func:`pinilc.sim.kernel.step.errors`: a maximum from 0 that a NaN does not enter, sums added
     one sample after the other), equal to it to the bit on the same errors."""
     e, ed = (np.asarray(x, dtype=float) for x in (e, ed))
     e, ed = (x[:, None] if x.ndim == 1 else x for x in (e, ed))
@@ -118,7 +118,7 @@ def metric_sums(e, ed) -> np.ndarray:
 def metrics_from_sums(sums, count: int) -> dict:
     """The metrics (:data:`METRIC_NAMES`: max|e|, max|e'|, RMS of e and e', per joint) of a
     running record (:func:`metric_sums`) over ``count`` samples (at least 1), as the compiled
-    :func:`pinilc.sim.step.finish` writes them: RMS = sqrt(sum / count)."""
+    :func:`pinilc.sim.kernel.step.finish` writes them: RMS = sqrt(sum / count)."""
     m = np.asarray(sums, dtype=float)
     count = max(1, int(count))
     return {"max_abs_e": m[0].copy(), "max_abs_edot": m[1].copy(),
@@ -127,9 +127,10 @@ def metrics_from_sums(sums, count: int) -> dict:
 
 def trial_metrics(e, ed) -> dict:
     """The metrics of a trial's errors ``e``, ``ed`` (N, n) over its N samples: the one
-    definition every form computes (the compiled step's :func:`pinilc.sim.step.errors` and
-    :func:`~pinilc.sim.step.finish`, :meth:`pinilc.sim.runtime.ServoController.end_trial`,
-    :func:`pinilc.sim.loop.run_loop` on another plant), equal to each to the bit."""
+    definition every form computes (the compiled step's :func:`pinilc.sim.kernel.step.errors` and
+    :func:`~pinilc.sim.kernel.step.finish`,
+    :meth:`pinilc.sim.runtime.controller.ServoController.end_trial`,
+    :func:`pinilc.sim.runtime.loop.run_loop` on another plant), equal to each to the bit."""
     return metrics_from_sums(metric_sums(e, ed), len(e))
 
 
@@ -137,16 +138,16 @@ def trial_metrics(e, ed) -> dict:
 class Trial:
     """One iteration (trial) of an experiment, on the decimated output grid.
 
-    Arrays are in the scenario's joint-1 coordinate; see :mod:`pinilc.sim.results` for units.
-    Metrics (``max_abs_e`` ...) are over every plant step of the trial, not over the stored
+    Arrays are in the scenario's joint-1 coordinate; see :mod:`pinilc.sim.results.experiment` for
+    units. Metrics (``max_abs_e`` ...) are over every plant step of the trial, not over the stored
     samples: at the full integration rate for a simulated trial
-    (:func:`~pinilc.sim.simulate.run_experiment`, and :func:`~pinilc.sim.loop.run_loop` on a
-    :class:`~pinilc.sim.loop.BuiltinPlant`). A :func:`~pinilc.sim.loop.run_loop` on another
-    plant (MuJoCo, Drake, the user's) sees the plant only at the controller's samples: there
+    (:func:`~pinilc.sim.simulate.run_experiment`, and :func:`~pinilc.sim.runtime.loop.run_loop` on a
+    :class:`~pinilc.sim.runtime.loop.BuiltinPlant`). A :func:`~pinilc.sim.runtime.loop.run_loop` on
+    another plant (MuJoCo, Drake, the user's) sees the plant only at the controller's samples: there
     they are over those samples, equal to the bit to the trial's
-    :class:`~pinilc.sim.runtime.TrialReport` (``max_abs_e_samples`` ...) when the controller
-    takes the measurement as given (no ``encoder_counts``: the report's errors are of what the
-    controller measured). Each is :func:`trial_metrics`'s definition.
+    :class:`~pinilc.sim.runtime.controller.TrialReport` (``max_abs_e_samples`` ...) when the
+    controller takes the measurement as given (no ``encoder_counts``: the report's errors are of
+    what the controller measured). Each is :func:`trial_metrics`'s definition.
     """
 
     iteration: int
@@ -543,7 +544,7 @@ def _rows_to_csv(rows: list[dict]) -> str:
     return out.getvalue()
 
 
-#: the public names (the layout's constants live in :mod:`pinilc.sim.resultload` with the
+#: the public names (the layout's constants live in :mod:`pinilc.sim.results.load` with the
 #: checks that use them, and are re-exported here)
 __all__ = ["ARRAY_FIELDS", "ARRAY_WIDTHS", "ENGINE_NAMES", "Experiment", "FINITE_FIELDS",
            "KNOWN_PLANTS", "METRIC_NAMES", "OPTIONAL_FIELDS", "Q_LIMIT", "STATUSES",
@@ -554,8 +555,9 @@ __all__ = ["ARRAY_FIELDS", "ARRAY_WIDTHS", "ENGINE_NAMES", "Experiment", "FINITE
 
 def __getattr__(name):
     if name == "KNOWN_ENGINES":
-        warnings.warn("pinilc.sim.results.KNOWN_ENGINES is deprecated; use KNOWN_PLANTS (what "
-                      "may simulate a plant) or ENGINE_NAMES (pinilc's engines)",
+        warnings.warn("pinilc.sim.results.experiment.KNOWN_ENGINES is deprecated; use "
+                      "KNOWN_PLANTS (what may simulate a plant) or ENGINE_NAMES (pinilc's "
+                      "engines)",
                       DeprecationWarning, stacklevel=2)
         return KNOWN_PLANTS
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

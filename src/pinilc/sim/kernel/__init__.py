@@ -1,0 +1,3 @@
+"""The simulator's compiled step: the records (work), the step (begin / advance / record / update),
+the sampled controller (servo), the implicit law, the inclusion solvers.
+"""
