@@ -100,6 +100,11 @@ def test_notebook_starts_with_quick_switch_and_explains(path):
     assert n_md >= 3, f"{path.name}: only {n_md} markdown cells of explanation"
 
 
+#: notebooks that use the source checkout's benchmarks/ (not part of the installed package): run
+#: from the checkout's notebooks/ folder, as a user opens them, whatever pinilc's install
+FROM_THE_CHECKOUT = {"09_two_process_loop.ipynb"}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
 def test_notebook_executes(path, tmp_path, monkeypatch, record_property):
@@ -111,6 +116,8 @@ def test_notebook_executes(path, tmp_path, monkeypatch, record_property):
     nb = nbformat.read(copy, as_version=4)
     work = tmp_path / "cwd"
     work.mkdir()
+    if path.name in FROM_THE_CHECKOUT:
+        work = path.parent  # where a user opens it: the checkout's notebooks/ folder
     # the kernel inherits this process's environment
     monkeypatch.setenv("PINILC_NOTEBOOK_QUICK", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
