@@ -200,14 +200,20 @@ def test_the_engine_key_covers_the_dispatch_and_every_registered_law(monkeypatch
     assert codegen.engine_key(text) != key
 
 
-def test_the_regressor_ilc_default_motion_is_the_papers_to_the_bit():
-    """RegressorILC's default desired motion (control/ holds no import of sim/) gives the
-    numbers of pinilc.sim.trajectories.motion.PaperTrajectory, and from_scenario takes the
-    scenario's."""
-    from pinilc.control.regressor_ilc import PaperMotion
-    from pinilc.sim.trajectories.motion import PaperTrajectory
+def test_the_regressor_ilc_takes_the_scenarios_motion_and_needs_one():
+    """control/ holds no import of sim/: RegressorILC gets the desired motion from its caller
+    (from_scenario: the scenario's), and refuses to be made without one."""
+    from pinilc.control.regressor_ilc import RegressorILC
+    from pinilc.errors import InvalidParameterError
+    from pinilc.sim.plants.build import build_plant
+    from pinilc.sim.scenario import Scenario
 
-    t = np.linspace(0.0, 4.0, 4001)
+    sc = Scenario.paper().replace(controller="regressor_ilc", duration=0.5, iterations=1)
+    plant = build_plant(sc)
+    ctrl = RegressorILC.from_scenario(sc, plant)
+    t = np.linspace(0.0, 0.5, 501)
     for name in ("position", "velocity", "acceleration"):
-        np.testing.assert_array_equal(getattr(PaperMotion(), name)(t),
-                                      getattr(PaperTrajectory(), name)(t))
+        np.testing.assert_array_equal(getattr(ctrl.trajectory, name)(t),
+                                      getattr(sc.desired_motion(plant), name)(t))
+    with pytest.raises(InvalidParameterError, match="trajectory"):
+        RegressorILC(sc.kp, sc.kd, 0.0, 1e-6, plant, sc.dt, sc.duration)

@@ -190,12 +190,14 @@ def test_regressor_gain_is_symmetric_positive_definite():
 
 
 def test_regressor_ilc_with_the_true_parameters_tracks():
+    from pinilc.sim.trajectories.motion import PaperTrajectory
+
     sc = short(controller="regressor_ilc", disturbance_amplitude=0.0, gamma=(15.0,) * 4 + (0.0,),
                iterations=1, dt=1e-4, output_rate=100.0)
     plant = build_plant(sc)
     probe = make_controller(sc, plant)
     ctrl = RegressorILC(sc.kp, sc.kd, 0.0, 1e-6, plant, sc.dt, sc.duration,
-                        initial=probe.nominal_parameters)
+                        trajectory=PaperTrajectory(), initial=probe.nominal_parameters)
     exp = run_experiment(sc, plant=plant, controller=ctrl)
     # u = Kp e + Kd e' + M q''_d + C q' + G: the error stays at the integrator's O(dt) floor
     floor = sc.dt * np.array([math.pi / 4, 2 * math.pi, 2 * math.pi])

@@ -54,7 +54,6 @@ reference the generated regressor is tested against.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,31 +105,6 @@ STEP_RHO_MAX = 1.9
 #: robot 100, at which the UR5's and the Panda's joints learn in 10 iterations (at 20 the UR5's
 #: shoulder lift falls 1.4x only: docs/studies.md, study ``robots``)
 DEFAULT_RATES = {"paper": 20.0, "robot": 100.0}
-
-
-class PaperMotion:
-    """The desired motion of §III.B, q_d = (sin(pi t / 4), sin(2 pi t), cos(2 pi t)), with its
-    derivatives: the default of :class:`RegressorILC` (the same numbers as
-    :class:`pinilc.sim.trajectories.motion.PaperTrajectory`'s ``position``, ``velocity`` and
-    ``acceleration``)."""
-
-    w1 = math.pi / 4.0
-    w2 = 2.0 * math.pi
-    w3 = 2.0 * math.pi
-
-    def position(self, t) -> np.ndarray:
-        t = np.asarray(t, dtype=float)
-        return np.stack([np.sin(self.w1 * t), np.sin(self.w2 * t), np.cos(self.w3 * t)], -1)
-
-    def velocity(self, t) -> np.ndarray:
-        t = np.asarray(t, dtype=float)
-        return np.stack([self.w1 * np.cos(self.w1 * t), self.w2 * np.cos(self.w2 * t),
-                         -self.w3 * np.sin(self.w3 * t)], -1)
-
-    def acceleration(self, t) -> np.ndarray:
-        t = np.asarray(t, dtype=float)
-        return np.stack([-self.w1**2 * np.sin(self.w1 * t), -self.w2**2 * np.sin(self.w2 * t),
-                         -self.w3**2 * np.cos(self.w3 * t)], -1)
 
 
 @dataclass(frozen=True)
@@ -296,8 +270,8 @@ class RegressorILC(Controller):
     trajectory : object, optional
         The desired motion in the model's coordinates: ``position(t)``, ``velocity(t)`` and
         ``acceleration(t)`` of an array of times, each (len(t), n) (the scenario's is
-        ``scenario.desired_motion(model)``, which :meth:`from_scenario` uses; default the
-        paper's, :class:`PaperMotion`).
+        ``scenario.desired_motion(model)``, which :meth:`from_scenario` uses). Required: the
+        gain is computed along it.
     base : pinilc.model.regressor.BaseParameters, optional
         Precomputed base parameters of ``model.arm``.
     initial : array_like, optional
@@ -351,7 +325,11 @@ class RegressorILC(Controller):
         if not 0.0 < self.rcond < 1.0:
             raise InvalidParameterError("rcond", rcond, "a number in (0, 1)", "regressor_ilc")
         self.model = model
-        self.trajectory = PaperMotion() if trajectory is None else trajectory
+        if trajectory is None:
+            raise InvalidParameterError("trajectory", None, "the desired motion (an object with "
+                                        "position, velocity and acceleration of t; "
+                                        "scenario.desired_motion(model))", "regressor_ilc")
+        self.trajectory = trajectory
         self.base = base_parameters_of(model) if base is None else base
         self._cols = list(self.base.independent)
         self._pin_model = model.model
