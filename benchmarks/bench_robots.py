@@ -1,6 +1,8 @@
-"""Any robot on the Pinocchio engine, in one run: cost per step against one bare ``pin.aba``.
+"""Any robot on the Pinocchio or the native engine: cost per step against one bare ``pin.aba``.
 
-For each robot (default: the paper's arm on the Pinocchio engine, the UR5 and the 7-DOF Panda)
+For each robot (default: the paper's arm, the UR5 and the 7-DOF Panda) on the engine
+``--engine`` (default ``pinocchio``: the Pinocchio callback; ``native``: the same terms
+computed inside the compiled loop, :mod:`pinilc.sim.engines.native`)
 and each controller (PD, eq. (7) generalised, the regressor ILC, computed torque), the CPU time
 per integration step of the whole simulator (the compiled driver, the step, the law and the
 Pinocchio callback: CRBA, nonLinearEffects and what the law asks of the nominal model) is
@@ -10,7 +12,7 @@ and nonLinearEffects only; model-based laws add their nominal terms and are prin
 
 CPU times are the calling thread's (``time.thread_time``, best of ``--repeat``)::
 
-    python benchmarks/bench_robots.py [--repeat 3] [--robots ur5 panda]
+    python benchmarks/bench_robots.py [--repeat 3] [--robots ur5 panda] [--engine native]
 """
 
 from __future__ import annotations
@@ -62,13 +64,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--robots", nargs="+", default=["paper", "ur5", "panda"])
+    ap.add_argument("--engine", choices=("pinocchio", "native"), default="pinocchio",
+                    help="the engine of every run (default pinocchio)")
     args = ap.parse_args(argv)
+    print(f"engine {args.engine}")
     print(f"{'robot':8s} {'n':>2s} {'aba [us]':>9s} " +
           " ".join(f"{c + ' [us]':>22s} {'x aba':>6s}" for c in CONTROLLERS))
     for name in args.robots:
         # 2 s: the regressor ILC refuses the Panda's 1 s motion (cond(Fbar) > 1e9)
         base = Scenario.paper().replace(robot=name, iterations=1, duration=2.0, dt=1e-3,
-                                        engine="pinocchio")
+                                        engine=args.engine)
         robot = base.load_robot()
         aba = bare_aba_us(robot, args.repeat)
         cells = []

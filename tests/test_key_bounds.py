@@ -21,7 +21,7 @@ INTEGER = ("int", "optional_int")
 BASE = dict(duration=0.05, dt=1e-3, output_rate=100.0, iterations=1)
 #: the keys that only mean something with others set (their rules refuse them otherwise)
 CONTEXT = {
-    "control_delay": dict(control_rate=100.0),
+    "control_delay": dict(control_rate=1000.0),  # 50 samples a trial: more than the bound 8
     "encoder_counts": dict(control_rate=100.0),
     "observer_order": dict(control_rate=100.0, servo_law="implicit",
                            disturbance_observer=0.5),

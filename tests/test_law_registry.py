@@ -7,6 +7,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import importlib.metadata
+import re
 import subprocess
 import sys
 import warnings
@@ -154,8 +155,9 @@ def test_a_flat_law_key_in_controller_loads_with_a_deprecation_naming_its_table(
     with pytest.warns(DeprecationWarning, match="controller.arimoto_ilc"):
         assert Scenario.paper().with_overrides("controller.ilc_learning_gain=5") == \
             Scenario.paper().replace(ilc_learning_gain=[5.0])
-    assert Scenario.paper().with_overrides("controller.arimoto_ilc.ilc_learning_gain=5") == \
-        Scenario.paper().replace(ilc_learning_gain=[5.0])
+    assert Scenario.paper().with_overrides(["controller=arimoto_ilc",
+                                            "controller.arimoto_ilc.ilc_learning_gain=5"]) == \
+        Scenario.paper().replace(controller="arimoto_ilc", ilc_learning_gain=[5.0])
 
 
 def test_a_key_in_the_table_of_another_law_is_refused_unless_at_its_default():
@@ -167,6 +169,42 @@ def test_a_key_in_the_table_of_another_law_is_refused_unless_at_its_default():
                                      + text.format("[5.0]")).ilc_learning_gain == (5.0,)
     with pytest.raises(ScenarioError, match=r"\[controller\.arimoto_ilc\]"):
         Scenario.from_toml_string("[controller.pd]\nkp = 1.0\n")
+
+
+@pytest.mark.parametrize("controller", ["adaptive_ilc", "arimoto_ilc"])
+def test_a_law_table_key_of_another_law_is_refused_alike_in_a_file_and_in_an_override(
+        tmp_path, controller):
+    """``--set controller.regressor_ilc.regressor_rate=...`` is the file's
+    ``[controller.regressor_ilc]`` table: both are refused for another controller, naming the
+    law's table and the keys the controller's own law table takes; both are taken for the
+    law's own controller, and the flat key (no table) is taken for any."""
+    law = tmp_path / "law.toml"
+    law.write_text(f'[experiment]\ncontroller = "{controller}"\n\n'
+                   "[controller.regressor_ilc]\nregressor_rate = 500.0\n")
+    own = ("its own keys are those of [controller.arimoto_ilc]: ilc_learning_gain"
+           if controller == "arimoto_ilc" else "it has no law table")
+    allowed = (r"none \(its default\) in \[controller\.regressor_ilc\] unless controller = "
+               rf"'regressor_ilc' \(.*controller '{controller}' does not read it; "
+               + re.escape(own) + r"\)$")
+    with pytest.raises(ScenarioError, match=allowed):
+        load_scenario(law)
+    override = "controller.regressor_ilc.regressor_rate=500"
+    base = Scenario.paper().replace(controller=controller)
+    for build in (lambda: base.with_overrides(override),
+                  lambda: load_scenario("paper", [f"controller={controller}", override])):
+        with pytest.raises(ScenarioError, match=allowed):
+            build()
+    from pinilc import cli
+
+    assert cli.main(["simulate", "paper", "--set", f"controller={controller}", "--set",
+                     override, "--out", str(tmp_path / "run")]) == 2
+    assert not (tmp_path / "run").exists()
+    assert load_scenario(law, ["controller=regressor_ilc"]).regressor_rate == 500.0
+    assert Scenario.paper().with_overrides(["controller=regressor_ilc", override]) == \
+        Scenario.paper().replace(controller="regressor_ilc", regressor_rate=500.0)
+    assert base.with_overrides("regressor_rate=500").regressor_rate == 500.0
+    # the last override of a key decides: a flat one after the table-qualified one is taken
+    assert base.with_overrides([override, "regressor_rate=400"]).regressor_rate == 400.0
 
 
 def test_to_toml_round_trips_a_setting_of_another_law():

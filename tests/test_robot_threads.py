@@ -36,24 +36,19 @@ def _mass(robot, q, data):
     return np.triu(m) + np.triu(m, 1).T
 
 
-@pytest.mark.parametrize("own", [False, True], ids=["per-thread", "create_data"])
-def test_two_threads_compute_m_of_q_on_one_cached_robot(own):
-    robot = _robot()
-    rng = np.random.default_rng(0)
-    qs = [rng.uniform(-1.0, 1.0, robot.n) for _ in range(2)]
-    expected = [robot.mass_matrix(q) for q in qs]
-    assert not np.allclose(expected[0], expected[1])
+def count_wrong_in_two_threads(prepare, correct, iterations: int = ITERATIONS) -> list:
+    """Threads i = 0, 1, started together at a 1 us switch interval, each evaluate
+    ``correct(i, prepare(i))`` ``iterations`` times: the number of False per thread (an
+    exception in a thread fails the test)."""
     wrong, errors = [0, 0], []
     start = threading.Barrier(2)
 
     def work(i):
         try:
-            data = robot.create_data() if own else None
-            kw = {"data": data} if own else {}
+            state = prepare(i)
             start.wait()
-            for _ in range(ITERATIONS):
-                if not (np.array_equal(_mass(robot, qs[i], data), expected[i])
-                        and np.array_equal(robot.mass_matrix(qs[i], **kw), expected[i])):
+            for _ in range(iterations):
+                if not correct(i, state):
                     wrong[i] += 1
         except Exception as e:  # noqa: BLE001 - reported below, in the test's thread
             errors.append(e)
@@ -70,6 +65,27 @@ def test_two_threads_compute_m_of_q_on_one_cached_robot(own):
     finally:
         sys.setswitchinterval(interval)
     assert not errors, errors
+    return wrong
+
+
+@pytest.mark.parametrize("own", [False, True], ids=["per-thread", "create_data"])
+def test_two_threads_compute_m_of_q_on_one_cached_robot(own):
+    robot = _robot()
+    rng = np.random.default_rng(0)
+    qs = [rng.uniform(-1.0, 1.0, robot.n) for _ in range(2)]
+    expected = [robot.mass_matrix(q) for q in qs]
+    assert not np.allclose(expected[0], expected[1])
+
+    def prepare(i):
+        data = robot.create_data() if own else None
+        return data, ({"data": data} if own else {})
+
+    def correct(i, state):
+        data, kw = state
+        return (np.array_equal(_mass(robot, qs[i], data), expected[i])
+                and np.array_equal(robot.mass_matrix(qs[i], **kw), expected[i]))
+
+    wrong = count_wrong_in_two_threads(prepare, correct)
     assert wrong == [0, 0], f"wrong M(q) in {wrong} of {ITERATIONS} evaluations per thread"
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import warnings
 from importlib import resources
 from pathlib import Path
 
@@ -539,3 +540,43 @@ def test_plant_keys_validate():
     assert Scenario.from_toml_string(s.to_toml()) == s
     with pytest.raises(ScenarioError, match=r"key `plant` and the table \[plant\] share a name"):
         Scenario.from_toml_string('plant = "mujoco"\n[plant]\ncoordinate = "direct"\n')
+
+
+def test_no_shipped_scenario_file_sets_a_key_outside_its_table():
+    """Every key of every shipped scenario file (scenarios/*.toml, pinilc/data/*.toml) is in its
+    own table: no key at top level and no law's key outside its [controller.<law>] table (the
+    form paper.toml and Scenario.to_toml use); each file loads without a warning."""
+    files = [(p, p) for p in sorted((REPO / "scenarios").glob("*.toml"))]
+    files.append((shipped_scenario_path("paper"), "paper"))
+    assert len(files) >= 9
+    for path, source in files:
+        misplaced = []
+
+        def walk(table, keys, path=path, misplaced=misplaced):
+            for k, v in keys.items():
+                if isinstance(v, dict):
+                    walk(f"{table}.{k}" if table else k, v)
+                elif k not in SCENARIO_KEYS or SCENARIO_KEYS[k].table != table:
+                    misplaced.append(f"{k} in [{table}]" if table else f"{k} at top level")
+
+        walk("", tomllib.loads(path.read_text(encoding="utf-8")))
+        assert not misplaced, f"{path.name}: {misplaced}"
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            load_scenario(source)
+
+
+def test_control_delay_is_refused_beyond_the_trials_samples():
+    """A computation delay of as many samples as a trial has, or more, would apply no command
+    computed in the trial: refused by name with the delays allowed; one sample fewer runs."""
+    base = Scenario.paper().replace(duration=0.05, dt=1e-3, output_rate=100.0, iterations=1,
+                                    control_rate=100.0)  # 5 samples a trial
+    assert base.replace(control_delay=4).control_delay == 4
+    for delay in (5, 8):
+        with pytest.raises(ScenarioError, match=rf"`control_delay` = {delay} is invalid; "
+                           r"allowed: an integer in 0\.\.4 \[samples\]: fewer samples than a "
+                           r"trial has \(5 at control_rate = 100\.0 Hz"):
+            base.replace(control_delay=delay)
+    with pytest.raises(ScenarioError, match=r"`control_delay` = 8 .*0\.\.4"):
+        load_scenario("paper", ["duration=0.05", "dt=1e-3", "output_rate=100", "iterations=1",
+                                "control_rate=100", "control_delay=8"])

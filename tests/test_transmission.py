@@ -404,3 +404,22 @@ def test_numbers_given_as_text_or_bool_are_refused(value):
 
     with pytest.raises(InvalidParameterError, match="pitch"):
         ScrewNut(pitch=value, radius=0.01, thread_angle=15.0, friction=0.15)
+
+
+def test_transmission_module_re_exports_the_screw_and_the_gear():
+    """The screw lives in pinilc.model.screw and the gear in pinilc.model.gear;
+    pinilc.model.transmission names each of their public names as the same object."""
+    import pinilc.model.gear as gear
+    import pinilc.model.screw as screw
+    import pinilc.model.transmission as transmission
+
+    for module in (screw, gear):
+        public = [n for n, v in vars(module).items() if not n.startswith("_")
+                  and getattr(v, "__module__", module.__name__) == module.__name__
+                  and not isinstance(v, type(math))]
+        assert public
+        for name in public:
+            assert getattr(transmission, name) is getattr(module, name), name
+            assert name in transmission.__all__
+    assert gear.Gear.__module__ == "pinilc.model.gear"
+    assert screw.ScrewNut.__module__ == "pinilc.model.screw"

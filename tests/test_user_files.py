@@ -361,3 +361,38 @@ def test_sweep_exit_codes_tell_a_refusal_from_a_failure_after_the_checks(tmp_pat
     monkeypatch.setattr(sweep_run, "remove_stale", broken)
     assert cli.main(args + ["--out", str(tmp_path / "b")]) == 3
     assert calls, "the failure was not after the checks"
+
+
+def test_outputs_are_checked_apart_from_the_inputs_and_each_other(tmp_path):
+    """files.check_outputs_apart: an output naming an input (here by a hard link) or an
+    earlier output is refused by the output's name; the in-place output may be its input
+    without --overwrite; a missing folder and an existing file are refused as OutputError."""
+    state, log = tmp_path / "state.npz", tmp_path / "log.csv"
+    state.write_bytes(b"s")
+    log.write_text("t\n")
+    os.link(log, tmp_path / "alias.csv")
+    inputs = {"the log": log, "--state": state}
+    with pytest.raises(InvalidParameterError, match=r"--out.*a path other than the log's "
+                       r"\(an input is never written\)"):
+        files.check_outputs_apart([("--out", tmp_path / "alias.csv", "the new state")], inputs,
+                                  overwrite=True, in_place=("--out", "--state"))
+    with pytest.raises(InvalidParameterError, match=r"--table.*a path other than --state's"):
+        files.check_outputs_apart([("--out", state, "the new state"), ("--table", state, None)],
+                                  inputs, in_place=("--out", "--state"))
+    other = tmp_path / "new.npz"
+    with pytest.raises(InvalidParameterError, match=r"--table.*a path other than --out's "
+                       r"\(the new state\)"):
+        files.check_outputs_apart([("--out", other, "the new state"), ("--table", other, None)],
+                                  inputs, in_place=("--out", "--state"))
+    with pytest.raises(OutputError, match=r"its folder .*missing does not exist"):
+        files.check_outputs_apart([("--table", tmp_path / "missing" / "t.csv", None)], inputs)
+    (tmp_path / "old.csv").write_text("x\n")
+    with pytest.raises(OutputError, match="exists; pinilc does not replace it"):
+        files.check_outputs_apart([("--table", tmp_path / "old.csv", None)], inputs)
+    # the in-place update: --out is --state, no --overwrite needed; nothing is written
+    files.check_outputs_apart([("--out", state, "the new state"), ("--table", None, None)],
+                              inputs, in_place=("--out", "--state"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["alias.csv", "log.csv", "old.csv",
+                                                          "state.npz"]
+    assert files.same_file(log, tmp_path / "alias.csv")
+    assert not files.same_file(log, state)

@@ -191,20 +191,12 @@ def cmd_learn(args) -> int:
     import io
     import math
 
-    from pinilc.errors import OutputError, ResultFormatError
-    from pinilc.files import atomic_write, check_new_file, remove_stale, user_path
+    from pinilc.errors import ResultFormatError
+    from pinilc.files import atomic_write, check_outputs_apart, remove_stale, user_path
     from pinilc.sim.runtime import learned_state
     from pinilc.sim.runtime.controller import ServoController
     from pinilc.sim.runtime.log_learning import learn_from_log, memory_table, read_log
     from pinilc.sim.scenario import load_scenario
-
-    def same(a: Path, b: Path) -> bool:
-        if os.path.realpath(a) == os.path.realpath(b):
-            return True
-        try:
-            return os.path.samefile(a, b)
-        except (OSError, ValueError):
-            return False
 
     log = user_path(args.log, "log")
     state = user_path(args.state, "--state")
@@ -228,26 +220,8 @@ def cmd_learn(args) -> int:
     if state.exists() and not state.is_file():
         raise InvalidParameterError("--state", str(state), "a state file (.npz), not a "
                                     "directory")
-    # the outputs against the inputs and each other, before any work
-    for what, path in inputs.items():
-        if what != "--state" and same(out, path):
-            raise InvalidParameterError("--out", str(out), f"a path other than {what}'s "
-                                        "(an input is never written)")
-        if table is not None and same(table, path):
-            raise InvalidParameterError("--table", str(table), f"a path other than {what}'s "
-                                        "(an input is never written)")
-    if table is not None and same(table, out):
-        raise InvalidParameterError("--table", str(table), "a path other than --out's (the new "
-                                    "state)")
-    for name, path in (("--out", out), ("--table", table)):
-        if path is None:
-            continue
-        folder = path.parent if str(path.parent) else Path(".")
-        if not folder.is_dir():
-            raise OutputError(path, f"its folder {folder} does not exist (or is not a folder); "
-                              f"create it first or give another {name}")
-        check_new_file(path, overwrite=args.overwrite or (name == "--out" and same(out, state)),
-                       name=name)
+    check_outputs_apart([("--out", out, "the new state"), ("--table", table, None)], inputs,
+                        overwrite=args.overwrite, in_place=("--out", "--state"))
     if args.units_factor is not None and not (math.isfinite(args.units_factor)
                                               and args.units_factor > 0):
         raise InvalidParameterError("--units-factor", args.units_factor, "a finite number > 0")
@@ -514,6 +488,15 @@ def _command(sub, name: str, func, help: str, *examples: str, **kwargs) -> argpa
     return c
 
 
+def _run_options(c: argparse.ArgumentParser, what: str, overwrite: str) -> None:
+    """The options of a command that starts a long run (``simulate``, ``sweep``): --overwrite
+    (its help ``overwrite``), --yes and --quiet."""
+    c.add_argument("--overwrite", action="store_true", help=overwrite)
+    c.add_argument("--yes", action="store_true",
+                   help=f"start a {what} estimated to take longer than the time limit")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pinilc", description=DESCRIPTION, epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -540,12 +523,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True,
                    help="result directory (created; a previous result there is replaced once "
                         "the new one is complete)")
-    s.add_argument("--overwrite", action="store_true",
-                   help="also write into a directory holding files pinilc did not write (they "
-                        "are kept; same-named result files are replaced)")
-    s.add_argument("--yes", action="store_true",
-                   help="start a run estimated to take longer than the time limit")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    _run_options(s, "run", "also write into a directory holding files pinilc did not write "
+                 "(they are kept; same-named result files are replaced)")
 
     r = _command(sub, "reproduce", cmd_reproduce,
                  "reproduce the paper's §III: figures, tables, REPORT.md",
@@ -605,12 +584,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--retries", type=_int_at_least(0), default=1,
                    help="re-runs of a point whose worker died")
     w.add_argument("--plot", action="store_true", help="draw the sweep's figures")
-    w.add_argument("--overwrite", action="store_true",
-                   help="also run into a directory holding files a sweep did not write (they "
-                        "are kept)")
-    w.add_argument("--yes", action="store_true",
-                   help="start a sweep estimated to take longer than the time limit")
-    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    _run_options(w, "sweep", "also run into a directory holding files a sweep did not write "
+                 "(they are kept)")
 
     lr = _command(sub, "learn", cmd_learn, "commit the learning of a trial logged elsewhere into "
                   "a learned state (pinilc.ServoController)",

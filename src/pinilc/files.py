@@ -388,6 +388,69 @@ def check_new_file(path, *, overwrite: bool = False, name: str = "path") -> Path
     return p
 
 
+def same_file(a, b) -> bool:
+    """True when ``a`` and ``b`` name one file: the same path once links are resolved, or the
+    same file on disk (a hard link); False when either cannot be looked at."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
+
+
+def check_outputs_apart(outputs, inputs, *, overwrite: bool = False,
+                        in_place: tuple[str, str] | None = None) -> None:
+    """Check, before any work, the files a command writes against the files it reads and
+    against each other: no output names an input (an input is never written), no two outputs
+    name one file, each output's folder exists, and each is a new file (:func:`check_new_file`)
+    unless ``overwrite``.
+
+    Parameters
+    ----------
+    outputs : sequence of (name, path, what)
+        The outputs in order, each by its option's name (``"--out"``), its path (None: not
+        written) and what it holds (named in the message of a later output that equals it).
+    inputs : mapping of str to Path
+        What each input is (``"the log"``, ``"--state"``) -> its path.
+    overwrite : bool
+        An existing output file may be replaced.
+    in_place : (output name, input name) or None
+        The one output that may be the input of that name, an update in place (it replaces
+        the input without ``overwrite``).
+
+    Raises
+    ------
+    InvalidParameterError
+        For an output that names an input or an earlier output.
+    OutputError
+        For an output whose folder does not exist or that cannot be written
+        (:func:`check_new_file`).
+    """
+    outputs = [(name, None if path is None else Path(path), what)
+               for name, path, what in outputs]
+    may_update = dict([in_place]) if in_place else {}
+    for what, path in inputs.items():
+        for name, out, _ in outputs:
+            if out is not None and may_update.get(name) != what and same_file(out, path):
+                raise InvalidParameterError(name, str(out), f"a path other than {what}'s "
+                                            "(an input is never written)")
+    for i, (name, out, _) in enumerate(outputs):
+        for earlier, other, held in outputs[:i]:
+            if out is not None and other is not None and same_file(out, other):
+                raise InvalidParameterError(name, str(out), f"a path other than {earlier}'s "
+                                            f"({held})")
+    for name, out, _ in outputs:
+        if out is None:
+            continue
+        folder = out.parent if str(out.parent) else Path(".")
+        if not folder.is_dir():
+            raise OutputError(out, f"its folder {folder} does not exist (or is not a folder); "
+                              f"create it first or give another {name}")
+        updates = name in may_update and same_file(out, inputs[may_update[name]])
+        check_new_file(out, overwrite=overwrite or updates, name=name)
+
+
 #: output locks held by this process: (st_dev, st_ino) of the directory -> its descriptor
 _HELD: dict = {}
 

@@ -28,7 +28,7 @@ from pinilc.model.arm import Arm
 from pinilc.model.paper import Errata
 from pinilc.model.parameters import ArmParameters
 from pinilc.model.regressor import arm_base_parameters, arm_base_parameters_closed_form
-from pinilc.model.transmission import PAPER_QUOTED_LAMBDAS, ScrewNut
+from pinilc.model.screw import PAPER_QUOTED_LAMBDAS, ScrewNut
 
 #: Relative tolerance of the model cross-checks (Pinocchio vs SymPy vs paper-corrected).
 RTOL_MODEL = 1e-10

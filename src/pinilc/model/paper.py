@@ -37,7 +37,7 @@ from pinilc.errors import InvalidParameterError
 from pinilc.jit import jit
 from pinilc.model.parameters import ArmParameters
 from pinilc.model.plant import COORDINATES
-from pinilc.model.transmission import ScrewNut
+from pinilc.model.screw import ScrewNut
 from pinilc.validation import as_vector, check_choice, check_positive, check_real
 
 """The joint-1 coordinates understood by every function of this module."""

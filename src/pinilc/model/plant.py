@@ -2,7 +2,7 @@
 
 The paper's plant is the arm with joint 1 driven through the screw-nut, in a chosen coordinate.
 Any robot may carry the screw-nut on one prismatic joint (``screw_joint``, 0-based; the paper's
-lift is joint 0) and gears on its revolute joints (:class:`~pinilc.model.transmission.Gear`).
+lift is joint 0) and gears on its revolute joints (:class:`~pinilc.model.gear.Gear`).
 
 Joint-1 coordinates (the ``coordinate`` setting), with x the nut travel [m] of the Pinocchio
 model and F the axial force on the nut [N]:
@@ -38,12 +38,13 @@ them (:func:`pinilc.sim.plants.build.build_plant`).
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 import pinocchio as pin
 
 from pinilc.errors import InvalidParameterError
-from pinilc.model.robot import payload_inertia
+from pinilc.model.robot import ThreadData, payload_inertia
 from pinilc.validation import as_vector, check_choice, check_positive, nonnegative_vector
 
 COORDINATES = ("screw_angle", "nut_position", "direct")
@@ -79,14 +80,14 @@ def coordinate_units(kinds, tj: int = -1, coordinate: str = "direct") -> dict:
     return {"pos": tuple(pos), "vel": tuple(vel), "cmd": tuple(cmd)}
 
 
-class Plant:
+class Plant(ThreadData):
     """An arm with its transmissions, in a screw-joint coordinate (see the module docstring).
 
     Parameters
     ----------
     arm : pinilc.model.robot.Robot
         The rigid-body model (the paper's :class:`~pinilc.model.arm.Arm`: q1 = nut travel [m]).
-    screw : pinilc.model.transmission.ScrewNut or None
+    screw : pinilc.model.screw.ScrewNut or None
         The screw-nut of joint ``screw_joint``; None: no screw.
     coordinate : str
         One of ``COORDINATES`` (the screw joint's coordinate; ignored without a screw).
@@ -109,6 +110,14 @@ class Plant:
         ``(mass, com)``: a payload fixed to the last moving link
         (:meth:`~pinilc.model.robot.Robot.with_payload`; ``plant_payload_mass`` /
         ``plant_payload_com``); :attr:`arm` is then a copy carrying it.
+
+    Attributes
+    ----------
+    data : pinocchio.Data
+        The calling thread's Data of :attr:`model` (:attr:`data`): each thread has its own, so
+        threads sharing one plant do not overwrite each other's results. Every dynamics method
+        takes ``data=`` (one of :meth:`create_data`, owned by the caller) and uses this one by
+        default.
     """
 
     def __init__(self, arm, screw=None, coordinate: str = "screw_angle", lambdas=None,
@@ -163,7 +172,7 @@ class Plant:
                                                 "Plant")
                 model.armature[arm.model.joints[j + 1].idx_v] += gear.reflected_inertia
         self.model = model
-        self.data = model.createData()
+        self._local = threading.local()
         # per joint: the friction only the plant has (plant_damping, plant_coulomb) plus the
         # gears', and the gears' efficiency's alpha and beta (Gear; 0 on joints without a gear)
         self.extra_viscous, self.extra_coulomb = (
@@ -249,7 +258,7 @@ class Plant:
         ``dof_frictionloss``).
 
         Through the screw (``screw_angle``, ``nut_position``: the command is the motor torque
-        T) it is :func:`~pinilc.model.transmission.screw_nut_force` with this plant's radius
+        T) it is :func:`~pinilc.model.screw.screw_nut_force` with this plant's radius
         and Lambdas: eq. (3), F = T / (r Lambda) by the nut's direction, with the self-locking
         band held by the friction. In ``direct`` (the command is the nut force) and without a
         screw: ``(command, 0.0)``. ``velocity``: the nut's (its sign only). With
@@ -257,7 +266,7 @@ class Plant:
         :class:`~pinilc.sim.plants.mujoco_plant.MujocoPlant` applies to the screw joint."""
         if not self.transmission:
             return float(command), 0.0
-        from pinilc.model.transmission import screw_nut_force
+        from pinilc.model.screw import screw_nut_force
 
         return screw_nut_force(float(command), self.radius, self.lambda_up, self.lambda_down,
                                float(velocity))
@@ -291,9 +300,9 @@ class Plant:
 
     def gear_gain(self, x, v) -> np.ndarray:
         """The gears' command-to-joint gain (n,) for the command (or joint torque) ``x`` at the
-        joint velocities ``v`` (:func:`~pinilc.model.transmission.efficiency_gain`; 1 on joints
+        joint velocities ``v`` (:func:`~pinilc.model.gear.efficiency_gain`; 1 on joints
         without a lossy gear)."""
-        from pinilc.model.transmission import efficiency_gain
+        from pinilc.model.gear import efficiency_gain
 
         return efficiency_gain(x, np.asarray(v, dtype=float), self.efficiency_coulomb,
                                self.efficiency_linear)
@@ -303,13 +312,13 @@ class Plant:
                              np.zeros(self.n) if v is None else self._vec("v", v))
         return self.arm.configuration(qn), vn
 
-    def mass_matrix(self, q, lam=None, v=None) -> np.ndarray:
+    def mass_matrix(self, q, lam=None, v=None, *, data=None) -> np.ndarray:
         """M in the coordinate's command units (eq. (8)), from CRBA: row tj divided by F / u,
         column tj by y / x; Lambda from ``lam`` or ``v``."""
         if lam is None:
             lam = self._lam_arg(np.zeros(self.n) if v is None else self._vec("v", v), None)
         x, _ = self._pin(q)
-        M = pin.crba(self.model, self.data, x)
+        M = pin.crba(self.model, self._data(data), x)
         M = np.triu(M) + np.triu(M, 1).T
         tj = self.tj
         if tj >= 0:
@@ -317,26 +326,27 @@ class Plant:
             M[:, tj] /= self.scale
         return M
 
-    def bias(self, q, v, lam=None) -> np.ndarray:
+    def bias(self, q, v, lam=None, *, data=None) -> np.ndarray:
         """C(q, q') q' + G(q) (+ the gears' friction) in the coordinate's command units."""
         lam = self._lam_arg(self._vec("v", v), lam)
         x, vn = self._pin(q, v)
-        b = pin.rnea(self.model, self.data, x, vn, np.zeros(self.n)).copy() + self.friction(vn)
+        b = pin.rnea(self.model, self._data(data), x, vn, np.zeros(self.n)).copy()
+        b += self.friction(vn)
         return self._to_command(b, lam)
 
-    def coriolis_matrix(self, q, v) -> np.ndarray:
+    def coriolis_matrix(self, q, v, *, data=None) -> np.ndarray:
         """C(q, q') in nut coordinates (the paper's: row and column 1 vanish, joint 1 is
         decoupled)."""
         x, vn = self._pin(q, v)
-        return pin.computeCoriolisMatrix(self.model, self.data, x, vn).copy()
+        return pin.computeCoriolisMatrix(self.model, self._data(data), x, vn).copy()
 
-    def gravity(self, q, lam) -> np.ndarray:
+    def gravity(self, q, lam, *, data=None) -> np.ndarray:
         """G(q) in the coordinate's command units (the paper's: G2 = G3 = 0)."""
         x, _ = self._pin(q)
-        return self._to_command(pin.computeGeneralizedGravity(self.model, self.data, x).copy(),
-                                lam)
+        g = pin.computeGeneralizedGravity(self.model, self._data(data), x).copy()
+        return self._to_command(g, lam)
 
-    def inverse_dynamics(self, q, v, a, lam=None) -> np.ndarray:
+    def inverse_dynamics(self, q, v, a, lam=None, *, data=None) -> np.ndarray:
         """Commands u (T or F for the screw joint, torques for the others) giving accelerations
         ``a`` (RNEA, plus the gears' friction)."""
         lam = self._lam_arg(self._vec("v", v), lam)
@@ -344,12 +354,12 @@ class Plant:
         an = self._vec("a", a).copy()
         if self.tj >= 0:
             an[self.tj] /= self.scale
-        tau = pin.rnea(self.model, self.data, x, vn, an).copy() + self.friction(vn)
+        tau = pin.rnea(self.model, self._data(data), x, vn, an).copy() + self.friction(vn)
         if self.has_efficiency:
             tau /= self.gear_gain(tau, vn)
         return self._to_command(tau, lam)
 
-    def forward_dynamics(self, q, v, u, lam=None) -> np.ndarray:
+    def forward_dynamics(self, q, v, u, lam=None, *, data=None) -> np.ndarray:
         """Accelerations in the coordinate for commands ``u`` (ABA, eq. (6) without d)."""
         lam = self._lam_arg(self._vec("v", v), lam)
         x, vn = self._pin(q, v)
@@ -359,12 +369,12 @@ class Plant:
         if self.tj >= 0:
             tau[self.tj] = tau[self.tj] * self.force_gain(lam)
         tau -= self.friction(vn)
-        a = pin.aba(self.model, self.data, x, vn, tau).copy()
+        a = pin.aba(self.model, self._data(data), x, vn, tau).copy()
         if self.tj >= 0:
             a[self.tj] *= self.scale
         return a
 
-    def kinetic_energy(self, q, v) -> float:
+    def kinetic_energy(self, q, v, *, data=None) -> float:
         """Kinetic energy of the arm [J] (does not depend on the coordinate)."""
         x, vn = self._pin(q, v)
-        return float(pin.computeKineticEnergy(self.model, self.data, x, vn))
+        return float(pin.computeKineticEnergy(self.model, self._data(data), x, vn))

@@ -69,7 +69,44 @@ def joint_kind(shortname: str) -> str | None:
     return None
 
 
-class Robot:
+class ThreadData:
+    """A Pinocchio Data of ``self.model`` per calling thread (:attr:`data`), or one the caller
+    owns (:meth:`create_data`, passed as ``data=``): what :class:`Robot` and
+    :class:`~pinilc.model.plant.Plant` share. The class sets ``self._local =
+    threading.local()`` when it sets ``self.model``; a copy or a pickle makes its own."""
+
+    def create_data(self) -> pin.Data:
+        """A new :class:`pinocchio.Data` of :attr:`model`, owned by the caller (pass it as
+        ``data=`` to the dynamics methods, or to Pinocchio's functions)."""
+        return self.model.createData()
+
+    @property
+    def data(self) -> pin.Data:
+        """The calling thread's :class:`pinocchio.Data` of :attr:`model`, made on the thread's
+        first use: the default ``data`` of every dynamics method, and the Data for calling
+        Pinocchio directly (``pin.crba(robot.model, robot.data, q)``; then ``robot.data.M`` is
+        this thread's result). Two threads sharing one object each get their own."""
+        local = self._local
+        data = getattr(local, "data", None)
+        if data is None:
+            data = local.data = self.model.createData()
+        return data
+
+    def _data(self, data) -> pin.Data:
+        """``data``, or the calling thread's :attr:`data` for None."""
+        return self.data if data is None else data
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_local"]  # the per-thread Data is made again on use
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._local = threading.local()
+
+
+class Robot(ThreadData):
     """A fixed-base arm: Pinocchio model, joint coordinates, limits and dynamics.
 
     Use :meth:`from_urdf` (any URDF) or :func:`pinilc.model.robots.load_robot` (by name);
@@ -324,37 +361,6 @@ class Robot:
     def _vec(self, label, x) -> np.ndarray:
         """A validated contiguous float copy of an n-vector (ShapeError naming ``label``)."""
         return np.ascontiguousarray(as_vector(label, x, self.n))
-
-    # ------------------------------------------------------------------ data
-    def create_data(self) -> pin.Data:
-        """A new :class:`pinocchio.Data` of :attr:`model`, owned by the caller (pass it as
-        ``data=`` to the dynamics methods, or to Pinocchio's functions)."""
-        return self.model.createData()
-
-    @property
-    def data(self) -> pin.Data:
-        """The calling thread's :class:`pinocchio.Data` of :attr:`model`, made on the thread's
-        first use: the default ``data`` of every dynamics method, and the Data for calling
-        Pinocchio directly (``pin.crba(robot.model, robot.data, q)``; then ``robot.data.M`` is
-        this thread's result). Two threads sharing one robot each get their own."""
-        local = self._local
-        data = getattr(local, "data", None)
-        if data is None:
-            data = local.data = self.model.createData()
-        return data
-
-    def _data(self, data) -> pin.Data:
-        """``data``, or the calling thread's :attr:`data` for None."""
-        return self.data if data is None else data
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        del state["_local"]  # the per-thread Data is made again on use
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._local = threading.local()
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q, data=None) -> np.ndarray:
@@ -635,5 +641,5 @@ def build_visual_model(robot):
 
 
 __all__ = ["CONTINUOUS_MODELS", "INERTIA_RTOL", "PAYLOAD_RADIUS", "PRISMATIC_MODELS",
-           "REVOLUTE_MODELS", "Robot", "build_visual_model", "check_joint_limits",
+           "REVOLUTE_MODELS", "Robot", "ThreadData", "build_visual_model", "check_joint_limits",
            "check_link_inertias", "coriolis_regressor", "joint_kind", "payload_inertia"]

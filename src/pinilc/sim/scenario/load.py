@@ -27,12 +27,6 @@ def shipped_scenario_path(name: str):
     return resources.files("pinilc").joinpath("data", f"{name}.toml")
 
 
-def _overrides_key(item: str, key: str) -> bool:
-    """True if the override ``item`` sets ``key``."""
-    name = item.split("=", 1)[0].strip()
-    return name.rsplit(".", 1)[-1] == key
-
-
 def load_scenario(path_or_name, overrides=()) -> Scenario:
     """Load a scenario file, or a shipped scenario by name, with ``key=value`` overrides.
 
@@ -79,13 +73,15 @@ def load_scenario(path_or_name, overrides=()) -> Scenario:
                 if folder is not None:
                     flat = resolve_paths(flat, folder)
             for item in overrides:
+                law_table: dict = {}
                 with _prefix(f"override {item!r}"):
-                    key, value = parse_override(item)
+                    key, value = parse_override(item, law_table)
                 flat[key] = value
+                origin.pop(key, None)  # the last setting of a key decides its table
+                origin.update(law_table)
             with _prefix(f"{source} with the overrides"):
                 scenario = Scenario(**flat)
-                check_law_tables(scenario, {k: t for k, t in origin.items()
-                                            if not any(_overrides_key(i, k) for i in overrides)})
+                check_law_tables(scenario, origin)
                 return scenario
         except (ScenarioError, toml_module().TOMLDecodeError):
             raise own from None

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from pinilc.errors import ScenarioError
 from pinilc.model.parameters import ArmParameters
-from pinilc.model.transmission import ScrewNut
+from pinilc.model.screw import ScrewNut
 from pinilc.sim.scenario import robot as _robot
 from pinilc.sim.scenario import rules
 from pinilc.sim.scenario.keys import ROLES
@@ -162,14 +162,19 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
         """
         if isinstance(overrides, str):
             overrides = [overrides]
-        changes, source = {}, {}
+        changes, source, origin = {}, {}, {}
         for text in overrides:
+            law_table: dict = {}
             with _prefix(f"override {text!r}"):
-                key, value = parse_override(text)
+                key, value = parse_override(text, law_table)
             changes[key] = value
             source[key] = text
+            origin.pop(key, None)  # the last override of a key decides its table
+            origin.update(law_table)
         try:
-            return self.replace(**changes)
+            out = self.replace(**changes)
+            rules.check_law_tables(out, origin)
+            return out
         except ScenarioError as e:
             # Name the override that set the rejected key (or all of them for a combination).
             where = (f"override {source[e.name]!r}" if e.name in source else
@@ -231,7 +236,7 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
 
     def screw(self) -> ScrewNut:
         """The screw-nut transmission (eqs. (3)-(4)) as
-        :class:`~pinilc.model.transmission.ScrewNut`."""
+        :class:`~pinilc.model.screw.ScrewNut`."""
         return ScrewNut(pitch=self.pitch, radius=self.radius, thread_angle=self.thread_angle,
                         friction=self.friction, lead_angle_mode=self.lead_angle_mode)
 
@@ -335,7 +340,7 @@ class Scenario(*reversed(TABLE_CLASSES.values())):
 
     def gears(self) -> dict:
         """``{joint index: Gear}`` of the joints with gear_ratio > 0."""
-        from pinilc.model.transmission import Gear
+        from pinilc.model.gear import Gear
 
         n = self.n_joints
         ratio = self.per_joint("gear_ratio", n)

@@ -97,6 +97,14 @@ def check_extensions(s) -> None:
         if k > n:
             raise ScenarioError("control_rate", s.control_rate,
                                 allowed.format(m=1.0 / (s.control_rate * s.dt)))
+        samples = -(-n // k)  # the sampled controller's samples per trial
+        if s.control_delay >= samples:
+            most = min(int(SCENARIO_KEYS["control_delay"].high), samples - 1)
+            raise ScenarioError("control_delay", s.control_delay,
+                                f"an integer in 0..{most} [samples]: fewer samples than a "
+                                f"trial has ({samples} at control_rate = {s.control_rate!r} "
+                                f"Hz over duration = {s.duration!r} s), so that a command "
+                                "computed in the trial is applied in it")
     check_rates(s)
     if s.control_rate is None:
         for key, off in (("servo_law", "zoh"), ("control_delay", 0),
@@ -224,7 +232,18 @@ def check_law_tables(s, origin) -> None:
         raise ScenarioError(name, list(value) if isinstance(value, tuple) else value,
                             f"{shown} (its default) in [{table}] unless controller = {law!r} "
                             f"(a setting of the law {law!r}; controller {s.controller!r} does "
-                            "not read it)")
+                            f"not read it{_own_law_keys(s.controller)})")
+
+
+def _own_law_keys(controller: str) -> str:
+    """"; its own keys are those of [table]: a, b" for a law with a law table, or "; it has no
+    law table" (the keys a law table may set away from the default for ``controller``)."""
+    tables = [t for t, law in LAW_TABLES.items() if law == controller]
+    if not tables:
+        return "; it has no law table"
+    return "; its own keys are those of " + ", ".join(
+        f"[{t}]: " + ", ".join(k for k, spec in SCENARIO_KEYS.items() if spec.table == t)
+        for t in tables)
 
 
 __all__ = ["ADAPTIVE_CONTROLLERS", "STEP_TOLERANCE", "check_applies", "check_law_tables",

@@ -19,7 +19,7 @@ from pinilc.control.joint_friction import FRICTION_SETTINGS
 from pinilc.errors import InvalidParameterError
 from pinilc.model.parameters import PAPER_ARM
 from pinilc.model.plant import COORDINATES, LAMBDA_CONVENTIONS
-from pinilc.model.transmission import LEAD_ANGLE_MODES, PAPER_SCREW
+from pinilc.model.screw import LEAD_ANGLE_MODES, PAPER_SCREW
 from pinilc.sim.engines import ENGINES
 from pinilc.sim.kernel.servo import MAX_DELAY, SERVO_LAWS
 from pinilc.sim.kernel.step import SCHEMES, SIGNS
@@ -100,7 +100,8 @@ class ControllerKeys:
     control_delay: int = key(
         0, "int", "computation delay of the sampled controller: the command computed at t_k is "
         "applied from t_k + delay / control_rate (the implicit law predicts over it)",
-        unit="samples", low=0, high=MAX_DELAY, note="> 0 needs a control_rate")
+        unit="samples", low=0, high=MAX_DELAY,
+        note="> 0 needs a control_rate; fewer than a trial's samples (duration * control_rate)")
     encoder_counts: int = key(
         0, "int", "encoder counts per motor revolution of the sampled controller's position "
         "measurement (joint 1 on the screw's motor shaft, joints 2-3 direct drive); the velocity "

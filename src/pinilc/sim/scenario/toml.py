@@ -174,8 +174,12 @@ def flatten(data: Mapping, origin: dict | None = None) -> dict:
     return flat
 
 
-def parse_override(text: str) -> tuple[str, object]:
+def parse_override(text: str, origin: dict | None = None) -> tuple[str, object]:
     """Split ``"key=value"`` and parse the value as TOML (bare strings allowed).
+
+    ``origin``, if given, receives ``{key: table}`` for a key written with its law table
+    (``controller.<law>.key=value``), as :func:`flatten` gives for a file's law table (so that
+    :func:`pinilc.sim.scenario.rules.check_law_tables` refuses both alike).
 
     Returns
     -------
@@ -194,6 +198,8 @@ def parse_override(text: str) -> tuple[str, object]:
             raise ScenarioError(f"{table}.{key}", raw,
                                 f"key `{key}` in table [{SCENARIO_KEYS[key].table}] "
                                 f"(write {SCENARIO_KEYS[key].table}.{key} or just {key})")
+        if origin is not None and table in LAW_TABLES and key in SCENARIO_KEYS:
+            origin[key] = table
     if key not in SCENARIO_KEYS:
         raise unknown_key(key, raw)
     if not raw:
