@@ -13,7 +13,7 @@ from pinilc.model.robots import available_robots
 from pinilc.records import Record
 from pinilc.sim import budget
 from pinilc.sim.engines import codegen
-from pinilc.sim.kernel import step
+from pinilc.sim.kernel import work
 from pinilc.sim.scenario import CONTROLLERS as SCENARIO_CONTROLLERS
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import build_plant, run_experiment
@@ -43,7 +43,7 @@ def _law_of_kind(kind: int):
     ctrl.begin_experiment(4, 1)
     P = ctrl.law_params(plant)
     P.record["kind"] = kind
-    W = step.make_work(3)
+    W = work.make_law_work(3)  # the law's record
     W.e[:] = [0.1, 0.2, 0.3]
     W.u[:] = 42.0
     nom = Record(nominal_dtype(3))

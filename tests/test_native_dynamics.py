@@ -136,8 +136,8 @@ def test_engine_dynamics_match_the_pinocchio_callback(sc):
     for _ in range(4):
         for field in ("qx", "vx", "u", "qxn", "vxn", "vdxn", "adxn"):
             x = rng.normal(0.0, 1.5, n)
-            getattr(W, field)[...] = x
-            getattr(Wn, field)[...] = x
+            for rec in (W, Wn):  # the command u is in the law's record
+                getattr(rec.law if field == "u" else rec, field)[...] = x
         for needs in NEEDS:
             cb.callback(needs)
             M = np.triu(W.Mx) + np.triu(W.Mx, 1).T  # the engine mirrors CRBA's triangle

@@ -473,9 +473,9 @@ def test_every_status_has_one_message():
     from pinilc.sim.trial import status_message
 
     W = work.make_work(3)
-    W.out[work.OUT_Q_BAD], W.out[work.OUT_V_BAD] = 2e4, 1.0
-    W.fail_n = 2
-    W.fail_A[:2, :2] = [[1.0, 0.0], [0.0, 1.0]]
+    W.diag.q_bad, W.diag.v_bad = 2e4, 1.0
+    W.law.fail.size = 2
+    W.law.fail.A[:2, :2] = [[1.0, 0.0], [0.0, 1.0]]
     expected = {
         status.OK: "",
         status.LEFT_BOUNDS: "joint 2 left the bounds",
@@ -489,11 +489,11 @@ def test_every_status_has_one_message():
         text = status_message(code, W, 1e-3, bad=1)
         assert words in text, (status.NAMES[code], text)
         texts[code] = text
-    W.out[work.OUT_FAIL] = -0.5
+    W.law.fail.value = -0.5
     texts[status.LAW_FAILED] = status_message(status.LAW_FAILED, W, 1e-3,
                                               kind=CONTROLLERS["adaptive_ilc"].kind)
     assert "theta_5 = -0.5 < 0" in texts[status.LAW_FAILED]
-    W.out[work.OUT_FAIL] = 99
+    W.law.fail.value = 99
     texts[status.UNKNOWN_LAW] = status_message(status.UNKNOWN_LAW, W, 1e-3)
     assert "no law has kind 99" in texts[status.UNKNOWN_LAW]
     assert set(texts) == set(status.NAMES)
@@ -558,10 +558,11 @@ def test_the_status_table_has_a_name_and_a_message_for_every_code():
     assert len(set(texts.values())) == len(texts)
     assert status.message(1234) == "unknown status code 1234"
     W = work.make_work(3)
-    W.out[work.OUT_Q_BAD], W.out[work.OUT_V_BAD] = 2e4, 1.0
-    W.out[work.OUT_FAIL] = -0.5
-    W.fail_n = 1
-    W.fail_A[0, 0], W.fail_beta[0], W.fail_s[0] = 1.0, 0.5, 0.25
+    W.diag.q_bad, W.diag.v_bad = 2e4, 1.0
+    F = W.law.fail
+    F.value = -0.5
+    F.size = 1
+    F.A[0, 0], F.beta[0], F.s[0] = 1.0, 0.5, 0.25
     for code in codes - {status.UNKNOWN_LAW}:
         fields = {f: sample[f] for f in status.FIELDS[code] if f != "iterations"}
         if code == status.NEWTON_FAILED:
@@ -571,7 +572,7 @@ def test_the_status_table_has_a_name_and_a_message_for_every_code():
         assert status_message(code, W, 1e-3, "at: ", "after: ", bad=1) == \
             ("" if code == status.OK else
              ("after: " if code == status.LEFT_BOUNDS else "at: ") + want), code
-    W.out[work.OUT_FAIL] = 99
+    F.value = 99
     assert status_message(status.UNKNOWN_LAW, W, 1e-3) == laws.failure_message(99, 0.0) == \
         status.message(status.UNKNOWN_LAW, kind=99, last=len(laws.LAWS) - 1,
                        laws=", ".join(laws.LAWS))

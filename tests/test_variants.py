@@ -56,20 +56,21 @@ def test_a_record_of_another_law_is_an_unknown_law_in_a_variant(tmp_path, monkey
                                                          controller=controller))
         s, ctrl = run.trial, run.controller
         ctrl.begin_experiment(s.n_steps, 1)
-        W = s.work.record
-        s.work.u[:] = -1.0
+        L = s.work.law  # the law's record in the plant's
+        W = L.record
+        L.u[:] = -1.0
         gamma, code, value = dispatch.law(s.law.record, 0, W, True, 1.0, ctrl.mem_prev,
                                           ctrl.mem, ctrl.state, s.nominal_arrays.record)
         if controller == "pd":
             assert code == status.OK
             dispatch.commit(s.law.record, 0, W, gamma, True, 1.0, ctrl.mem_prev, ctrl.mem,
                             ctrl.state, s.nominal_arrays.record)
-            assert np.all(s.work.u[:3] != -1.0)
+            assert np.all(L.u[:3] != -1.0)
         else:
             assert (code, value) == (status.UNKNOWN_LAW, 0.0)
             dispatch.commit(s.law.record, 0, W, 0.0, True, 1.0, ctrl.mem_prev, ctrl.mem,
                             ctrl.state, s.nominal_arrays.record)
-            assert np.all(s.work.u == -1.0), "another law's commit ran"
+            assert np.all(L.u == -1.0), "another law's commit ran"
 
 
 def test_the_step_copies_differ_in_their_imports_alone():

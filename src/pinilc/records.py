@@ -54,15 +54,30 @@ def logical_shape(dtype: np.dtype, name: str):
 class Record:
     """A one-element NumPy structured array: ``.record`` goes to numba, attributes are views.
 
-    ``Record(dtype, **values)`` fills the named fields; ``rec.q`` is a writable view of field
-    ``q`` (its logical part: n entries of a per-joint field), so the Python side reads and
-    writes the very memory the compiled loop uses.
+    ``Record(dtype, **values)`` fills the named fields (a nested record's from a dict);
+    ``rec.q`` is a writable view of field ``q`` (its logical part: n entries of a per-joint
+    field), so the Python side reads and writes the very memory the compiled loop uses. A
+    nested record's field is a :class:`Record` on the same memory (``rec.law.q``); assigning
+    a scalar field (``rec.diag.k_ctrl = 3``) writes the record.
     """
 
     def __init__(self, dtype, **values):
         object.__setattr__(self, "buffer", np.zeros(1, dtype=dtype))
+        self._fill(values)
+
+    @classmethod
+    def view(cls, buffer) -> Record:
+        """The record of the one-element structured array ``buffer`` (no copy)."""
+        rec = cls.__new__(cls)
+        object.__setattr__(rec, "buffer", buffer)
+        return rec
+
+    def _fill(self, values) -> None:
         for key, value in values.items():
-            if self.buffer.dtype[key].shape:
+            kind = self.buffer.dtype[key]
+            if kind.names is not None:
+                getattr(self, key)._fill(dict(value))
+            elif kind.shape:
                 getattr(self, key)[...] = value
             else:
                 self.buffer[key][0] = value
@@ -73,13 +88,28 @@ class Record:
 
     def __getattr__(self, name):
         try:
-            view = self.buffer[name][0]
+            view = self.buffer[name]
         except (KeyError, ValueError) as e:
             raise AttributeError(name) from e
+        if view.dtype.names is not None:
+            return Record.view(view)
+        view = view[0]
         shape = logical_shape(self.buffer.dtype, name)
         if shape is not None:
             view = view[tuple(slice(0, k) for k in shape)]
         return view
+
+    def __setattr__(self, name, value):
+        names = self.buffer.dtype.names or ()
+        if name not in names:
+            raise AttributeError(f"no field {name!r} (fields: {', '.join(names)})")
+        kind = self.buffer.dtype[name]
+        if kind.names is not None:
+            getattr(self, name)._fill(dict(value))
+        elif kind.shape:
+            getattr(self, name)[...] = value
+        else:
+            self.buffer[name][0] = value
 
 
 __all__ = ["Fields", "Record", "WIDTH", "logical_shape", "width"]

@@ -1,7 +1,9 @@
 """From a scenario to the step's settings, and from the driver's records to a Trial.
 
 Both engines run the same driver on the same records -- the step's settings and work arrays
-(:func:`pinilc.sim.kernel.step.settings_dtype`, :func:`~pinilc.sim.kernel.step.work_dtype`) and the
+(:func:`pinilc.sim.kernel.work.settings_dtype`, the plant's
+:func:`~pinilc.sim.kernel.work.work_dtype` and the sampled controller's
+:func:`~pinilc.sim.kernel.work.controller_dtype`) and the
 law's parameters (:func:`pinilc.control.base.law_params_dtype`); this module builds
 them (:class:`TrialSetup`), turns a finished trial's record array into a
 :class:`~pinilc.sim.results.experiment.Trial` and writes the message of a trial that stopped.
@@ -58,9 +60,10 @@ def settings_for(scenario, model, nominal, ctrl, n_steps: int, stride: int, ff_c
         implicit=scenario.scheme == "implicit", use_tanh=scenario.sign == "tanh",
         eps=float(scenario.sign_epsilon), switching=bool(ctrl.switching),
         symmetric=bool(ctrl.symmetric_gain), transmission=bool(tr), tj=model.tj,
-        scale=float(model.scale), nscale=float(nominal.scale), lam_up=float(lam_up),
-        lam_down=float(lam_down), nlam_up=float(nominal.lambda_up),
-        nlam_down=float(nominal.lambda_down), gain_up=1.0 / (r * lam_up) if tr else 1.0,
+        scale=float(model.scale), lam_up=float(lam_up), lam_down=float(lam_down),
+        nominal=dict(scale=float(nominal.scale), lam_up=float(nominal.lambda_up),
+                     lam_down=float(nominal.lambda_down)),
+        gain_up=1.0 / (r * lam_up) if tr else 1.0,
         gain_down=1.0 / (r * lam_down) if tr else 1.0, rotor=float(j_y), limits=limits,
         limited=bool(np.any(limits > 0.0)), hold=hold, q_limit=Q_LIMIT, v_limit=V_LIMIT,
         sign_tol=SIGN_TOL, tanh_tol=TANH_TOL, tanh_iter=TANH_MAX_ITER,
@@ -107,7 +110,7 @@ class TrialSetup:
         self.law = ctrl.law_params(plant)
         self.work = work.make_work(n)
         #: the sampled controller's own record (measured state, its law's numbers, its queue)
-        self.controller_work = work.make_work(n)
+        self.controller_work = work.make_controller_work(n)
         self.nominal_arrays = Record(nominal_dtype(n))
         p, pn = plant.arm, nominal.arm
         self.par = _rod_parameters(p)
@@ -160,7 +163,9 @@ class TrialSetup:
 
 def status_message(code, W, eps, where="", where_next="", bad=-1, kind=None) -> str:
     """The message of each status of :mod:`pinilc.status` ("" for OK): its template in
-    :data:`pinilc.status.TABLE`, filled with the numbers the work record ``W`` holds for it;
+    :data:`pinilc.status.TABLE`, filled with the numbers the record ``W`` holds for it (the
+    plant's or the sampled controller's: the failure in ``W.law.fail``, the state that left
+    the bounds in the plant's ``W.diag``);
     ``where`` / ``where_next`` prefix it with the time of the step (of the step after, for a
     state that left the bounds); ``kind`` is the law's (its own words for a refusal,
     :func:`pinilc.control.laws.failure_message`)."""
@@ -170,21 +175,22 @@ def status_message(code, W, eps, where="", where_next="", bad=-1, kind=None) -> 
     if code == status.LEFT_BOUNDS:
         return where_next + status.message(
             code, joint=bad + 1, q_limit=Q_LIMIT, v_limit=V_LIMIT,
-            q=float(W.out[work.OUT_Q_BAD]), v=float(W.out[work.OUT_V_BAD]))
+            q=float(W.diag.q_bad), v=float(W.diag.v_bad))
+    F = W.law.fail
     if code == status.LAW_FAILED:
-        value = float(W.out[work.OUT_FAIL])
+        value = float(F.value)
         if kind is None:
             return where + status.message(code, value=value)
         return where + laws.failure_message(kind, value)
     if code == status.UNKNOWN_LAW:
-        return where + status.message(code, kind=int(W.out[work.OUT_FAIL]),
+        return where + status.message(code, kind=int(F.value),
                                       last=len(laws.LAWS) - 1, laws=", ".join(laws.LAWS))
     if code == status.NO_PATTERN:
-        m = int(W.fail_n)
+        m = int(F.size)
         return where + status.message(
-            code, A=[[float(W.fail_A[a, b]) for b in range(m)] for a in range(m)],
-            beta=[float(W.fail_beta[a]) for a in range(m)],
-            s=[float(W.fail_s[a]) for a in range(m)], gamma=float(W.out[work.OUT_GAMMA]))
+            code, A=[[float(F.A[a, b]) for b in range(m)] for a in range(m)],
+            beta=[float(F.beta[a]) for a in range(m)],
+            s=[float(F.s[a]) for a in range(m)], gamma=float(F.gamma))
     if code == status.NEWTON_FAILED:
         return where + status.message(code, iterations=TANH_MAX_ITER, eps=eps)
     return where + status.message(code)
@@ -202,7 +208,7 @@ def evaluate_law(ctrl, plant, k, q, v, e, ed, qd, vd, ad, nominal=None) -> dict:
     n = ctrl.n
     P = ctrl.law_params(plant)
     nom = fill_record(nominal_dtype(n), nominal or {})
-    W = work.make_work(n)
+    W = work.make_law_work(n)  # the law's record (pinilc.sim.kernel.work.law_dtype)
     W.e[:], W.ed[:], W.q[:], W.v[:] = e, ed, q, v
     W.d[:n], W.d[n:2 * n], W.d[2 * n:3 * n] = qd, vd, ad
     up = float(v[plant.tj]) >= 0.0 if plant.tj >= 0 else True

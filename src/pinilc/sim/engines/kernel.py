@@ -165,7 +165,8 @@ def run_sampled(S, Sc, P, W, X, nom, mem_prev, mem, state, table, rec, theta, pa
     status, k_done, k_out, k_fail, bad = step.OK, 0, 0, -1, -1
     servo.start(Sc, X)
     for k in range(0, S.n_steps, S.hold):
-        status = control_sample(Sc, P, X, nom, mem_prev, mem, state, table, npar, k, W.q, W.v)
+        status = control_sample(Sc, P, X, nom, mem_prev, mem, state, table, npar, k, W.law.q,
+                                W.law.v)
         if status != step.OK:
             step.sample_failed(W, X)
             k_fail = k

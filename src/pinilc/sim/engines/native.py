@@ -94,7 +94,7 @@ def _chain_start(par):
 @jit
 def plant_terms(W, par):
     """W.Mx and W.bx of the plant whose tables are ``par`` at (W.qx, W.vx), the friction and
-    the gears' efficiency (at W.u) included."""
+    the gears' efficiency (at the command W.law.u) included."""
     if not _valid(par):
         for i in range(W.Mx.shape[0]):
             W.bx[i] = math.nan
@@ -112,7 +112,7 @@ def plant_terms(W, par):
             W.bx[j] += par[a + j] * np.sign(vj) + par[a + n + j] * vj
     if par[RODS + _EFFICIENCY] != 0.0:
         for j in range(n):
-            uj = W.u[j]
+            uj = W.law.u[j]
             gain = efficiency_gain(uj, W.vx[j], par[a + 2 * n + j], par[a + 3 * n + j])
             W.bx[j] += (1.0 - gain) * uj
 

@@ -51,7 +51,7 @@ def dynamics(W, nom, par, npar, needs):
     cb = W.cb
     with objmode():
         call(cb, needs)
-    n = W.q.shape[0]
+    n = W.qx.shape[0]
     for i in range(n):
         for j in range(i + 1, n):
             W.Mx[j, i] = W.Mx[i, j]  # CRBA fills the upper triangle
@@ -88,9 +88,9 @@ class Dynamics:
         width = 10 * (nmodel.njoints - 1)
         ya, yb = np.empty((nv, width)), np.empty((nv, width))
         friction = plant.has_friction
-        # the gears' efficiency at the step's start: the measured velocity and W.u, the command
-        # of the step before (the held one under sampled control), as the friction above
-        efficiency, uw = plant.has_efficiency, W.u
+        # the gears' efficiency at the step's start: the measured velocity and W.law.u, the
+        # command of the step before (the held one under sampled control), as the friction above
+        efficiency, uw = plant.has_efficiency, W.law.u
         alpha, beta = plant.efficiency_coulomb, plant.efficiency_linear
 
         def plant_only():

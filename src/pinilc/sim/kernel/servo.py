@@ -89,8 +89,8 @@ from pinilc.sim.kernel.implicit import (
     nominal_explicit_step,
     sign_of,
 )
-from pinilc.sim.kernel.step import OK, errors, nut_coordinates
-from pinilc.sim.kernel.work import MAX_DELAY, OUT_FAIL, SLOTS
+from pinilc.sim.kernel.step import OK, clear_failure, errors, nut_coordinates
+from pinilc.sim.kernel.work import MAX_DELAY, SLOTS
 
 #: the sampled-data laws (scenario key ``servo_law``)
 SERVO_LAWS = ("zoh", "implicit")
@@ -115,16 +115,16 @@ def encoder_steps(scenario, plant, n: int) -> np.ndarray:
 
 
 def settings_fields(scenario, plant, h: float, n: int) -> dict:
-    """The sampled controller's fields of the settings record (:func:`pinilc.sim.kernel.work.
-    settings_dtype`) for a scenario."""
+    """The sampled controller's settings (the settings record's ``servo``,
+    :func:`pinilc.sim.kernel.work.servo_dtype`) for a scenario."""
     rate = scenario.control_rate
     hold = max(1, int(round(1.0 / (rate * h)))) if rate is not None else 0
     implicit = rate is not None and scenario.servo_law == "implicit"
     quant = encoder_steps(scenario, plant, n) if rate is not None else np.zeros(n)
     delay = int(scenario.control_delay) if rate is not None else 0
-    return dict(servo_implicit=bool(implicit), delay=delay, quant=quant,
-                hc=float(hold * h), observer=float(scenario.disturbance_observer),
-                obs_order=int(scenario.observer_order))
+    return dict(servo=dict(implicit=bool(implicit), delay=delay, quant=quant,
+                           hc=float(hold * h), observer=float(scenario.disturbance_observer),
+                           obs_order=int(scenario.observer_order)))
 
 
 def needs(scenario) -> int:
@@ -227,8 +227,8 @@ def end_trial(setup, ctrl) -> None:
 def start(S, X):
     """Reset the controller's record X for a trial (the queue is filled by the first sample)."""
     for j in range(S.n):
-        X.w_prev[j] = 0.0
-        X.sys.hint[j] = 0
+        X.law.w_prev[j] = 0.0
+        X.law.sys.hint[j] = 0
         X.sv_dh[j] = 0.0
         X.sv_ds[j] = 0.0
         X.sv_est1[j] = 0.0
@@ -236,48 +236,46 @@ def start(S, X):
             X.metrics[r, j] = 0.0
     for j in range(3):
         X.sv_hist[j] = 0
-    X.flags[0] = 0
-    X.fail_n = 0
-    for j in range(X.out.shape[0]):
-        X.out[j] = 0.0
+    X.law.flags[0] = 0
+    clear_failure(X.law)
 
 
 @jit_inline
 def measure(S, X, k, table, q, v):
     """The controller's view of the sample at step k: the measured position (quantised to the
     encoder's step) and velocity (the backward difference of the quantised positions over T;
-    the given one at t = 0 or without quantisation) into X.q, X.v (and X.sv_qm, X.sv_vm), the
-    desired motion X.d = q_d(t_k), the errors X.e, X.ed, their metrics over the samples
-    (X.metrics, as :func:`pinilc.sim.kernel.step.begin` keeps the plant's) and the nut coordinates
-    the nominal model is evaluated at."""
+    the given one at t = 0 or without quantisation) into its law record's q, v (and X.sv_qm,
+    X.sv_vm), the desired motion X.law.d = q_d(t_k), the errors X.law.e, X.law.ed, their metrics
+    over the samples (X.metrics, as :func:`pinilc.sim.kernel.step.begin` keeps the plant's) and
+    the nut coordinates the nominal model is evaluated at."""
     n = S.n
     for j in range(3 * n):
-        X.d[j] = table[k, j]
+        X.law.d[j] = table[k, j]
     for j in range(n):
-        dq = S.quant[j]
+        dq = S.servo.quant[j]
         if dq > 0.0:
             qm = math.floor(q[j] / dq + 0.5) * dq
             if k == 0:
                 X.sv_vm[j] = v[j]
             else:
-                X.sv_vm[j] = (qm - X.sv_qm[j]) / S.hc
+                X.sv_vm[j] = (qm - X.sv_qm[j]) / S.servo.hc
             X.sv_qm[j] = qm
         else:
             X.sv_qm[j] = q[j]
             X.sv_vm[j] = v[j]
-        X.q[j] = X.sv_qm[j]
-        X.v[j] = X.sv_vm[j]
+        X.law.q[j] = X.sv_qm[j]
+        X.law.v[j] = X.sv_vm[j]
     errors(S, X)
     nut_coordinates(S, X)
 
 
 @jit_inline
 def _in_command_units(S, X, nom, up):
-    """X.My, X.sv_b: the nominal M (plus the rotor's J_y) and bias in the coordinate's command
-    units, for the screw's direction ``up``."""
+    """X.law.My, X.sv_b: the nominal M (plus the rotor's J_y) and bias in the coordinate's
+    command units, for the screw's direction ``up``."""
     tj = S.tj
     g = gain(S, up) if tj >= 0 else 1.0
-    mass_in_coordinate(S, X, nom.M, S.nscale, g)
+    mass_in_coordinate(S, X.law, nom.M, S.nominal.scale, g)
     for j in range(S.n):
         X.sv_b[j] = nom.b[j] / g if j == tj else nom.b[j]
 
@@ -301,7 +299,7 @@ def _observe(S, X, k, nom, mem_prev):
     """X.sv_dh: the disturbance estimate, the last sample's prediction error of the nominal
     model (M^, b^ of the last sample's measured state, as that sample's prediction used),
     M^ (v_k - v_{k-1}) / T - (u_{k-1} - b^), filtered d^ <- (1 - g) d^ + g estimate
-    (g = S.observer; d^ = 0 at t = 0; u_{k-1} without its learned feedforward, which is the
+    (g = S.servo.observer; d^ = 0 at t = 0; u_{k-1} without its learned feedforward, which is the
     torque the model lacks, not a disturbance); with ``observer_order`` 1 also its slope per sample
     X.sv_ds (filtered the same way; 0 unless the screw's direction was the same over the last
     two samples: a Lambda switch is a jump, not a trend). Then M^, b^ of this sample are kept
@@ -312,7 +310,7 @@ def _observe(S, X, k, nom, mem_prev):
     hist = X.sv_hist
     if k > 0:
         slot = (k // S.hold - 1) % SLOTS
-        g = S.observer
+        g = S.servo.observer
         steady = hist[2] >= 2 and hist[0] == hist[1] and hist[0] == (1 if up else 0)
         turned = hist[0] != (1 if up else 0)
         for i in range(n):
@@ -323,7 +321,7 @@ def _observe(S, X, k, nom, mem_prev):
                 # estimate is of the switch, not of a disturbance; d^ is held
                 est = X.sv_dh[i]
             X.sv_dh[i] = (1.0 - g) * X.sv_dh[i] + g * est
-            if S.obs_order == 1:
+            if S.servo.obs_order == 1:
                 slope = est - X.sv_est1[i] if steady else 0.0
                 X.sv_ds[i] = (1.0 - g) * X.sv_ds[i] + g * slope if steady else 0.0
             X.sv_est1[i] = est
@@ -341,7 +339,7 @@ def _model_error(S, X, slot, i):
     acc = 0.0
     for j in range(S.n):
         acc += X.sv_My1[i, j] * (X.sv_vm[j] - X.sv_vm1[j])
-    return acc / S.hc - X.sv_u[slot, i] + X.sv_b1[i]
+    return acc / S.servo.hc - X.sv_u[slot, i] + X.sv_b1[i]
 
 
 @jit_inline
@@ -354,7 +352,7 @@ def _keep_model(S, X, nom, up):
         X.sv_vm1[i] = X.sv_vm[i]
         X.sv_b1[i] = X.sv_b[i]
         for j in range(n):
-            X.sv_My1[i, j] = X.My[i, j]
+            X.sv_My1[i, j] = X.law.My[i, j]
 
 
 @jit_inline
@@ -381,7 +379,7 @@ def _learn_residual(S, X, k, nom, mem):
             if turned and i == tj:
                 r = mem[row - S.hold, c0 + n + i] if row > 0 else 0.0
             mem[row, c0 + n + i] = r
-    if not (S.servo_implicit and S.observer > 0.0):
+    if not (S.servo.implicit and S.servo.observer > 0.0):
         _keep_model(S, X, nom, up)  # (the observer keeps it otherwise)
 
 
@@ -390,9 +388,9 @@ def _queue(S, X, r):
     """The solved command, w, sigma of the sample at step r into its queue slot."""
     slot = (r // S.hold) % SLOTS
     for j in range(S.n):
-        X.sv_u[slot, j] = X.u[j]
-        X.sv_w[slot, j] = X.w[j]
-        X.sv_sig[slot, j] = X.sigma[j]
+        X.sv_u[slot, j] = X.law.u[j]
+        X.sv_w[slot, j] = X.law.w[j]
+        X.sv_sig[slot, j] = X.law.sigma[j]
 
 
 @jit_inline
@@ -403,7 +401,7 @@ def _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom):
     status."""
     n = S.n
     m = S.hold
-    T = S.hc
+    T = S.servo.hc
     r = k + jj * m
     rn = min(r + m, S.n_steps)
     tj = S.tj
@@ -420,34 +418,34 @@ def _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom):
         if code != OK:
             return code
         for j in range(n):
-            X.sv_qp[j] += 0.5 * T * (X.sv_vp[j] + X.vnew[j])
-            X.sv_vp[j] = X.vnew[j]
+            X.sv_qp[j] += 0.5 * T * (X.sv_vp[j] + X.law.vnew[j])
+            X.sv_vp[j] = X.law.vnew[j]
         if tj >= 0:
             up = X.sv_vp[tj] >= 0.0
     lam_c = law_lam(S, up)
     # the law at the predicted state and the desired motion at t_r (and q'_d at t_r + T)
     for j in range(3 * n):
-        X.d[j] = table[r, j]
-        X.dn[j] = table[rn, j]
+        X.law.d[j] = table[r, j]
+        X.law.dn[j] = table[rn, j]
     for j in range(n):
-        X.q[j] = X.sv_qp[j]
-        X.v[j] = X.sv_vp[j]
-        X.e[j] = X.d[j] - X.sv_qp[j]
-        X.ed[j] = X.d[n + j] - X.sv_vp[j]
-    gamma, code, value = laws.law(P, r, X, up, lam_c, mem_prev, mem, state, nom)
+        X.law.q[j] = X.sv_qp[j]
+        X.law.v[j] = X.sv_vp[j]
+        X.law.e[j] = X.law.d[j] - X.sv_qp[j]
+        X.law.ed[j] = X.law.d[n + j] - X.sv_vp[j]
+    gamma, code, value = laws.law(P, r, X.law, up, lam_c, mem_prev, mem, state, nom)
     if code != OK:
-        X.out[OUT_FAIL] = value
+        X.law.fail.value = value
         return code
     # the implicit step of the nominal model over T, Lambda by the predicted direction
-    _with_estimate(S, X, X.tau0, jj)
+    _with_estimate(S, X, X.law.tau0, jj)
     code, stuck, is_up = nominal_directional(S, X, nom, up, gamma, T)
     if code != OK:
         return code
-    laws.commit(P, r, X, gamma, up, lam_c, mem_prev, mem, state, nom)
+    laws.commit(P, r, X.law, gamma, up, lam_c, mem_prev, mem, state, nom)
     # the learned feedforward joins the command and not the prediction: it is the torque the
     # nominal model lacks
-    feedforward.add(S, X, r, mem_prev)
-    clip(S, X.u)
+    feedforward.add(S, X.law, r, mem_prev)
+    clip(S, X.law.u)
     _queue(S, X, r)
     return OK
 
@@ -458,22 +456,22 @@ def _zoh_command(S, P, X, k, mem_prev, mem, state, nom):
     queued d samples ahead (at t = 0 also into the d slots before)."""
     n = S.n
     tj = S.tj
-    up = X.v[tj] >= 0.0 if tj >= 0 else True
+    up = X.law.v[tj] >= 0.0 if tj >= 0 else True
     lam_c = law_lam(S, up)
-    gamma, code, value = laws.law(P, k, X, up, lam_c, mem_prev, mem, state, nom)
+    gamma, code, value = laws.law(P, k, X.law, up, lam_c, mem_prev, mem, state, nom)
     if code != OK:
-        X.out[OUT_FAIL] = value
+        X.law.fail.value = value
         return code
     for j in range(n):
-        X.w[j] = X.ed[j]
-        X.sigma[j] = sign_of(S, X.ed[j])
-    laws.commit(P, k, X, gamma, up, lam_c, mem_prev, mem, state, nom)
+        X.law.w[j] = X.law.ed[j]
+        X.law.sigma[j] = sign_of(S, X.law.ed[j])
+    laws.commit(P, k, X.law, gamma, up, lam_c, mem_prev, mem, state, nom)
     # the learned feedforward of the row the command is applied at (d samples on)
-    r = k + S.delay * S.hold
-    feedforward.add(S, X, r if r < S.n_steps else k, mem_prev)
-    clip(S, X.u)
-    first = 0 if k == 0 else S.delay
-    for i in range(first, S.delay + 1):
+    r = k + S.servo.delay * S.hold
+    feedforward.add(S, X.law, r if r < S.n_steps else k, mem_prev)
+    clip(S, X.law.u)
+    first = 0 if k == 0 else S.servo.delay
+    for i in range(first, S.servo.delay + 1):
         _queue(S, X, k + i * S.hold)
     return OK
 
@@ -487,11 +485,11 @@ def sample(S, P, X, k, table, mem_prev, mem, state, nom):
     n = S.n
     code = OK
     _learn_residual(S, X, k, nom, mem)
-    if S.servo_implicit:
-        if S.observer > 0.0:
+    if S.servo.implicit:
+        if S.servo.observer > 0.0:
             _observe(S, X, k, nom, mem_prev)
-        first = 0 if k == 0 else S.delay
-        for jj in range(first, S.delay + 1):
+        first = 0 if k == 0 else S.servo.delay
+        for jj in range(first, S.servo.delay + 1):
             if k + jj * S.hold >= S.n_steps:
                 break
             code = _implicit_command(S, P, X, k, jj, table, mem_prev, mem, state, nom)
@@ -506,7 +504,7 @@ def sample(S, P, X, k, table, mem_prev, mem, state, nom):
         X.u_hold[j] = X.sv_u[slot, j]
         X.w_hold[j] = X.sv_w[slot, j]
         X.sig_hold[j] = X.sv_sig[slot, j]
-        X.w_prev[j] = X.w_hold[j]
+        X.law.w_prev[j] = X.w_hold[j]
     return OK
 
 

@@ -88,13 +88,6 @@ from pinilc.sim.kernel.implicit import (
     sign_of,
 )
 from pinilc.sim.kernel.work import (
-    OUT_FAIL,
-    OUT_FORCE,
-    OUT_GAMMA,
-    OUT_K_CTRL,
-    OUT_LAM,
-    OUT_Q_BAD,
-    OUT_V_BAD,
     Record,
     make_settings,
     make_work,
@@ -121,8 +114,9 @@ def begin(S, W, table, k):
     """Step k's desired values (rows k, k + 1 of ``table``), errors, full-rate metrics, and the
     nut coordinates the dynamics are evaluated at. Returns sin(t_k)."""
     n = S.n
+    L = W.law
     for j in range(3 * n):
-        W.dn[j] = table[k + 1, j]
+        L.dn[j] = table[k + 1, j]
     errors(S, W)
     nut_coordinates(S, W)
     return table[k, 3 * n]
@@ -130,15 +124,16 @@ def begin(S, W, table, k):
 
 @jit_inline
 def errors(S, W):
-    """W.e = q_d - q, W.ed = q'_d - q' (from W.d, W.q, W.v), and their metrics W.metrics
-    (max|e|, max|e'|, sums of squares): the plant's at every step, the sampled controller's at
-    its samples."""
+    """e = q_d - q, e' = q'_d - q' into the law record W.law (from its d, q, v), and their
+    metrics W.metrics (max|e|, max|e'|, sums of squares): the plant's at every step, the
+    sampled controller's at its samples."""
     n = S.n
+    L = W.law
     for j in range(n):
-        e = W.d[j] - W.q[j]
-        ed = W.d[n + j] - W.v[j]
-        W.e[j] = e
-        W.ed[j] = ed
+        e = L.d[j] - L.q[j]
+        ed = L.d[n + j] - L.v[j]
+        L.e[j] = e
+        L.ed[j] = ed
         m = W.metrics
         if abs(e) > m[0, j]:
             m[0, j] = abs(e)
@@ -151,23 +146,25 @@ def errors(S, W):
 @jit_inline
 def nut_coordinates(S, W):
     """W.qx, W.vx (the plant's) and W.qxn, W.vxn, W.vdxn, W.adxn (the nominal model's) in nut
-    coordinates from W.q, W.v, W.d: the dynamics are evaluated there."""
+    coordinates from the law record's q, v, d: the dynamics are evaluated there."""
     n = S.n
+    L = W.law
+    nscale = S.nominal.scale
     for j in range(n):
         if j == S.tj:
-            W.qx[j] = W.q[j] / S.scale
-            W.vx[j] = W.v[j] / S.scale
-            W.qxn[j] = W.q[j] / S.nscale
-            W.vxn[j] = W.v[j] / S.nscale
-            W.vdxn[j] = W.d[n + j] / S.nscale
-            W.adxn[j] = W.d[2 * n + j] / S.nscale
+            W.qx[j] = L.q[j] / S.scale
+            W.vx[j] = L.v[j] / S.scale
+            W.qxn[j] = L.q[j] / nscale
+            W.vxn[j] = L.v[j] / nscale
+            W.vdxn[j] = L.d[n + j] / nscale
+            W.adxn[j] = L.d[2 * n + j] / nscale
         else:
-            W.qx[j] = W.q[j]
-            W.vx[j] = W.v[j]
-            W.qxn[j] = W.q[j]
-            W.vxn[j] = W.v[j]
-            W.vdxn[j] = W.d[n + j]
-            W.adxn[j] = W.d[2 * n + j]
+            W.qx[j] = L.q[j]
+            W.vx[j] = L.v[j]
+            W.qxn[j] = L.q[j]
+            W.vxn[j] = L.v[j]
+            W.vdxn[j] = L.d[n + j]
+            W.adxn[j] = L.d[2 * n + j]
 
 
 @jit_inline
@@ -181,16 +178,17 @@ def _implicit(S, W, dist, up, gamma):
 @jit_inline
 def advance(S, P, W, k, dist, mem_prev, mem, state, nom):
     """Continuous control (the law at every step): law, solve, commit and the new velocities
-    of step k; W.u, W.w, W.sigma, W.vnew, W.out[force, lam, k_ctrl] written. Returns a
-    status. The implicit scheme (the default) solves the law's inclusion with the step; the
-    explicit one evaluates the law at the measured state."""
+    of step k; the law record's u, w, sigma, vnew and W.diag's force, lam, k_ctrl written.
+    Returns a status. The implicit scheme (the default) solves the law's inclusion with the
+    step; the explicit one evaluates the law at the measured state."""
     tj = S.tj
-    up = W.v[tj] >= 0.0 if tj >= 0 else True
+    L = W.law
+    up = L.v[tj] >= 0.0 if tj >= 0 else True
     lam_c = law_lam(S, up)  # the nominal model's Lambda: the law never sees the plant's
-    W.out[OUT_K_CTRL] = k
-    gamma, code, value = laws.law(P, k, W, up, lam_c, mem_prev, mem, state, nom)
+    W.diag.k_ctrl = k
+    gamma, code, value = laws.law(P, k, L, up, lam_c, mem_prev, mem, state, nom)
     if code != OK:
-        W.out[OUT_FAIL] = value
+        L.fail.value = value
         return code
     if S.implicit:
         return _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, gamma)
@@ -202,23 +200,24 @@ def _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, ga
     n = S.n
     h = S.h
     tj = S.tj
+    L = W.law
     code, stuck, g, lam_s = _implicit(S, W, dist, up, gamma)
     if code != OK:
         return code
-    laws.commit(P, k, W, gamma, up, lam_c, mem_prev, mem, state, nom)
+    laws.commit(P, k, L, gamma, up, lam_c, mem_prev, mem, state, nom)
     for j in range(n):
-        W.vnew[j] = W.dn[n + j] - W.w[j]
+        L.vnew[j] = L.dn[n + j] - L.w[j]
     if stuck:
-        W.vnew[tj] = 0.0
+        L.vnew[tj] = 0.0
         force = W.Mx[tj, tj] * (0.0 - W.vx[tj]) / h + W.bx[tj]
     elif tj >= 0:
         if S.rotor > 0.0:
-            force = g * (W.u[tj] + dist - S.rotor * (W.vnew[tj] - W.v[tj]) / h)
+            force = g * (L.u[tj] + dist - S.rotor * (L.vnew[tj] - L.v[tj]) / h)
         else:
-            force = g * (W.u[tj] + dist)
+            force = g * (L.u[tj] + dist)
     else:
         force = 0.0
-    if S.limited and clip(S, W.u):
+    if S.limited and clip(S, L.u):
         # saturated: the clipped command as an explicit constant for the step, and the
         # memory updated with the error the step really ends with (the command that
         # commit computes then is not applied: the clipped one is put back)
@@ -226,15 +225,15 @@ def _advance_implicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, ga
         if code != OK:
             return code
         for j in range(n):
-            W.w[j] = W.dn[n + j] - W.vnew[j]
-            W.sigma[j] = sign_of(S, W.w[j])
-            W.r[j] = W.u[j]
-        laws.commit(P, k, W, gamma, up, lam_c, mem_prev, mem, state, nom)
+            L.w[j] = L.dn[n + j] - L.vnew[j]
+            L.sigma[j] = sign_of(S, L.w[j])
+            L.r[j] = L.u[j]
+        laws.commit(P, k, L, gamma, up, lam_c, mem_prev, mem, state, nom)
         for j in range(n):
-            W.u[j] = W.r[j]
-        W.flags[0] = 0
-    W.out[OUT_FORCE] = force
-    W.out[OUT_LAM] = lam_s
+            L.u[j] = L.r[j]
+        L.flags[0] = 0
+    W.diag.force = force
+    W.diag.lam = lam_s
     return OK
 
 
@@ -243,29 +242,30 @@ def _advance_explicit(S, P, W, k, dist, mem_prev, mem, state, nom, up, lam_c, ga
     n = S.n
     h = S.h
     tj = S.tj
+    L = W.law
     for j in range(n):
-        W.w[j] = W.ed[j]
-        W.sigma[j] = sign_of(S, W.ed[j])
-    laws.commit(P, k, W, gamma, up, lam_c, mem_prev, mem, state, nom)
-    clip(S, W.u)
+        L.w[j] = L.ed[j]
+        L.sigma[j] = sign_of(S, L.ed[j])
+    laws.commit(P, k, L, gamma, up, lam_c, mem_prev, mem, state, nom)
+    clip(S, L.u)
     g = gain(S, up)
-    if not free_acceleration(S, W, W.Mx, W.bx, S.scale, g, W.u, dist):
+    if not free_acceleration(S, L, W.Mx, W.bx, S.scale, g, L.u, dist):
         return SINGULAR
     for j in range(n):
         if j == tj and S.rotor > 0.0:
-            W.a[j] = S.scale * W.a[j]
-            W.vnew[j] = W.v[j] + h * W.a[j]
+            L.a[j] = S.scale * L.a[j]
+            L.vnew[j] = L.v[j] + h * L.a[j]
         elif j == tj:
-            W.vnew[j] = W.v[j] + h * S.scale * W.a[j]
+            L.vnew[j] = L.v[j] + h * S.scale * L.a[j]
         else:
-            W.vnew[j] = W.v[j] + h * W.a[j]
+            L.vnew[j] = L.v[j] + h * L.a[j]
     force = 0.0
     if tj >= 0:
-        force = g * (W.u[tj] + dist)
+        force = g * (L.u[tj] + dist)
         if S.rotor > 0.0:
-            force = g * (W.u[tj] + dist - S.rotor * W.a[tj])
-    W.out[OUT_FORCE] = force
-    W.out[OUT_LAM] = lam(S, up)
+            force = g * (L.u[tj] + dist - S.rotor * L.a[tj])
+    W.diag.force = force
+    W.diag.lam = lam(S, up)
     return OK
 
 
@@ -277,21 +277,23 @@ def take_hold(S, W, X, k):
         W.u_hold[j] = X.u_hold[j]
         W.w_hold[j] = X.w_hold[j]
         W.sig_hold[j] = X.sig_hold[j]
-    W.out[OUT_K_CTRL] = k
+    W.diag.k_ctrl = k
 
 
 @jit_inline
 def sample_failed(W, X):
     """A sample that failed: what the message needs (the law's number, the unsolved system)
-    from the controller's record X into the plant's W."""
-    W.out[OUT_FAIL] = X.out[OUT_FAIL]
-    W.out[OUT_GAMMA] = X.out[OUT_GAMMA]
-    W.fail_n = X.fail_n
-    for i in range(X.fail_beta.shape[0]):
-        W.fail_beta[i] = X.fail_beta[i]
-        W.fail_s[i] = X.fail_s[i]
-        for j in range(X.fail_beta.shape[0]):
-            W.fail_A[i, j] = X.fail_A[i, j]
+    from the controller's law record X.law.fail into the plant's W.law.fail."""
+    F = W.law.fail
+    G = X.law.fail
+    F.value = G.value
+    F.gamma = G.gamma
+    F.size = G.size
+    for i in range(G.beta.shape[0]):
+        F.beta[i] = G.beta[i]
+        F.s[i] = G.s[i]
+        for j in range(G.beta.shape[0]):
+            F.A[i, j] = G.A[i, j]
 
 
 @jit_inline
@@ -300,14 +302,15 @@ def held(S, W, dist):
     step; Lambda by the direction over the step, or the nut sticks). Returns a status."""
     n = S.n
     tj = S.tj
-    up = W.v[tj] >= 0.0 if tj >= 0 else True
+    L = W.law
+    up = L.v[tj] >= 0.0 if tj >= 0 else True
     for j in range(n):
-        W.u[j] = W.u_hold[j]
-        W.w[j] = W.w_hold[j]
-        W.sigma[j] = W.sig_hold[j]
+        L.u[j] = W.u_hold[j]
+        L.w[j] = W.w_hold[j]
+        L.sigma[j] = W.sig_hold[j]
     code, force, lam_s = plant_explicit_step(S, W, dist, up)
-    W.out[OUT_FORCE] = force
-    W.out[OUT_LAM] = lam_s
+    W.diag.force = force
+    W.diag.lam = lam_s
     return code
 
 
@@ -315,24 +318,25 @@ def held(S, W, dist):
 def record(S, W, rec, theta, mem, row, t, records_theta):
     """Store step k's sample in row ``row`` of the record arrays."""
     n = S.n
+    L = W.law
     rec[row, 0] = t
     for j in range(n):
-        rec[row, 1 + j] = W.q[j]
-        rec[row, 1 + n + j] = W.v[j]
-        rec[row, 1 + 2 * n + j] = W.d[j]
-        rec[row, 1 + 3 * n + j] = W.d[n + j]
-        rec[row, 1 + 4 * n + j] = W.e[j]
-        rec[row, 1 + 5 * n + j] = W.ed[j]
-        rec[row, 1 + 6 * n + j] = W.u[j]
-        rec[row, 1 + 7 * n + j] = W.w[j]
-        rec[row, 1 + 8 * n + j] = W.sigma[j]
+        rec[row, 1 + j] = L.q[j]
+        rec[row, 1 + n + j] = L.v[j]
+        rec[row, 1 + 2 * n + j] = L.d[j]
+        rec[row, 1 + 3 * n + j] = L.d[n + j]
+        rec[row, 1 + 4 * n + j] = L.e[j]
+        rec[row, 1 + 5 * n + j] = L.ed[j]
+        rec[row, 1 + 6 * n + j] = L.u[j]
+        rec[row, 1 + 7 * n + j] = L.w[j]
+        rec[row, 1 + 8 * n + j] = L.sigma[j]
     base = 1 + 9 * n
     tj = S.tj
-    rec[row, base] = W.u[tj] if (tj >= 0 and S.transmission) else np.nan
-    rec[row, base + 1] = W.out[OUT_FORCE]
-    rec[row, base + 2] = W.out[OUT_LAM] if S.transmission else np.nan
+    rec[row, base] = L.u[tj] if (tj >= 0 and S.transmission) else np.nan
+    rec[row, base + 1] = W.diag.force
+    rec[row, base + 2] = W.diag.lam if S.transmission else np.nan
     if records_theta:
-        kc = int(W.out[OUT_K_CTRL])
+        kc = W.diag.k_ctrl
         for j in range(theta.shape[1]):
             theta[row, j] = mem[kc, j]
 
@@ -340,44 +344,59 @@ def record(S, W, rec, theta, mem, row, t, records_theta):
 @jit_inline
 def update(S, W):
     """q_{k+1} = q_k + h v_{k+1}, the divergence bounds, and the shift to step k + 1.
-    Returns OK or LEFT_BOUNDS (W.out[q_bad, v_bad] and the joint)."""
+    Returns OK or LEFT_BOUNDS (W.diag's q_bad, v_bad) and the joint."""
     n = S.n
     h = S.h
+    L = W.law
     for j in range(n):
-        W.qnew[j] = W.q[j] + h * W.vnew[j]
+        W.qnew[j] = L.q[j] + h * L.vnew[j]
     for j in range(n):
-        if not (abs(W.qnew[j]) < S.q_limit and abs(W.vnew[j]) < S.v_limit):
-            W.out[OUT_Q_BAD] = W.qnew[j]
-            W.out[OUT_V_BAD] = W.vnew[j]
+        if not (abs(W.qnew[j]) < S.q_limit and abs(L.vnew[j]) < S.v_limit):
+            W.diag.q_bad = W.qnew[j]
+            W.diag.v_bad = L.vnew[j]
             return LEFT_BOUNDS, j
     for j in range(n):
-        W.q[j] = W.qnew[j]
-        W.v[j] = W.vnew[j]
-        W.w_prev[j] = W.w[j]
+        L.q[j] = W.qnew[j]
+        L.v[j] = L.vnew[j]
+        L.w_prev[j] = L.w[j]
     for j in range(3 * n):
-        W.d[j] = W.dn[j]
+        L.d[j] = L.dn[j]
     return OK, -1
 
 
 @jit_inline
+def clear_failure(L):
+    """No failure recorded in the law record ``L`` (a trial's start)."""
+    F = L.fail
+    F.value = 0.0
+    F.gamma = 0.0
+    F.size = 0
+
+
+@jit_inline
 def start(S, W, table):
-    """Reset the work arrays for a trial: the initial state = the desired state at t = 0, no
-    command before it (W.u = 0: the gears' efficiency reads the command of the step before)."""
+    """Reset the plant's record for a trial: the initial state = the desired state at t = 0, no
+    command before it (u = 0: the gears' efficiency reads the command of the step before)."""
     n = S.n
+    L = W.law
     for j in range(3 * n):
-        W.d[j] = table[0, j]
+        L.d[j] = table[0, j]
     for j in range(n):
-        W.q[j] = W.d[j]
-        W.v[j] = W.d[n + j]
-        W.u[j] = 0.0
-        W.w_prev[j] = 0.0
-        W.sys.hint[j] = 0
+        L.q[j] = L.d[j]
+        L.v[j] = L.d[n + j]
+        L.u[j] = 0.0
+        L.w_prev[j] = 0.0
+        L.sys.hint[j] = 0
         for r in range(4):
             W.metrics[r, j] = 0.0
-    W.flags[0] = 0
-    W.fail_n = 0
-    for j in range(W.out.shape[0]):
-        W.out[j] = 0.0
+    L.flags[0] = 0
+    clear_failure(L)
+    D = W.diag
+    D.force = 0.0
+    D.lam = 0.0
+    D.k_ctrl = 0
+    D.q_bad = 0.0
+    D.v_bad = 0.0
 
 
 @jit_inline
@@ -385,10 +404,11 @@ def finish(S, W, status, k_done):
     """The final state t_N enters the metrics of a trial that ran to its end; max and RMS
     written into W.metrics (rows 2, 3 become RMS)."""
     n = S.n
+    L = W.law
     if status == OK:
         for j in range(n):
-            e = W.d[j] - W.q[j]
-            ed = W.d[n + j] - W.v[j]
+            e = L.d[j] - L.q[j]
+            ed = L.d[n + j] - L.v[j]
             W.metrics[0, j] = max(W.metrics[0, j], abs(e))
             W.metrics[1, j] = max(W.metrics[1, j], abs(ed))
             W.metrics[2, j] += e * e
@@ -402,6 +422,6 @@ def finish(S, W, status, k_done):
 
 
 __all__ = ["LAW_FAILED", "LEFT_BOUNDS", "NEWTON_FAILED", "NO_PATTERN", "OK", "SCHEMES", "SIGNS",
-           "SINGULAR", "Record", "advance", "begin", "finish", "held", "make_settings",
-           "make_work", "record", "record_columns", "settings_dtype", "start", "take_hold",
-           "sample_failed", "update", "work_dtype"]
+           "SINGULAR", "Record", "advance", "begin", "clear_failure", "finish", "held",
+           "make_settings", "make_work", "record", "record_columns", "settings_dtype", "start",
+           "take_hold", "sample_failed", "update", "work_dtype"]

@@ -25,7 +25,6 @@ import numpy as np
 from pinilc import status
 from pinilc.errors import SimulationError
 from pinilc.sim.disturbance import draw_amplitudes
-from pinilc.sim.kernel import work
 from pinilc.sim.results.experiment import Experiment, Trial, trial_metrics
 from pinilc.sim.runtime.controller import ControllerFault
 from pinilc.sim.runtime.entries import array_entries
@@ -65,9 +64,9 @@ class BuiltinPlant:
         s = self._setup
         self._entries["plant_start"](s.settings.buffer, self._W.buffer, s.table)
         if q is not None:
-            self._W.q[:] = q
+            self._W.law.q[:] = q
         if v is not None:
-            self._W.v[:] = v
+            self._W.law.v[:] = v
         self._dm = float(disturbance)
         self._k = 0
         self._k_out = 0
@@ -81,11 +80,11 @@ class BuiltinPlant:
 
     @property
     def q(self) -> np.ndarray:
-        return self._W.q.copy()
+        return self._W.law.q.copy()
 
     @property
     def v(self) -> np.ndarray:
-        return self._W.v.copy()
+        return self._W.law.v.copy()
 
     @property
     def ok(self) -> bool:
@@ -102,7 +101,7 @@ class BuiltinPlant:
         W.u_hold[:] = u
         W.w_hold[:] = np.nan if w is None else w
         W.sig_hold[:] = np.nan if sigma is None else sigma
-        W.out[work.OUT_K_CTRL] = self._k if k_ctrl is None else k_ctrl
+        W.diag.k_ctrl = self._k if k_ctrl is None else k_ctrl
         steps = min(int(steps), s.n_steps - self._k)
         mem = self._mem if memory is None else memory
         code, done, k_out, bad = self._entries["plant_advance"](
