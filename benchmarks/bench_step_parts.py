@@ -43,30 +43,31 @@ def make_loop(dynamics):
         step.start(S, W, table)
         c = 0
         gamma = 0.0
+        L = W.law  # the law's record (pinilc.sim.kernel.work.law_dtype)
         for k in range(nsteps):
             step.begin(S, W, table, k)
             dynamics(W, nom, par, par, S.needs)
-            up = W.v[S.tj] >= 0.0 if S.tj >= 0 else True
+            up = L.v[S.tj] >= 0.0 if S.tj >= 0 else True
             if level >= 1 and level < 5:
-                gamma, code, value = laws.law(P, k, W, up, implicit.law_lam(S, up), mp, m, st,
+                gamma, code, value = laws.law(P, k, L, up, implicit.law_lam(S, up), mp, m, st,
                                               nom)
             if level >= 2 and level < 5:
-                c += implicit.acceleration(S, W, W.Mx, W.bx, S.scale, implicit.gain(S, up),
-                                           W.tau0, 0.0)
+                c += implicit.acceleration(S, L, W.Mx, W.bx, S.scale, implicit.gain(S, up),
+                                           L.tau0, 0.0)
             if level >= 3 and level < 5:
-                implicit.mass_in_coordinate(S, W, W.Mx, S.scale, implicit.gain(S, up))
-                implicit.implicit_system(S, W, W.v, S.h)
+                implicit.mass_in_coordinate(S, L, W.Mx, S.scale, implicit.gain(S, up))
+                implicit.implicit_system(S, L, L.v, S.h)
             if level == 4:
-                c += implicit.solve_step(S, W.sys, S.n, gamma, W.flags[0] != 0)
+                c += implicit.solve_step(S, L.sys, S.n, gamma, L.flags[0] != 0)
                 for j in range(S.n):
-                    W.sys.hint[j] = W.sys.pattern[j]
-                W.flags[0] = 1
+                    L.sys.hint[j] = L.sys.pattern[j]
+                L.flags[0] = 1
             if level == 5:
                 if step.advance(S, P, W, k, 0.0, mp, m, st, nom) != step.OK:
                     return -1
             else:
                 for j in range(S.n):
-                    W.vnew[j] = W.dn[S.n + j]
+                    L.vnew[j] = L.dn[S.n + j]
             code, bad = step.update(S, W)
             if code != step.OK:
                 return -1
