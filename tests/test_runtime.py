@@ -7,12 +7,19 @@ file are checked against what the module docstring promises.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from pinilc.errors import InvalidParameterError, ResultFormatError
 from pinilc.model.robots import available_robots
-from pinilc.sim.runtime.controller import ControllerFault, ServoController, TrialStateError
+from pinilc.sim.runtime.controller import (
+    ControllerFault,
+    ServoController,
+    TrialReport,
+    TrialStateError,
+)
 from pinilc.sim.runtime.loop import BuiltinPlant, run_loop
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
@@ -672,3 +679,23 @@ def test_the_old_names_of_the_velocity_and_the_reports_metrics_warn():
             old = getattr(rep, name)
         assert old is getattr(rep, name + "_samples")
     assert rep.max_abs_e_samples[0] >= 1e-3
+
+
+def test_trial_report_takes_the_old_metric_names_with_a_deprecation_warning():
+    arrays = {n: np.array([float(i + 1)]) for i, n in
+              enumerate(("max_abs_e", "max_abs_edot", "rms_e", "rms_edot"))}
+    new = TrialReport(1, 10, 0, 0, (), **{f"{n}_samples": a for n, a in arrays.items()})
+    for name in arrays:
+        with pytest.warns(DeprecationWarning, match=rf"TrialReport\({name}=\.\.\.\) is "
+                          rf"deprecated; use {name}_samples"):
+            old = TrialReport(1, 10, 0, 0, (), **{(f"{n}_samples" if n != name else n): a
+                                                  for n, a in arrays.items()})
+        assert getattr(old, f"{name}_samples") is arrays[name]
+        assert all(np.array_equal(getattr(old, f.name), getattr(new, f.name), equal_nan=True)
+                   for f in dataclasses.fields(new))
+    with pytest.raises(TypeError, match="both"):
+        TrialReport(1, 10, 0, 0, (), max_abs_e=arrays["max_abs_e"],
+                    **{f"{n}_samples": a for n, a in arrays.items()})
+    with pytest.raises(TypeError, match="unexpected keyword argument 'max_e'"):
+        TrialReport(1, 10, 0, 0, (), max_e=1, **{f"{n}_samples": a for n, a in arrays.items()})
+    assert dataclasses.replace(new, missed=2).missed == 2

@@ -110,7 +110,11 @@ class TrialStateError(PinilcError, RuntimeError):
     """``step`` or ``end_trial`` outside a trial."""
 
 
-@dataclasses.dataclass(frozen=True)
+#: the names of TrialReport's metrics before they were named for their samples (deprecated)
+_OLD_METRIC_NAMES = ("max_abs_e", "max_abs_edot", "rms_e", "rms_edot")
+
+
+@dataclasses.dataclass(frozen=True, init=False)
 class TrialReport:
     """What :meth:`ServoController.end_trial` returns: the trial's metrics over the samples
     the controller computed (``max_abs_e_samples``, ``max_abs_edot_samples``,
@@ -135,6 +139,32 @@ class TrialReport:
     step_p99: float = math.nan
     step_max: float = math.nan
     over_deadline: int = 0
+
+    def __init__(self, iteration, samples, missed, repeated, faults, max_abs_e_samples=_MISSING,
+                 max_abs_edot_samples=_MISSING, rms_e_samples=_MISSING,
+                 rms_edot_samples=_MISSING, step_median=math.nan, step_p99=math.nan,
+                 step_max=math.nan, over_deadline=0, **old):
+        metrics = dict(max_abs_e_samples=max_abs_e_samples,
+                       max_abs_edot_samples=max_abs_edot_samples, rms_e_samples=rms_e_samples,
+                       rms_edot_samples=rms_edot_samples)
+        for name, value in old.items():
+            if name not in _OLD_METRIC_NAMES:
+                raise TypeError(f"TrialReport() got an unexpected keyword argument {name!r}")
+            if metrics[name + "_samples"] is not _MISSING:
+                raise TypeError(f"TrialReport() got both {name!r} and {name}_samples (the "
+                                "deprecated name and the new one)")
+            warnings.warn(f"TrialReport({name}=...) is deprecated; use {name}_samples=... (the "
+                          "metrics are over the controller's samples)", DeprecationWarning,
+                          stacklevel=2)
+            metrics[name + "_samples"] = value
+        missing = [n for n, v in metrics.items() if v is _MISSING]
+        if missing:
+            raise TypeError(f"TrialReport() needs {', '.join(missing)}")
+        for name, value in (("iteration", iteration), ("samples", samples), ("missed", missed),
+                            ("repeated", repeated), ("faults", faults), *metrics.items(),
+                            ("step_median", step_median), ("step_p99", step_p99),
+                            ("step_max", step_max), ("over_deadline", over_deadline)):
+            object.__setattr__(self, name, value)
 
     def _old(self, name):
         warnings.warn(f"TrialReport.{name} is deprecated; use TrialReport.{name}_samples (the "
