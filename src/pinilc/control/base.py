@@ -14,7 +14,8 @@ screw-driven joint, joint torques [N m] for the others.
 The extension contract (one numba function pair per law, one Python class per controller):
 
 1. ``law(P, k, W, up, lam, mem_prev, mem, state, nom)`` reads the measured errors and state
-   and the desired motion from the step's work record ``W`` (``W.e``, ``W.ed``, ``W.q``,
+   and the desired motion from the law record ``W`` (``pinilc.sim.kernel.work.law_dtype``, the
+   plant's ``W.law`` or the sampled controller's ``X.law``: ``W.e``, ``W.ed``, ``W.q``,
    ``W.v``, ``W.d`` = q_d, q'_d, q''_d), writes ``W.tau0`` (n), ``W.K`` (n x n), ``W.s`` (n)
    and returns ``(gamma, code, value)``; ``code`` is :data:`LAW_OK` or :data:`LAW_FAILED`
    (``value`` is then the number the message shows).
@@ -22,7 +23,7 @@ The extension contract (one numba function pair per law, one Python class per co
    ``W.w``, ``W.sigma`` and writes the command ``W.u`` (n) and the memory row k; a law may
    compute ``W.u`` from its own terms rather than from ``W.tau0``, so something added to the
    command from outside the law acts on ``W.u`` after ``commit`` (as the learned feedforward,
-   :mod:`pinilc.control.feedforward`, does). (The work
+   :mod:`pinilc.control.feedforward`, does). (The law
    record is passed whole: one pointer, where a dozen array arguments cost about 0.08 us per
    call.)
 3. ``P`` is one :func:`law_params_dtype` record for every law (unused fields stay zero): the
