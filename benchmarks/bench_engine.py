@@ -33,7 +33,7 @@ import pinocchio as pin
 from numba import njit
 
 from pinilc.model.arm import Arm
-from pinilc.sim.engines import codegen
+from pinilc.sim.engines import cache, codegen
 from pinilc.sim.scenario import Scenario
 from pinilc.sim.simulate import run_experiment
 
@@ -126,7 +126,7 @@ print(json.dumps({"compiled_s": t1 - t0, "pinocchio_s": t2 - t1,
 
 def cold_and_warm() -> tuple[dict, dict]:
     with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, **{codegen.CACHE_ENV: tmp})
+        env = dict(os.environ, **{cache.CACHE_ENV: tmp})
         runs = []
         for _ in range(2):
             out = subprocess.run([sys.executable, "-c", textwrap.dedent(COLD)], env=env,

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from pinilc.sim.engines import build, codegen
+from pinilc.sim.engines import build
+from pinilc.sim.engines.cache import CACHE_ENV
 
 FAKE = textwrap.dedent("""\
     from numba import njit
@@ -49,7 +50,7 @@ def cache(request, tmp_path, monkeypatch):
     numba, which reads it again before each compile; its setting too, read when imported)."""
     from numba.core import config
 
-    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path))
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
     if request.param == "NUMBA_CACHE_DIR":
         numba_dir = tmp_path / "numba-cache"
         numba_dir.mkdir()
@@ -117,7 +118,7 @@ def test_parallel_processes_build_a_signature_once(cache):
         build.ensure_built(m, (2.0, 3.0), on_build=lambda e: print("BUILD", e))
         print(m.run_trial(2.0, 3.0), m.run_trial.stats.cache_misses.total())
         """)
-    env = dict(os.environ, **{codegen.CACHE_ENV: str(cache)})
+    env = dict(os.environ, **{CACHE_ENV: str(cache)})
     procs = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)]
     outs = [p.communicate(timeout=300) for p in procs]

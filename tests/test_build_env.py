@@ -1,4 +1,4 @@
-"""The engine build's bookkeeping in containers (pinilc.sim.engines.build, codegen.cache_dir):
+"""The engine build's bookkeeping in containers (pinilc.sim.engines.build and .cache):
 numba's cache in ``NUMBA_CACHE_DIR``, no home directory, and a process that waits for another's
 build.
 
@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from pinilc.errors import InvalidParameterError
-from pinilc.sim.engines import build, codegen
+from pinilc.sim.engines import build, cache
 
 FAKE = textwrap.dedent("""\
     from numba import njit
@@ -37,7 +37,7 @@ FAKE = textwrap.dedent("""\
 NAME = "pinilc_fake_env_0123"
 
 #: the environment variables that locate a home or cache directory
-PLACES = ("HOME", "XDG_CACHE_HOME", codegen.CACHE_ENV)
+PLACES = ("HOME", "XDG_CACHE_HOME", cache.CACHE_ENV)
 
 
 def _fake_engine(directory: Path, name: str = NAME):
@@ -70,11 +70,11 @@ def test_the_index_is_found_in_numba_cache_dir(tmp_path, monkeypatch):
     from numba.core import config
 
     numba_dir = tmp_path / "numba-cache"
-    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path / "engines"))
+    monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path / "engines"))
     # numba read the variable when imported, and reads it again before each compile: both set
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(numba_dir))
     monkeypatch.setattr(config, "CACHE_DIR", str(numba_dir))
-    engines = codegen.cache_dir()
+    engines = cache.cache_dir()
     driver = _fake_engine(engines)
     assert not build.is_cached(driver, (2.0, 3.0))
     calls = []
@@ -94,7 +94,7 @@ def test_the_index_is_found_in_numba_cache_dir(tmp_path, monkeypatch):
 
 # --- no home directory --------------------------------------------------------------------------
 
-PRINT_CACHE = "from pinilc.sim.engines import codegen; print(codegen.cache_dir())"
+PRINT_CACHE = "from pinilc.sim.engines import cache; print(cache.cache_dir())"
 #: a uid without a passwd entry: the lookup Python falls back on without HOME fails
 NO_PASSWD = textwrap.dedent("""\
     import pwd
@@ -177,18 +177,18 @@ def test_a_temporary_folder_not_of_this_user_is_refused_in_one_clear_error(tmp_p
     private = tmp_path / f"pinilc-{os.getuid()}"
     private.symlink_to(elsewhere)  # planted by someone else
     with pytest.raises(InvalidParameterError) as err:
-        codegen.cache_dir()
+        cache.cache_dir()
     text = str(err.value)
     assert "HOME is unset" in text and str(private) in text and "refused" in text, text
-    assert f"`{codegen.CACHE_ENV}` =" not in text, f"blames an unset {codegen.CACHE_ENV}: {text}"
-    assert f"set {codegen.CACHE_ENV}" in text, text
+    assert f"`{cache.CACHE_ENV}` =" not in text, f"blames an unset {cache.CACHE_ENV}: {text}"
+    assert f"set {cache.CACHE_ENV}" in text, text
     assert not list(elsewhere.iterdir()), "wrote into a folder another user may control"
     if os.geteuid() == 0:  # a real folder owned by another uid
         private.unlink()
         private.mkdir(mode=0o700)
         os.chown(private, 12345, 12345)
         with pytest.raises(InvalidParameterError, match="owned by uid 12345"):
-            codegen.cache_dir()
+            cache.cache_dir()
 
 
 @pytest.mark.skipif(not hasattr(os, "getuid"), reason="a POSIX uid")
@@ -197,15 +197,15 @@ def test_this_users_temporary_folder_is_closed_to_others(tmp_path, monkeypatch):
     private = tmp_path / f"pinilc-{os.getuid()}"
     private.mkdir()
     private.chmod(0o777)
-    assert codegen.cache_dir() == private / "engines"
+    assert cache.cache_dir() == private / "engines"
     assert private.stat().st_mode & 0o777 == 0o700
 
 
 def test_an_unusable_pinilc_cache_dir_is_named(tmp_path, monkeypatch):
     (tmp_path / "a-file").write_text("")
-    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path / "a-file" / "engines"))
-    with pytest.raises(InvalidParameterError, match=f"`{codegen.CACHE_ENV}`"):
-        codegen.cache_dir()
+    monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path / "a-file" / "engines"))
+    with pytest.raises(InvalidParameterError, match=f"`{cache.CACHE_ENV}`"):
+        cache.cache_dir()
 
 
 # --- a process that waits for another's build ---------------------------------------------------
@@ -226,7 +226,7 @@ def test_a_process_waiting_for_another_build_says_so(tmp_path):
     """The lock held here, as by a process building: the other process prints the waiting note
     on stderr before it waits, then builds when the lock is free."""
     driver = _fake_engine(tmp_path)
-    env = dict(os.environ, **{codegen.CACHE_ENV: str(tmp_path)})
+    env = dict(os.environ, **{cache.CACHE_ENV: str(tmp_path)})
     lines, noted = [], threading.Event()
 
     def read(stream):
@@ -258,7 +258,7 @@ def test_a_process_waiting_for_another_build_says_so(tmp_path):
 
 @pytest.mark.skipif(build.fcntl is None, reason="no build lock without fcntl")
 def test_on_wait_is_told_who_builds_and_silence_stays_silent(tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path))
+    monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path))
     driver = _fake_engine(tmp_path)
     waits, results = [], []
 
@@ -291,7 +291,7 @@ def test_on_wait_is_told_who_builds_and_silence_stays_silent(tmp_path, monkeypat
 
 
 def test_the_waiting_note_names_the_builder_when_known(tmp_path, monkeypatch):
-    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path))
+    monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path))
     started = time.time() - 12
     note = build.wait_note("compiled", {"pid": 4242, "started": started, "build": "compiled"})
     clock = time.strftime("%H:%M:%S", time.localtime(started))

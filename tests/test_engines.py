@@ -39,7 +39,7 @@ from pinilc.errors import InvalidParameterError
 from pinilc.model.arm import Arm
 from pinilc.model.plant import COORDINATES
 from pinilc.model.regressor import arm_base_parameters
-from pinilc.sim.engines import ENGINES, codegen, compiled_refusal, select_engine
+from pinilc.sim.engines import ENGINES, cache, codegen, compiled_refusal, select_engine, sources
 from pinilc.sim.kernel.inclusion import solve_linear
 from pinilc.sim.kernel.solvers import decoupled_solve, linear_solve, sign_inclusion, tanh_equation
 from pinilc.sim.kernel.step import SCHEMES, SIGNS
@@ -195,7 +195,7 @@ def test_engine_modules_are_the_driver_with_one_line_of_their_own():
         differ = [i for i, (a, b) in enumerate(zip(body, driver, strict=True)) if a != b]
         assert len(differ) == (1 if engine == "compiled" else 0), engine
         path = codegen.engine_path(engine, text)
-        assert path.name.startswith(f"pinilc_{engine}_") and path.parent == codegen.cache_dir()
+        assert path.name.startswith(f"pinilc_{engine}_") and path.parent == cache.cache_dir()
     line = [x for x in texts["compiled"].split("\n") if x.endswith(codegen.ENGINE_MARK)]
     assert line == [f"from {codegen.dynamics_module_name()} import "
                     f"{', '.join(codegen.GENERATED)}  {codegen.ENGINE_MARK}"]
@@ -238,7 +238,7 @@ def test_cache_key_ignores_docstrings_and_comments_but_not_code():
 
 def test_an_engine_module_differing_only_in_docstrings_is_kept(tmp_path, monkeypatch):
     """Rewriting it would change the file numba stamps its machine code with: a rebuild."""
-    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path))
+    monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path))
     path = codegen.write_engine("pinocchio")
     assert path.parent == tmp_path
     kept = path.read_text().replace('"""One trial of', '"""An older docstring: one trial of')
@@ -260,12 +260,12 @@ def test_every_module_with_numba_functions_is_in_the_cache_key():
             continue
         # its imports, read from its syntax tree (the generated module's header inside a
         # string of codegen.py is not an import)
-        if "pinilc.jit" in codegen._pinilc_imports(mod.name) or mod.name == "pinilc.jit":
+        if "pinilc.jit" in sources._pinilc_imports(mod.name) or mod.name == "pinilc.jit":
             jitted.append(mod.name)
     # the driver (which uses numba's njit itself): its text is the engine module's text
     jitted = [m for m in jitted if m != "pinilc.sim.engines.kernel"]
-    missing = sorted(set(jitted) - set(codegen.KERNEL_SOURCES))
-    assert not missing, f"numba modules missing from codegen.KERNEL_SOURCES: {missing}"
+    missing = sorted(set(jitted) - set(sources.KERNEL_SOURCES))
+    assert not missing, f"numba modules missing from sources.KERNEL_SOURCES: {missing}"
 
 
 #: a new process's script up to one short paper experiment on the compiled engine

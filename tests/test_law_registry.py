@@ -188,15 +188,15 @@ def test_the_engine_key_covers_the_dispatch_and_every_registered_law(monkeypatch
     """The cache key hashes the generated dispatch and the module of every registered law, so
     a law added from another package (a file outside the driver's imports) rebuilds."""
     from pinilc.control import laws
-    from pinilc.sim.engines import codegen
+    from pinilc.sim.engines import codegen, sources
 
-    sources = codegen.law_sources()
-    assert sources["pinilc.control.laws:SOURCE"] == laws.SOURCE
-    assert {cls.law_module or cls.__module__ for cls in CONTROLLERS.values()} <= set(sources)
+    texts = sources.law_sources()
+    assert texts["pinilc.control.laws:SOURCE"] == laws.SOURCE
+    assert {cls.law_module or cls.__module__ for cls in CONTROLLERS.values()} <= set(texts)
     text = "ENGINE = 'compiled'\n"
     key = codegen.engine_key(text)
-    foreign = dict(sources, mylaw_forgetting="def commit():\n    return 1\n")
-    monkeypatch.setattr(codegen, "law_sources", lambda: foreign)
+    foreign = dict(texts, mylaw_forgetting="def commit():\n    return 1\n")
+    monkeypatch.setattr(sources, "law_sources", lambda: foreign)
     assert codegen.engine_key(text) != key
 
 

@@ -12,7 +12,7 @@ from pinilc.control.base import Controller, nominal_dtype
 from pinilc.model.robots import available_robots
 from pinilc.records import Record
 from pinilc.sim import budget
-from pinilc.sim.engines import codegen
+from pinilc.sim.engines import sources
 from pinilc.sim.kernel import step
 from pinilc.sim.scenario import CONTROLLERS as SCENARIO_CONTROLLERS
 from pinilc.sim.scenario import Scenario
@@ -108,8 +108,8 @@ def test_regressor_forms_have_learning_memory_in_the_estimate():
 
 
 def test_kernel_sources_are_the_import_closure():
-    names = codegen.kernel_sources()
-    assert names == codegen.KERNEL_SOURCES
+    names = sources.kernel_sources()
+    assert names == sources.KERNEL_SOURCES
     for name in ("pinilc.jit", "pinilc.sim.kernel.step", "pinilc.control.laws",
                  "pinilc.control.adaptive_ilc", "pinilc.control.p_ilc",
                  "pinilc.model.polarisation"):

@@ -25,7 +25,7 @@ from pinilc.model import chain
 from pinilc.model.robots import ROBOTS, available_robots, load_robot
 from pinilc.model.transmission import efficiency_gain
 from pinilc.records import Record
-from pinilc.sim.engines import ENGINES, codegen, native, select_engine
+from pinilc.sim.engines import ENGINES, codegen, native, select_engine, sources
 from pinilc.sim.engines.pinocchio import Dynamics
 from pinilc.sim.kernel import work
 from pinilc.sim.plants.build import build_plant
@@ -179,7 +179,7 @@ def test_native_engine_module_and_its_key(monkeypatch):
     assert line == [f"from pinilc.sim.engines.native import ENGINE, dynamics  "
                     f"{codegen.ENGINE_MARK}"]
     key = codegen.engine_path("native", text)
-    real = codegen._source_text
+    real = sources._source_text
 
     def edited(change):
         def source(name):
@@ -187,10 +187,10 @@ def test_native_engine_module_and_its_key(monkeypatch):
             return change(s) if name == "pinilc.model.chain" else s
         return source
 
-    monkeypatch.setattr(codegen, "_source_text", edited(lambda s: s.replace(
+    monkeypatch.setattr(sources, "_source_text", edited(lambda s: s.replace(
         '"""M(q) (n, n)', '"""The mass matrix M(q) (n, n)')))
     assert codegen.engine_path("native", text) == key
-    monkeypatch.setattr(codegen, "_source_text", edited(lambda s: s.replace(
+    monkeypatch.setattr(sources, "_source_text", edited(lambda s: s.replace(
         "k = 1.0 - c", "k = 1.0 - 0.5 * c")))
     assert codegen.engine_path("native", text) != key
 

@@ -295,19 +295,7 @@ def measure(results: dict) -> dict:
                                   "final_max_abs_e": _final(exp)}
                           for label, exp in results["baselines"].items()}
     if "steps" in results:
-        rows = []
-        for exp in results["steps"].values():
-            sc = exp.scenario
-            for i, row in enumerate(exp.metric_array("max_abs_e"), 1):
-                for j in range(3):
-                    rows.append({"coordinate": sc.coordinate, "scheme": sc.scheme, "dt": sc.dt,
-                                 "iteration": i, "joint": j + 1, "max_abs_e": float(row[j]),
-                                 "status": exp.status})
-            if exp.status != "ok":
-                rows.append({"coordinate": sc.coordinate, "scheme": sc.scheme, "dt": sc.dt,
-                             "iteration": len(exp.trials), "joint": 0, "max_abs_e": float("nan"),
-                             "status": exp.status, "message": exp.message})
-        t["steps"] = rows
+        t["steps"] = _step_rows(results["steps"])
         t["steps_summary"] = _step_summary(results["steps"])
     if "steps_fine" in results:
         t["steps_fine"] = {label: {"scheme": exp.scenario.scheme, "dt": exp.scenario.dt,
@@ -326,6 +314,24 @@ def measure(results: dict) -> dict:
                       for label, exp in results["screw"].items()}
     t["claims"] = claims(t)
     return t
+
+
+def _step_rows(step_results: dict) -> list[dict]:
+    """The rows of the step study: max|e| per experiment, iteration and joint (a failed run
+    adds a row of joint 0 with its message)."""
+    rows = []
+    for exp in step_results.values():
+        sc = exp.scenario
+        for i, row in enumerate(exp.metric_array("max_abs_e"), 1):
+            for j in range(3):
+                rows.append({"coordinate": sc.coordinate, "scheme": sc.scheme, "dt": sc.dt,
+                             "iteration": i, "joint": j + 1, "max_abs_e": float(row[j]),
+                             "status": exp.status})
+        if exp.status != "ok":
+            rows.append({"coordinate": sc.coordinate, "scheme": sc.scheme, "dt": sc.dt,
+                         "iteration": len(exp.trials), "joint": 0, "max_abs_e": float("nan"),
+                         "status": exp.status, "message": exp.message})
+    return rows
 
 
 def spearman(x, y) -> float:
@@ -535,7 +541,7 @@ def make_figures(results: dict, d: Path, workers: int = 1) -> dict[str, list[str
                       {"quantity": "edot"}),
                      (f"fig7_screw_angle_error_{c}", "screw_errors", (sel,), {"quantity": "e"})]
     if "steps" in results:
-        rows = [r for r in measure({"steps": results["steps"]})["steps"] if r["joint"] > 0
+        rows = [r for r in _step_rows(results["steps"]) if r["joint"] > 0
                 and r["scheme"] == "implicit"]
         jobs.append(("step_convergence", "step_convergence", (rows,), {}))
     base = results.get("baselines", {})

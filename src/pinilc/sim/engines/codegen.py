@@ -20,59 +20,55 @@ line marked ``# engine: dynamics``, which imports ``dynamics`` (M(q) and the bia
 :func:`load_engine` writes the module text to ``<cache>/pinilc_<engine>_<key>.py`` (atomically)
 and imports it; the driver is ``numba.njit(cache=True)``, so numba stores its machine code in
 ``<cache>/__pycache__`` and a second process loads it instead of compiling. The key is the
-SHA-256 of the module text *and of every source the driver compiles* (:data:`KERNEL_SOURCES`:
-the step, the solvers, the laws): numba's own cache checks only the file of the cached function,
-so without this a change to a law could reuse stale machine code. Each text is hashed in its
-:func:`normalised_source` form (the syntax tree without docstrings; comments and layout are not
-in a tree), so an edit of a docstring or a comment keeps the key and the machine code; a module
-already written under a key is kept, not rewritten (numba would see a new file and compile
-again). :mod:`pinilc.sim.engines.build` tells from numba's cache files whether a build is due.
+SHA-256 of the module text *and of every source the driver compiles*
+(:data:`~pinilc.sim.engines.sources.KERNEL_SOURCES`: the step, the solvers, the laws): numba's
+own cache checks only the file of the cached function, so without this a change to a law could
+reuse stale machine code. Each text is hashed in its
+:func:`~pinilc.sim.engines.sources.normalised_source` form (the syntax tree without docstrings;
+comments and layout are not in a tree), so an edit of a docstring or a comment keeps the key and
+the machine code; a module already written under a key is kept, not rewritten (numba would see a
+new file and compile again). :mod:`pinilc.sim.engines.build` tells from numba's cache files
+whether a build is due.
 
-**Variants: one law, its settings folded.** ``load_engine(engine, law=name, folds=...)`` loads
-the *variant* of the engine for one law of the registry: the law dispatch it compiles
-(:func:`pinilc.control.laws.module_source` with ``only``, a module ``pinilc_law_<law>_<hash>``)
-has that law's branch alone, and a record whose ``P.kind`` is another law gets
-``UNKNOWN_LAW``. The step's modules that reach the dispatch or read a setting it folds
-(:data:`LAW_CALLERS`) are written beside it with their imports of the dispatch and of each
-other redirected to the copies (:func:`variant_sources`), and each ``S.<field>`` of ``folds``
-(:data:`FOLDABLE`) reading a module constant, so that numba prunes the branches a run cannot
-take (and does not compile the solvers only they call); the engine module's import of the step
-is redirected the same way. Every copy ends with the digest of every compiled source and is
-named by the hash of its text, and the engine module's key covers its text (which names the
-copies) and every compiled source, so each variant is cached under its own key. The copies
-that do not reach the dispatch (the solvers) and the dispatch itself are cached by numba
-function by function, so a variant of another law with the same folds loads the solvers.
-``load_engine(engine)`` (no law) is the engine for every law, nothing folded: the driver's text
-with the engine's line alone.
-
-The cache directory is ``$PINILC_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/pinilc/engines``
-(default ``~/.cache/pinilc/engines``); without a usable home directory (``HOME`` unset and a
-uid without a passwd entry, as in a container run with ``--user``) or a writable one, a folder
-of this user's own in the temporary directory, ``<tmp>/pinilc-<uid>/engines`` (mode 0700,
-refused if another user owns it). The generated dynamics module is kept there too, keyed by
-its generator. Deleting the directory is always safe.
+The cache key's sources and digest are :mod:`pinilc.sim.engines.sources`; the variants
+(``load_engine(engine, law=name, folds=...)``: one law's dispatch alone, its settings folded,
+opt-in) are written by :mod:`pinilc.sim.engines.variants`; ``load_engine(engine)`` (no law) is
+the engine for every law, nothing folded: the driver's text with the engine's line alone. The
+cache directory (:func:`~pinilc.sim.engines.cache.cache_dir`, :mod:`pinilc.sim.engines.cache`)
+holds the engine modules, the generated dynamics module (keyed by its generator) and numba's
+machine code; deleting it is always safe.
 """
 
 from __future__ import annotations
 
-import ast
 import functools
 import hashlib
-import importlib
 import importlib.util
-import os
-import stat
 import sys
-import tempfile
 import threading
 from pathlib import Path
 from types import ModuleType
 
 from pinilc.errors import InvalidParameterError, ModelError, OptionalDependencyError
 from pinilc.files import atomic_write
+from pinilc.sim.engines.cache import CACHE_ENV, cache_dir
+from pinilc.sim.engines.sources import (
+    _digest,
+    _source_text,
+    normalised_source,
+    sources_digest,
+)
+from pinilc.sim.engines.variants import (
+    EVERY_LAW,
+    FOLDABLE,
+    _folds,
+    fold_tag,
+    law_tag,
+    redirect_imports,
+    variant_name,
+    variant_sources,
+)
 
-#: environment variable naming the cache directory
-CACHE_ENV = "PINILC_CACHE_DIR"
 #: the mark of the driver's one engine-specific line (where ``dynamics`` comes from)
 ENGINE_MARK = "# engine: dynamics"
 #: the generated dynamics module's names the compiled engine imports
@@ -81,209 +77,6 @@ GENERATED = ("ENGINE", "bias", "coriolis", "dynamics", "gravity", "mass_matrix",
 PARAMETER_ARGS = ("m1", "m2", "m3", "l1", "l2", "g")
 #: the driver (see :mod:`pinilc.sim.engines.kernel`)
 KERNEL_TEMPLATE = Path(__file__).with_name("kernel.py")
-#: where the driver's compiled code starts: the template, the Pinocchio block's callback module,
-#: the native engine's dynamics and the module the generated block imports
-KERNEL_ROOTS = ("pinilc.sim.engines.kernel", "pinilc.sim.engines.pinocchio",
-                "pinilc.sim.engines.native", "pinilc.model.polarisation", "pinilc.status",
-                "pinilc.sim.kernel.work")
-# (pinilc.status: its codes are folded into the compiled code as constants; pinilc.sim.kernel.work:
-# the records' layouts. Neither defines a numba function, so the closure's rule would miss
-# them.)
-
-
-def kernel_sources(roots=KERNEL_ROOTS) -> tuple[str, ...]:
-    """The pinilc modules in the import closure of ``roots`` (read from their source, nothing
-    imported) that define numba functions (import :mod:`pinilc.jit`), with ``pinilc.jit`` and
-    the roots (the template aside): every source the driver compiles, sorted."""
-    seen: set[str] = set()
-    todo = list(roots)
-    while todo:
-        name = todo.pop()
-        if name in seen:
-            continue
-        seen.add(name)
-        todo.extend(_pinilc_imports(name))
-    keep = {name for name in seen if "pinilc.jit" in _pinilc_imports(name)}
-    keep |= {"pinilc.jit"} | set(roots)
-    keep.discard("pinilc.sim.engines.kernel")  # the driver: its text is the module's text
-    return tuple(sorted(keep))
-
-
-def _pinilc_imports(name: str) -> set[str]:
-    """The pinilc modules (and packages) module ``name`` imports anywhere in its source."""
-    import ast
-
-    spec = importlib.util.find_spec(name)
-    if spec is None or spec.origin is None:  # pragma: no cover - a broken installation
-        raise ModelError(name, "its source file is not found (needed for the engine cache key)")
-    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
-    package = name if spec.submodule_search_locations else name.rpartition(".")[0]
-    out: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                parts = package.split(".")
-                parent = ".".join(parts[:len(parts) - node.level + 1])
-                base = f"{parent}.{base}" if base else parent
-            out.add(base)
-            for a in node.names:  # ``from pinilc.control import laws`` names a module
-                sub = f"{base}.{a.name}"
-                if base.startswith("pinilc") and _is_module(base) and _is_module(sub):
-                    out.add(sub)
-    return {m for m in out if m == "pinilc" or m.startswith("pinilc.")}
-
-
-def _is_module(name: str) -> bool:
-    try:
-        return importlib.util.find_spec(name) is not None
-    except (ImportError, ValueError):
-        return False
-
-
-#: every module whose numba functions the driver compiles (part of the cache key): derived
-#: from the imports, :func:`kernel_sources`
-KERNEL_SOURCES = kernel_sources()
-#: the law dispatch the driver compiles
-LAWS_MODULE = "pinilc.control.laws"
-#: the modules of the step a variant compiles copies of, in import order (each imports only
-#: the dispatch and those before it): the ones that call the law dispatch (directly or through
-#: each other) and the ones that read a folded setting (:data:`FOLDABLE`)
-LAW_CALLERS = ("pinilc.sim.kernel.inclusion", "pinilc.sim.kernel.implicit",
-               "pinilc.sim.kernel.step", "pinilc.sim.kernel.servo")
-#: the settings fields (:func:`pinilc.sim.kernel.work.settings_dtype`, booleans) a variant may fold
-#: into constants, with their letters in a variant's name (upper case: True): in the copies of
-#: :data:`LAW_CALLERS` every ``S.<field>`` reads a module constant instead, so numba prunes
-#: the branches not taken before it types them (the solvers they call are not compiled)
-FOLDABLE = {"implicit": "i", "use_tanh": "t", "switching": "s", "symmetric": "y",
-            "limited": "l"}
-
-
-def cache_dir() -> Path:
-    """The engine cache directory (created if needed); see the module docstring.
-
-    Raises
-    ------
-    InvalidParameterError
-        If ``PINILC_CACHE_DIR`` names a directory that cannot be created, or, without it, no
-        place (the XDG or home cache, the temporary folder) can hold the cache: the message
-        names each place tried and why it failed.
-    """
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        try:
-            path = Path(env).expanduser()
-        except RuntimeError as e:  # "~/..." without a known home directory
-            raise InvalidParameterError(CACHE_ENV, env, f"a writable directory ({_no_home()})",
-                                        "compiled engine cache") from e
-        try:
-            path.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise InvalidParameterError(CACHE_ENV, str(path), f"a writable directory ({e})",
-                                        "compiled engine cache") from e
-        return path
-    tried = []
-    for path in _default_cache_dirs(tried):
-        problem = _usable_dir(path)
-        if problem is None:
-            return path
-        tried.append(f"{path}: {problem}")
-    raise InvalidParameterError(
-        "engine cache directory", None,
-        f"a writable directory: set {CACHE_ENV} to one",
-        f"no place for the compiled engine cache (tried {'; '.join(tried)})")
-
-
-def _default_cache_dirs(tried: list):
-    """The cache directories tried in turn without ``PINILC_CACHE_DIR`` (a place that cannot be
-    one is described in ``tried``)."""
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    if xdg and os.path.isabs(xdg):  # the XDG rule: a relative value is ignored
-        yield Path(xdg) / "pinilc" / "engines"
-    home = _home()
-    if home is not None:
-        yield home / ".cache" / "pinilc" / "engines"
-    else:
-        tried.append(f"~/.cache/pinilc/engines: {_no_home()}")
-    try:
-        tmp = Path(tempfile.gettempdir())
-    except OSError as e:  # no usable temporary directory at all
-        tried.append(f"the temporary directory: {e}")
-        return
-    private = _private_dir(tmp, tried)
-    if private is not None:
-        yield private / "engines"
-
-
-def _home() -> Path | None:
-    """The home directory, None when it cannot be known (``HOME`` unset or not absolute, and
-    no passwd entry for this uid)."""
-    try:
-        home = Path.home()
-    except (RuntimeError, KeyError, OSError):
-        return None
-    return home if home.is_absolute() else None
-
-
-def _no_home() -> str:
-    """Why the home directory is unknown, in words."""
-    uid = getattr(os, "getuid", lambda: None)()
-    home = os.environ.get("HOME")
-    said = "HOME is unset" if home is None else f"HOME = {home!r} is not an absolute path"
-    return (f"the home directory is unknown: {said} and uid {uid} has no passwd entry"
-            if uid is not None else f"the home directory is unknown: {said}")
-
-
-def _user_tag() -> str:
-    """This user's name in a shared folder: the uid, else the login name."""
-    if hasattr(os, "getuid"):
-        return str(os.getuid())
-    try:  # pragma: no cover - Windows
-        import getpass
-
-        return getpass.getuser()
-    except Exception:  # noqa: BLE001
-        return "user"
-
-
-def _private_dir(tmp: Path, tried: list) -> Path | None:
-    """``<tmp>/pinilc-<uid>``, created with mode 0700; None (described in ``tried``) when it is
-    not a directory of this user's own."""
-    path = tmp / f"pinilc-{_user_tag()}"
-    try:
-        path.mkdir(mode=0o700, exist_ok=True)
-        st = path.lstat()
-    except OSError as e:
-        tried.append(f"{path}: {e.strerror or e}")
-        return None
-    if not stat.S_ISDIR(st.st_mode):
-        tried.append(f"{path}: not a directory (a symlink or a file), refused")
-        return None
-    if hasattr(os, "getuid"):
-        if st.st_uid != os.getuid():
-            tried.append(f"{path}: owned by uid {st.st_uid}, not by this user (uid "
-                         f"{os.getuid()}), refused")
-            return None
-        if st.st_mode & 0o077:
-            try:
-                os.chmod(path, 0o700)
-            except OSError as e:
-                tried.append(f"{path}: open to other users and cannot be closed ({e})")
-                return None
-    return path
-
-
-def _usable_dir(path: Path) -> str | None:
-    """None when ``path`` is (made) a writable directory, else why not."""
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        return e.strerror or str(e)
-    if not os.access(path, os.W_OK | os.X_OK):
-        return "not writable"
-    return None
 
 
 def dynamics_source() -> str:
@@ -407,42 +200,6 @@ ENGINE = "compiled"
 '''
 
 
-def normalised_source(text: str) -> str:
-    """Python source as its syntax tree without docstrings (what the cache key hashes).
-
-    Comments, blank lines and line breaks are not in the tree; docstrings (the first string
-    statement of a module, class or function) are removed. Any change a compiler sees (a
-    constant, a name, an operator) changes the result.
-
-    Raises
-    ------
-    ModelError
-        If ``text`` is not valid Python.
-    """
-    try:
-        tree = ast.parse(text)
-    except SyntaxError as e:
-        raise ModelError("engine cache key", f"a source is not valid Python ({e})") from e
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
-            body = node.body
-            if (body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
-                    and isinstance(body[0].value.value, str)):
-                node.body = body[1:] or [ast.Pass()]
-    return ast.dump(tree, include_attributes=False)
-
-
-def _source_text(name: str) -> str:
-    spec = importlib.util.find_spec(name)
-    if spec is None or spec.origin is None:  # pragma: no cover - a broken installation
-        raise ModelError(name, "its source file is not found (needed for the engine cache key)")
-    return Path(spec.origin).read_text(encoding="utf-8")
-
-
-def _digest(text: str) -> bytes:
-    return hashlib.sha256(normalised_source(text).encode("utf-8")).digest()
-
-
 def _generator_key() -> str:
     """Hash of what :func:`dynamics_source` depends on."""
     import sympy
@@ -487,190 +244,11 @@ def _engine_line(engine: str) -> str | None:
     raise InvalidParameterError("engine", engine, "'compiled', 'pinocchio' or 'native'")
 
 
-def redirect_imports(text: str, renames: dict[str, str]) -> str:
-    """``text`` with its module-level imports of the modules in ``renames`` (``{pinilc module:
-    generated module}``) importing the generated ones instead; every other line as it was.
-
-    ``from a import b`` where ``a`` is renamed imports from the new module; where ``a.b`` is
-    renamed, ``b`` becomes ``import <new> as b`` (the other names of the line stay).
-
-    Raises
-    ------
-    ModelError
-        If ``text`` imports a renamed module in a form not covered (``import a.b``).
-    """
-    tree = ast.parse(text)
-    lines = text.split("\n")
-    edits = []
-    for node in tree.body:
-        if isinstance(node, ast.Import):
-            if any(a.name in renames for a in node.names):
-                raise ModelError("engine variant", f"line {node.lineno}: write the import of "
-                                 "a step module as 'from ... import ...'")
-            continue
-        if not isinstance(node, ast.ImportFrom) or node.level or node.module is None:
-            continue
-        base = node.module
-        names = [(a.name, a.asname) for a in node.names]
-        if base in renames:
-            new = ["from " + renames[base] + " import " + ", ".join(
-                n if a is None else f"{n} as {a}" for n, a in names)]
-        else:
-            moved = [(n, a) for n, a in names if f"{base}.{n}" in renames]
-            if not moved:
-                continue
-            kept = [(n, a) for n, a in names if (n, a) not in moved]
-            new = ["from " + base + " import " + ", ".join(
-                n if a is None else f"{n} as {a}" for n, a in kept)] if kept else []
-            new += [f"import {renames[f'{base}.{n}']} as {a or n}" for n, a in moved]
-        comment = lines[node.end_lineno - 1].partition("#")[2]
-        if comment and new:
-            new[-1] += "  #" + comment
-        edits.append((node.lineno - 1, node.end_lineno, new))
-    for start, end, new in sorted(edits, reverse=True):
-        lines[start:end] = new
-    return "\n".join(lines)
-
-
-def _short_hash(text: str) -> str:
-    return hashlib.sha256(normalised_source(text).encode("utf-8")).hexdigest()[:12]
-
-
-def law_tag(law: str) -> str:
-    """A law's name as it appears in file names (letters, digits and ``_``)."""
-    return "".join(c if c.isalnum() or c == "_" else "_" for c in law)
-
-
-def _folds(folds) -> tuple[tuple[str, bool], ...]:
-    """``folds`` (a mapping or pairs of :data:`FOLDABLE` fields and values) in a canonical
-    order."""
-    items = dict(folds or {})
-    unknown = sorted(set(items) - set(FOLDABLE))
-    if unknown:
-        raise InvalidParameterError("folds", unknown, "fields of " + ", ".join(FOLDABLE))
-    return tuple((f, bool(items[f])) for f in FOLDABLE if f in items)
-
-
-def fold_tag(folds) -> str:
-    """The letters of ``folds`` (:data:`FOLDABLE`; upper case: True), '' for none."""
-    return "".join(FOLDABLE[f].upper() if v else FOLDABLE[f] for f, v in _folds(folds))
-
-
-def fold_settings(text: str, folds) -> str:
-    """``text`` with every ``S.<field>`` of ``folds`` reading the module constant
-    ``FOLD_<field>`` (defined at its end)."""
-    folds = _folds(folds)
-    if not folds:
-        return text
-    import re
-
-    for field, _ in folds:
-        text = re.sub(rf"\bS\.{field}\b", f"FOLD_{field}", text)
-    tree = ast.parse(text)
-    for node in ast.walk(tree):
-        if (isinstance(node, ast.Attribute) and node.attr in FOLDABLE
-                and isinstance(node.ctx, ast.Store)):  # pragma: no cover - never written
-            raise ModelError("engine variant", f"line {node.lineno} writes a setting")
-    lines = ["", "", "# the settings this variant folds (pinilc.sim.engines.codegen)"]
-    lines += [f"FOLD_{field} = {value}" for field, value in folds]
-    return text.rstrip("\n") + "\n" + "\n".join(lines) + "\n"
-
-
-def cached_jit_line() -> str:
-    """The assignment of :data:`pinilc.jit.jit` (its one statement of the step's compile
-    options) with ``cache=True``: the decorator of a shared copy's numba functions."""
-    tree = ast.parse(_source_text("pinilc.jit"))
-    for node in tree.body:
-        if (isinstance(node, ast.Assign) and [getattr(t, "id", None) for t in node.targets]
-                == ["jit"] and isinstance(node.value, ast.Call)):
-            call = node.value
-            call.keywords = [k for k in call.keywords if k.arg != "cache"]
-            call.keywords.append(ast.keyword(arg="cache", value=ast.Constant(True)))
-            return "jit = " + ast.unparse(call)
-    raise ModelError("pinilc.jit", "has no 'jit = njit(...)' statement")  # pragma: no cover
-
-
-def _cached_decorator(text: str) -> str:
-    """``text`` with its ``jit`` (imported from :mod:`pinilc.jit`) numba's on-disk cached
-    form (:func:`cached_jit_line`)."""
-    tree = ast.parse(text)
-    lines = text.split("\n")
-    for node in tree.body:
-        if (isinstance(node, ast.ImportFrom) and node.module == "pinilc.jit" and not node.level
-                and any(a.name == "jit" and a.asname is None for a in node.names)):
-            kept = [a.name if a.asname is None else f"{a.name} as {a.asname}"
-                    for a in node.names if not (a.name == "jit" and a.asname is None)]
-            new = [f"from pinilc.jit import {', '.join(kept)}"] if kept else []
-            new += ["from numba import njit", cached_jit_line()]
-            lines[node.lineno - 1:node.end_lineno] = new
-            return "\n".join(lines)
-    return text
-
-
-def sources_digest(sources: dict[str, str] | None = None) -> bytes:
-    """The SHA-256 over every compiled source (``{module name: source text}``; default: the
-    installed files of :data:`KERNEL_SOURCES` and :func:`law_sources`), each in its
-    :func:`normalised_source` form."""
-    if sources is None:
-        sources = {name: _source_text(name) for name in KERNEL_SOURCES}
-        sources.update(law_sources())
-    h = hashlib.sha256()
-    for name in sorted(sources):
-        h.update(name.encode("utf-8"))
-        h.update(_digest(sources[name]))
-    return h.digest()
-
-
-def variant_sources(law: str, folds=None,
-                    sources: dict[str, str] | None = None) -> tuple[dict[str, str], dict[str, str]]:
-    """The generated modules of the variant for ``law`` (a registry name) with ``folds``
-    (:data:`FOLDABLE` fields and their values), in import order, and the renames they make.
-
-    Every module ends with ``SOURCES_KEY``, :func:`sources_digest` of ``sources``, and is
-    named by the hash of its text, so a change to any compiled source names new modules. The
-    copies that do not reach the dispatch (the solvers, :mod:`pinilc.sim.kernel.implicit`) are the
-    same text for every law: their numba functions are cached on disk by numba
-    (:func:`cached_jit_line`), so that the variants of other laws with the same folded
-    settings load them instead of compiling them; the law's dispatch is cached the same way,
-    for the law's variants with other settings.
-
-    Returns
-    -------
-    (modules, renames)
-        ``{generated module name: text}``: the law dispatch for ``law`` alone, then the copies
-        of :data:`LAW_CALLERS`, each importing the dispatch and the copies before it, with the
-        settings of ``folds`` folded; and ``{pinilc module: generated module name}``.
-    """
-    from pinilc.control import laws
-
-    tag = law_tag(law)
-    stamp = f'\n\nSOURCES_KEY = "{sources_digest(sources).hex()[:32]}"\n'
-    # the dispatch of one law, cached by numba: shared by the law's variants of other settings
-    text = _cached_decorator(laws.module_source(only=law)).rstrip("\n") + stamp
-    name = f"pinilc_law_{tag}_{_short_hash(text)}"
-    modules = {name: text}
-    renames = {LAWS_MODULE: name}
-    bound = {LAWS_MODULE}  # the modules that reach the dispatch
-    for caller in LAW_CALLERS:
-        text = redirect_imports(_source_text(caller), renames)
-        reach = _pinilc_imports(caller) & bound
-        if reach:
-            bound.add(caller)
-        else:
-            text = _cached_decorator(text)
-        text = fold_settings(text, folds).rstrip("\n") + stamp
-        short = caller.rpartition(".")[2]
-        name = (f"pinilc_{short}_{tag}_{_short_hash(text)}" if reach
-                else f"pinilc_{short}_{_short_hash(text)}")
-        modules[name] = text
-        renames[caller] = name
-    return modules, renames
-
-
 def engine_source(engine: str = "compiled", law: str | None = None, folds=None) -> str:
     """The engine module's text: the driver's, under a do-not-edit header, with the engine's
-    line of where ``dynamics`` comes from; for ``law`` (a registry name) also its import of the
-    step redirected to the law's copies (:func:`variant_sources`)."""
+    line of where ``dynamics`` comes from; for ``law`` (a registry name) or ``folds`` also its
+    import of the step redirected to the copies (:func:`variant_sources`: of that law alone,
+    or of every law with the settings of ``folds`` folded)."""
     line = _engine_line(engine)
     template = KERNEL_TEMPLATE.read_text(encoding="utf-8")
     lines = template.split("\n")
@@ -681,26 +259,15 @@ def engine_source(engine: str = "compiled", law: str | None = None, folds=None) 
         lines[marked[0]] = line
     body = "\n".join(lines)
     what = f"the {engine} engine"
-    if law is not None:
+    if law is not None or fold_tag(folds):
         body = redirect_imports(body, variant_sources(law, folds)[1])
-        what += f" for the law {law!r} alone"
+        what += " for every law" if law is None else f" for the law {law!r} alone"
         if fold_tag(folds):
             what += f", settings {fold_tag(folds)} folded"
-    elif folds:
-        raise InvalidParameterError("folds", dict(folds), "none without a law")
     header = (f"# Generated by pinilc.sim.engines.codegen: {what} (the driver of\n"
               "# pinilc/sim/engines/kernel.py, its line marked 'engine: dynamics' the engine's).\n"
               "# Do not edit; delete the cache directory to rebuild.\n")
     return header + body
-
-
-def variant_name(engine: str, law: str | None = None, folds=None) -> str:
-    """The name of an engine's variant: ``engine``, or ``engine/law`` for one law's, with
-    ``/<letters>`` of its folded settings (:func:`fold_tag`)."""
-    if law is None:
-        return engine
-    tag = fold_tag(folds)
-    return f"{engine}/{law}/{tag}" if tag else f"{engine}/{law}"
 
 
 def _key_text(engine: str, text: str) -> str:
@@ -731,26 +298,16 @@ def engine_key(text: str, sources: dict[str, str] | None = None) -> str:
     return h.hexdigest()[:16]
 
 
-def law_sources() -> dict[str, str]:
-    """The law dispatch the step calls, generated from the registry (``pinilc.control.laws``'s
-    ``SOURCE``), and the source of every registered law's module, a law of another package
-    (entry point ``pinilc.laws``) too: part of the key, so a law added or changed rebuilds."""
-    from pinilc.control import CONTROLLERS, laws
-
-    out = {"pinilc.control.laws:SOURCE": laws.SOURCE}
-    for cls in CONTROLLERS.values():
-        name = cls.law_module or cls.__module__
-        out[name] = _source_text(name)
-    return out
-
-
 def engine_path(engine: str = "compiled", text: str | None = None,
                 law: str | None = None, folds=None) -> Path:
-    """Where the engine module (for every law, or its variant for ``law`` alone with
-    ``folds``) is stored."""
+    """Where the engine module (for every law, or its variant for ``law`` alone or for every
+    law with ``folds``) is stored."""
     text = engine_source(engine, law, folds) if text is None else text
-    stem = engine if law is None else "_".join(x for x in (engine, law_tag(law),
-                                                            fold_tag(folds)) if x)
+    if law is None and not fold_tag(folds):
+        stem = engine
+    else:
+        stem = "_".join(x for x in (engine, EVERY_LAW if law is None else law_tag(law),
+                                    fold_tag(folds)) if x)
     return cache_dir() / f"pinilc_{stem}_{engine_key(_key_text(engine, text))}.py"
 
 
@@ -801,8 +358,10 @@ def load_engine(engine: str = "compiled", law: str | None = None, folds=None) ->
         A registry name (:data:`pinilc.control.CONTROLLERS`): the engine's variant that
         compiles that law alone (see the module docstring). Default: every law.
     folds : mapping, optional
-        With ``law``: settings (:data:`FOLDABLE`) the variant takes as constants; it must run
-        only records with these values (:mod:`pinilc.sim.setup` picks them from the records).
+        Settings (:data:`FOLDABLE`) the variant takes as constants; it must run only records
+        with these values (:mod:`pinilc.sim.setup` picks them from the records). Without
+        ``law``: the module for every law with these settings folded (opt-in; no set-up picks
+        it).
 
     Returns
     -------
@@ -818,7 +377,7 @@ def load_engine(engine: str = "compiled", law: str | None = None, folds=None) ->
         If numba is not installed.
     """
     with _LOCK:  # threads of one process (e.g. a threaded Dask worker) share one module
-        return _load_engine(engine, law, _folds(folds) if law is not None else folds)
+        return _load_engine(engine, law, _folds(folds))
 
 
 @functools.lru_cache(maxsize=64)
@@ -830,7 +389,7 @@ def _load_engine(engine: str, law: str | None = None, folds=None) -> ModuleType:
     _engine_line(engine)  # an unknown engine is refused before anything is written
     if engine == "compiled":
         _import_file(cache_dir() / f"{dynamics_module_name()}.py", cached_dynamics_source())
-    if law is not None:
+    if law is not None or folds:
         for name, text in variant_sources(law, folds)[0].items():
             _import_file(cache_dir() / f"{name}.py", text)
     path = write_engine(engine, law, folds)
@@ -868,9 +427,9 @@ def _exec_file(path: Path) -> ModuleType:
     return module
 
 
-__all__ = ["CACHE_ENV", "ENGINE_MARK", "FOLDABLE", "GENERATED", "KERNEL_ROOTS",
-           "KERNEL_SOURCES", "LAWS_MODULE", "LAW_CALLERS", "cache_dir", "cached_dynamics_source",
-           "cached_jit_line", "dynamics_module_name", "dynamics_source", "engine_key",
-           "engine_path", "engine_source", "fold_settings", "fold_tag", "kernel_sources",
-           "law_tag", "load_engine", "normalised_source", "redirect_imports", "sources_digest",
-           "variant_name", "variant_sources", "write_engine"]
+#: CACHE_ENV, cache_dir (:mod:`pinilc.sim.engines.cache`) and FOLDABLE
+#: (:mod:`pinilc.sim.engines.variants`) are named here too: what :func:`load_engine` reads and
+#: takes
+__all__ = ["CACHE_ENV", "ENGINE_MARK", "FOLDABLE", "GENERATED", "KERNEL_TEMPLATE", "cache_dir",
+           "cached_dynamics_source", "dynamics_module_name", "dynamics_source", "engine_key",
+           "engine_path", "engine_source", "load_engine", "write_engine"]
