@@ -39,7 +39,7 @@ from types import ModuleType
 
 from pinilc.control import CONTROLLERS, make_controller
 from pinilc.errors import InvalidParameterError
-from pinilc.sim.engines import codegen, select_engine
+from pinilc.sim.engines import codegen, select_engine, variants
 from pinilc.sim.kernel import servo
 from pinilc.sim.plants.build import build_plant
 from pinilc.sim.trial import TrialSetup
@@ -75,7 +75,7 @@ class RunSetup:
 
     @property
     def variant(self) -> str:
-        """The engine module's variant (:func:`pinilc.sim.engines.codegen.variant_name`)."""
+        """The engine module's variant (:func:`pinilc.sim.engines.variants.variant_name`)."""
         return self.module.VARIANT
 
     def dynamics(self) -> list:
@@ -165,11 +165,11 @@ def prepare(scenario, *, role: str = "experiment", plant=None, nominal=None,
 
 
 def settings_folds(trial: TrialSetup) -> dict[str, bool]:
-    """The settings a run's variant folds (:data:`pinilc.sim.engines.codegen.FOLDABLE`): each
+    """The settings a run's variant folds (:data:`pinilc.sim.engines.variants.FOLDABLE`): each
     with its value in the records of ``trial``, where the plant's and the sampled
     controller's settings agree."""
     S, Sc = trial.settings.record, trial.controller_settings.record
-    return {f: bool(S[f]) for f in codegen.FOLDABLE if bool(S[f]) == bool(Sc[f])}
+    return {f: bool(S[f]) for f in variants.FOLDABLE if bool(S[f]) == bool(Sc[f])}
 
 
 __all__ = ["ROLES", "VARIANTS_ENV", "RunSetup", "law_of", "prepare", "settings_folds"]

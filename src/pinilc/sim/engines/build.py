@@ -41,7 +41,7 @@ import types
 from pathlib import Path
 
 from pinilc.files import atomic_write
-from pinilc.sim.engines import codegen
+from pinilc.sim.engines import cache, codegen
 
 try:
     import fcntl
@@ -53,7 +53,7 @@ except ImportError:  # pragma: no cover - Windows: no lock, parallel builds may 
 #: events: compiled 72-76 s, Pinocchio 69 s)
 DEFAULT_SECONDS = {"compiled": 75.0, "pinocchio": 70.0, "native": 70.0}
 #: build time [s] of an engine's variant for one law (``engine/law/folds``,
-#: :func:`pinilc.sim.engines.codegen.variant_name`) when none was measured on this machine: the
+#: :func:`pinilc.sim.engines.variants.variant_name`) when none was measured on this machine: the
 #: costliest continuous one, eq. (7) implicit, in a fresh cache (2026-12-21, 2-core machine,
 #: 38 s of CPU; benchmarks/bench_build.py); the Pinocchio engine's taken to be the same
 VARIANT_SECONDS = {"compiled": 40.0, "pinocchio": 40.0, "native": 40.0}
@@ -373,7 +373,7 @@ CACHE_PROBE_BYTES = 64 * 1024
 def check_cache() -> Path:
     """Check, before any work, that the engine cache can take a build; return its directory.
 
-    The directory (:func:`pinilc.sim.engines.codegen.cache_dir`) must be a directory or
+    The directory (:func:`pinilc.sim.engines.cache.cache_dir`) must be a directory or
     creatable, and a file of :data:`CACHE_PROBE_BYTES` must be writable there (so a read-only
     file system, missing permissions and a full disk all count) along with its ``locks``
     folder. Nothing is left behind.
@@ -391,8 +391,8 @@ def check_cache() -> Path:
 
     from pinilc.errors import InvalidParameterError, OutputError
 
-    path = codegen.cache_dir()
-    name = codegen.CACHE_ENV if os.environ.get(codegen.CACHE_ENV) else "engine cache directory"
+    path = cache.cache_dir()
+    name = cache.CACHE_ENV if os.environ.get(cache.CACHE_ENV) else "engine cache directory"
     try:
         (path / "locks").mkdir(exist_ok=True)
         with tempfile.TemporaryFile(dir=path, prefix=".pinilc-probe-") as f:
@@ -401,10 +401,10 @@ def check_cache() -> Path:
     except OSError as e:
         if e.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)):
             raise OutputError(path, "has no room for the compiled engines (no space left on "
-                              f"the device); free some space, or set {codegen.CACHE_ENV} to a "
+                              f"the device); free some space, or set {cache.CACHE_ENV} to a "
                               "directory on another disk") from e
         raise InvalidParameterError(name, str(path), f"a writable directory ({e.strerror or e}; "
-                                    f"set {codegen.CACHE_ENV} to one)",
+                                    f"set {cache.CACHE_ENV} to one)",
                                     "compiled engine cache") from e
     return path
 
@@ -421,7 +421,7 @@ def build_key(engine: str, entry: str = ENTRY_POINT) -> str:
 
 def _records() -> dict[str, float]:
     try:
-        data = json.loads((codegen.cache_dir() / RECORD_NAME).read_text(encoding="utf-8"))
+        data = json.loads((cache.cache_dir() / RECORD_NAME).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return {}
     if not isinstance(data, dict):
@@ -445,7 +445,7 @@ def record_build(engine: str, seconds: float) -> None:
     data = _records()
     data[engine] = round(float(seconds), 1)
     with contextlib.suppress(OSError):  # an estimate only: a read-only cache keeps the default
-        atomic_write(codegen.cache_dir() / RECORD_NAME, json.dumps(data, sort_keys=True) + "\n")
+        atomic_write(cache.cache_dir() / RECORD_NAME, json.dumps(data, sort_keys=True) + "\n")
 
 
 def build_note(engine: str) -> str:
@@ -459,7 +459,7 @@ def build_note(engine: str) -> str:
     if law:
         source += f", for the law {law!r}"
     return (f"building the {engine} engine once for this machine, about {seconds:.0f} s "
-            f"({source}); later runs load it from {codegen.cache_dir()}")
+            f"({source}); later runs load it from {cache.cache_dir()}")
 
 
 def print_note(engine: str, stream=None) -> None:
