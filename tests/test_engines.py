@@ -199,7 +199,8 @@ def test_engine_modules_are_the_driver_with_one_line_of_their_own():
     line = [x for x in texts["compiled"].split("\n") if x.endswith(codegen.ENGINE_MARK)]
     assert line == [f"from {codegen.dynamics_module_name()} import "
                     f"{', '.join(codegen.GENERATED)}  {codegen.ENGINE_MARK}"]
-    assert "from pinilc.sim.engines.pinocchio import ENGINE, dynamics" in texts["pinocchio"]
+    assert ("from pinilc.sim.engines.pinocchio import ENGINE, dynamics, nominal_dynamics"
+            in texts["pinocchio"])
 
 
 #: a compiled source, the same with other docstrings / comments / blank lines, and with a

@@ -153,6 +153,54 @@ def test_engine_dynamics_match_the_pinocchio_callback(sc):
                 assert rel(nomn.Y[:, :len(cols)], nom.Y[:, :len(cols)]) < RTOL, needs
 
 
+def _nominal_fields(nom):
+    return {f: np.array(getattr(nom, f)) for f in nom.buffer.dtype.names}
+
+
+@pytest.mark.parametrize("name", ["paper-direct", "ur5"])
+def test_the_controllers_nominal_dynamics_are_the_plant_records_nominal_terms(name):
+    """``nominal_dynamics`` on the sampled controller's record (no plant fields) fills ``nom``
+    bit for bit as ``dynamics`` does on the plant's record at the same nominal state, for
+    every needs flag: the native engine's, the compiled engine's (the paper's arm), and the
+    Pinocchio engine's controller callback ``Dynamics(None, nominal, ...)`` against the
+    plant's."""
+    sc = dict(SCENARIOS)[name]
+    plant, nominal = build_plant(sc), build_plant(sc, nominal=True)
+    n = plant.n
+    cols = list(range(0, 10 * n, 3)) if name != "paper-direct" else list(range(5))
+    W, X = work.make_work(n), work.make_controller_work(n)
+    assert not {"qx", "vx", "Mx", "bx"} & set(X.buffer.dtype.names)
+    rods = np.array([1.0, 0.8, 0.6, 0.5, 0.4, 9.81])
+    engines = [(native.dynamics, native.nominal_dynamics, native.parameters(rods, plant, cols),
+                native.parameters(0.9 * rods, nominal, cols))]
+    if name == "paper-direct":
+        compiled = codegen.load_engine("compiled")
+        engines.append((compiled.dynamics, compiled.nominal_dynamics, rods, 0.9 * rods))
+    rng = np.random.default_rng(23)
+    for _ in range(3):
+        for field in ("qx", "vx", "u", "qxn", "vxn", "vdxn", "adxn"):
+            x = rng.normal(0.0, 1.5, n)
+            getattr(W.law if field == "u" else W, field)[...] = x
+            if field in ("qxn", "vxn", "vdxn", "adxn"):
+                getattr(X, field)[...] = x
+        for needs in NEEDS:
+            for full, alone, par, npar in engines:
+                nw, nx = Record(nominal_dtype(n)), Record(nominal_dtype(n))
+                full(W.record, nw.record, par, npar, needs)
+                alone(X.record, nx.record, npar, needs)
+                a, b = _nominal_fields(nx), _nominal_fields(nw)
+                for f in b:
+                    np.testing.assert_array_equal(a[f], b[f], err_msg=f"{name} {needs} {f}")
+            nw, nx = Record(nominal_dtype(n)), Record(nominal_dtype(n))
+            Dynamics(plant, nominal, needs, W, nw, cols).callback(needs)
+            Dynamics(None, nominal, needs, X, nx, cols).callback(needs)
+            a, b = _nominal_fields(nx), _nominal_fields(nw)
+            for f in b:
+                np.testing.assert_array_equal(a[f], b[f], err_msg=f"{name} {needs} {f}")
+            if needs:
+                assert any(np.any(v != 0.0) for v in a.values()), (name, needs)
+
+
 def test_tables_missing_give_nan_not_a_read_past_the_array():
     W, nom = work.make_work(3), Record(nominal_dtype(3))
     W.qx[...] = 0.1
@@ -176,7 +224,7 @@ def test_native_engine_module_and_its_key(monkeypatch):
     module's key (they are not in KERNEL_SOURCES), a docstring edit does not."""
     text = codegen.engine_source("native")
     line = [x for x in text.split("\n") if x.endswith(codegen.ENGINE_MARK)]
-    assert line == [f"from pinilc.sim.engines.native import ENGINE, dynamics  "
+    assert line == [f"from pinilc.sim.engines.native import ENGINE, dynamics, nominal_dynamics  "
                     f"{codegen.ENGINE_MARK}"]
     key = codegen.engine_path("native", text)
     real = sources._source_text

@@ -1,7 +1,8 @@
 """The kernel's records by owner (pinilc.sim.kernel.work): the plant's record holds no field of
 the sampled controller's and no index-addressed array, the controller's none of the plant's
-own, both hold one law record of the same type, the settings keep the nominal model's copies
-apart, and a diagnostic is read by name."""
+own (nor the plant's dynamics fields: the engines' nominal_dynamics reads none), both hold one
+law record of the same type, the settings keep the nominal model's copies apart, and a
+diagnostic is read by name."""
 
 from __future__ import annotations
 
@@ -19,8 +20,10 @@ from pinilc.sim.scenario import Scenario
 
 #: the plant's own fields: its integration and the step's diagnostics
 PLANT_ONLY = ("qnew", "diag")
-#: what the engines' dynamics read and write (both records are given to them)
-DYNAMICS = ("qx", "vx", "qxn", "vxn", "vdxn", "adxn", "Mx", "bx", "cb")
+#: what the engines' dynamics read and write of the plant alone (``dynamics``, the plant's record)
+PLANT_DYNAMICS = ("qx", "vx", "Mx", "bx")
+#: what the engines' nominal_dynamics read (both records: the plant's and the controller's)
+NOMINAL_DYNAMICS = ("qxn", "vxn", "vdxn", "adxn", "cb")
 
 
 def _names(dtype, prefix=""):
@@ -53,6 +56,8 @@ def test_the_plant_record_holds_no_controller_field_and_no_indexed_array():
 def test_the_controller_record_holds_none_of_the_plants_own_fields():
     X = work.controller_dtype(3)
     assert not set(PLANT_ONLY) & set(X.names), X.names
+    assert not set(PLANT_DYNAMICS) & set(X.names), X.names
+    assert set(PLANT_DYNAMICS) <= set(work.work_dtype(3).names)
     assert {f for f in X.names if f.startswith("sv_")} >= {"sv_u", "sv_qm", "sv_vm", "sv_dh"}
 
 
@@ -65,26 +70,49 @@ def test_both_records_hold_one_law_record_of_one_type():
             "dec", "fail"} <= set(work.law_dtype(3).names)
 
 
+def _nominal_sources():
+    """The engines' nominal_dynamics (and what it calls): native, Pinocchio, compiled."""
+    compiled = codegen._COMPILED_DYNAMICS
+    compiled = compiled[:compiled.index("def dynamics(")]
+    return (_source(native.nominal_dynamics), _source(native.nominal_terms),
+            _source(pinocchio.nominal_dynamics), compiled)
+
+
 def test_every_field_is_used_by_its_owner():
     """Each top-level field of the plant's record is named by the plant's code (the step, the
     driver, the engines' dynamics), each of the controller's by the controller's (the servo
-    module, the driver, the dynamics, the errors and nut coordinates it shares with the
-    step)."""
+    module, the driver, the engines' nominal_dynamics, the errors and nominal coordinates it
+    shares with the step)."""
     dynamics = (Path(native.__file__).read_text() + Path(pinocchio.__file__).read_text()
                 + codegen._COMPILED_DYNAMICS)
     used_dyn = _fields(r"\bW\.(\w+)", dynamics)
-    assert set(DYNAMICS) <= used_dyn | {"cb"}
+    assert set(PLANT_DYNAMICS) <= used_dyn
     plant = _fields(r"\bW\.(\w+)", Path(step.__file__).read_text(),
                     Path(driver.__file__).read_text(),
-                    _source(run_setup.RunSetup.trial_args)) | used_dyn
+                    _source(run_setup.RunSetup.trial_args)) | used_dyn | _fields(
+                        r"\bX\.(\w+)", *_nominal_sources())
     unused = set(work.work_dtype(3).names) - plant
     assert not unused, unused
+    used_nominal = _fields(r"\bX\.(\w+)", *_nominal_sources())
+    assert set(NOMINAL_DYNAMICS) <= used_nominal
     ctrl = (_fields(r"\bX\.(\w+)", Path(servo.__file__).read_text(),
                     Path(driver.__file__).read_text())
-            | _fields(r"\bW\.(\w+)", _source(step.errors), _source(step.nut_coordinates))
-            | used_dyn)
+            | _fields(r"\bW\.(\w+)", _source(step.errors))
+            | _fields(r"\bX\.(\w+)", _source(step.nominal_coordinates))
+            | used_nominal)
     unused = set(work.controller_dtype(3).names) - ctrl
     assert not unused, unused
+
+
+def test_the_nominal_dynamics_name_no_plant_field():
+    """The engines' nominal_dynamics and the nominal coordinates the controller's measurement
+    writes name none of the plant's dynamics fields, and ``control_sample`` calls
+    nominal_dynamics on the controller's record, never dynamics."""
+    named = _fields(r"\b[WX]\.(\w+)", *_nominal_sources(), _source(step.nominal_coordinates))
+    assert not named & set(PLANT_DYNAMICS), named
+    sample = _source(driver.control_sample)
+    assert "nominal_dynamics(X, nom, npar, S.needs)" in sample
+    assert not re.search(r"\bdynamics\(X", sample), sample
 
 
 def test_the_settings_keep_the_nominal_models_copies_apart():

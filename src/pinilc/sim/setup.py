@@ -80,7 +80,7 @@ class RunSetup:
 
     def dynamics(self) -> list:
         """The Pinocchio engine's callbacks of this role (not yet entered; none on the
-        compiled engine)."""
+        compiled engine): the sampled controller's makes the nominal model's calls alone."""
         if self.engine != "pinocchio":
             return []
         from pinilc.sim.engines.pinocchio import Dynamics
@@ -90,13 +90,13 @@ class RunSetup:
         if self.role == "plant":
             return [Dynamics(self.plant, self.nominal, 0, s.work, s.nominal_arrays, None)]
         if self.role == "controller":
-            return [Dynamics(self.nominal, self.nominal, needs, s.controller_work,
-                             s.nominal_arrays, cols)]
+            return [Dynamics(None, self.nominal, needs, s.controller_work, s.nominal_arrays,
+                             cols)]
         out = [Dynamics(self.plant, self.nominal, needs, s.work, s.nominal_arrays, cols)]
         if s.hold:
-            # the sampled controller's record: the nominal model at its measured state
-            out.append(Dynamics(self.nominal, self.nominal, needs, s.controller_work,
-                                s.nominal_arrays, cols))
+            # the sampled controller's record: the nominal model alone at its measured state
+            out.append(Dynamics(None, self.nominal, needs, s.controller_work, s.nominal_arrays,
+                                cols))
         return out
 
     def open_dynamics(self) -> contextlib.ExitStack:

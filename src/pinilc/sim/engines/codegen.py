@@ -2,7 +2,9 @@
 
 An engine module is the text of :mod:`pinilc.sim.engines.kernel` (the trial driver: a short
 loop over :mod:`pinilc.sim.kernel.step`) under a do-not-edit header, with one line of its own: the
-line marked ``# engine: dynamics``, which imports ``dynamics`` (M(q) and the bias) and ``ENGINE``:
+line marked ``# engine: dynamics``, which imports ``dynamics`` (the plant's M(q) and bias, then
+the nominal model's terms), ``nominal_dynamics`` (the nominal model's terms alone, on the sampled
+controller's record) and ``ENGINE``:
 
 ``compiled``
     from a generated module, ``<cache>/pinilc_dynamics_<key>.py``: :func:`dynamics_source`
@@ -10,7 +12,8 @@ line marked ``# engine: dynamics``, which imports ``dynamics`` (M(q) and the bia
     :func:`~pinilc.model.symbolic.derive_base_regressor`; no hand-typed dynamics),
     ``mass_matrix``, ``bias`` (C q' + G), ``coriolis`` (C(q, q') w), ``gravity`` and
     ``regressor`` (Y_b) with SymPy's Python printer (``math`` only, common subexpressions
-    shared), and a ``dynamics`` function that evaluates them inside the compiled loop. The
+    shared), and the ``nominal_dynamics`` and ``dynamics`` functions that evaluate them inside
+    the compiled loop (``dynamics`` calls ``nominal_dynamics``: one nominal code). The
     parameters are *arguments*, so one compiled engine serves every parameter set.
 ``pinocchio``
     from :mod:`pinilc.sim.engines.pinocchio` (a normal numba function): the compiled loop
@@ -71,7 +74,8 @@ from pinilc.sim.engines.variants import (
 #: the mark of the driver's one engine-specific line (where ``dynamics`` comes from)
 ENGINE_MARK = "# engine: dynamics"
 #: the generated dynamics module's names the compiled engine imports
-GENERATED = ("ENGINE", "bias", "coriolis", "dynamics", "gravity", "mass_matrix", "regressor")
+GENERATED = ("ENGINE", "bias", "coriolis", "dynamics", "gravity", "mass_matrix",
+             "nominal_dynamics", "regressor")
 #: argument names of the generated functions (parameters last, in ArmParameters order)
 PARAMETER_ARGS = ("m1", "m2", "m3", "l1", "l2", "g")
 #: the driver (see :mod:`pinilc.sim.engines.kernel`)
@@ -143,22 +147,17 @@ def dynamics_source() -> str:
     return "\n".join(lines)
 
 
-#: the compiled engine's dynamics function (appended to the generated block)
+#: the compiled engine's dynamics functions (appended to the generated block): the nominal
+#: model's terms alone (``nominal_dynamics``, what the sampled controller's record gets) and
+#: the plant's M(q), bias followed by that same function (``dynamics``, the plant's record)
 _COMPILED_DYNAMICS = '''@jit
-def dynamics(W, nom, par, npar, needs):
-    """The plant's M(q), bias into W.Mx, W.bx; the nominal model's numbers into ``nom``."""
-    q1, q2, q3 = W.qx[0], W.qx[1], W.qx[2]
-    m1, m2, m3, l1, l2, g = par[0], par[1], par[2], par[3], par[4], par[5]
-    M = mass_matrix(q1, q2, q3, m1, m2, m3, l1, l2, g)
-    b = bias(q1, q2, q3, W.vx[0], W.vx[1], W.vx[2], m1, m2, m3, l1, l2, g)
-    for i in range(3):
-        for j in range(3):
-            W.Mx[i, j] = M[i][j]
-        W.bx[i] = b[i]
+def nominal_dynamics(X, nom, npar, needs):
+    """The nominal model's numbers ``needs`` asks, at X.qxn, X.vxn (X.vdxn, X.adxn), into
+    ``nom``."""
     if needs == 0:
         return
-    n1, n2, n3 = W.qxn[0], W.qxn[1], W.qxn[2]
-    u1, u2, u3 = W.vxn[0], W.vxn[1], W.vxn[2]
+    n1, n2, n3 = X.qxn[0], X.qxn[1], X.qxn[2]
+    u1, u2, u3 = X.vxn[0], X.vxn[1], X.vxn[2]
     p1, p2, p3, p4, p5, p6 = npar[0], npar[1], npar[2], npar[3], npar[4], npar[5]
     if needs & NEED_MASS:
         Mn = mass_matrix(n1, n2, n3, p1, p2, p3, p4, p5, p6)
@@ -170,13 +169,13 @@ def dynamics(W, nom, par, npar, needs):
         for i in range(3):
             nom.b[i] = bn[i]
     if needs & NEED_CORIOLIS_VD:
-        cn = coriolis(n1, n2, n3, u1, u2, u3, W.vdxn[0], W.vdxn[1], W.vdxn[2], p1, p2, p3, p4,
+        cn = coriolis(n1, n2, n3, u1, u2, u3, X.vdxn[0], X.vdxn[1], X.vdxn[2], p1, p2, p3, p4,
                       p5, p6)
         gn = gravity(n1, n2, n3, p1, p2, p3, p4, p5, p6)
         for i in range(3):
             nom.c[i] = cn[i] + gn[i]
     if needs & NEED_REGRESSOR:
-        Yn = regressor(n1, n2, n3, u1, u2, u3, W.adxn[0], W.adxn[1], W.adxn[2], p1, p2, p3,
+        Yn = regressor(n1, n2, n3, u1, u2, u3, X.adxn[0], X.adxn[1], X.adxn[2], p1, p2, p3,
                        p4, p5, p6)
         for i in range(3):
             for j in range(5):
@@ -184,7 +183,7 @@ def dynamics(W, nom, par, npar, needs):
     if needs & NEED_PSI:
         # C(q, q') q'_d + G on the base parameters, by polarisation of the regressor
         # (pinilc.model.polarisation.polarised, the one definition)
-        w1, w2, w3 = W.vdxn[0], W.vdxn[1], W.vdxn[2]
+        w1, w2, w3 = X.vdxn[0], X.vdxn[1], X.vdxn[2]
         Yp = regressor(n1, n2, n3, u1 + w1, u2 + w2, u3 + w3, 0.0, 0.0, 0.0, p1, p2, p3, p4,
                        p5, p6)
         Ym = regressor(n1, n2, n3, u1 - w1, u2 - w2, u3 - w3, 0.0, 0.0, 0.0, p1, p2, p3, p4,
@@ -193,6 +192,21 @@ def dynamics(W, nom, par, npar, needs):
         for i in range(3):
             for j in range(5):
                 nom.Y[i, j] = polarised(Yp[i][j], Ym[i][j], Y0[i][j])
+
+
+@jit
+def dynamics(W, nom, par, npar, needs):
+    """The plant's M(q), bias into W.Mx, W.bx; the nominal model's numbers into ``nom``
+    (:func:`nominal_dynamics`)."""
+    q1, q2, q3 = W.qx[0], W.qx[1], W.qx[2]
+    m1, m2, m3, l1, l2, g = par[0], par[1], par[2], par[3], par[4], par[5]
+    M = mass_matrix(q1, q2, q3, m1, m2, m3, l1, l2, g)
+    b = bias(q1, q2, q3, W.vx[0], W.vx[1], W.vx[2], m1, m2, m3, l1, l2, g)
+    for i in range(3):
+        for j in range(3):
+            W.Mx[i, j] = M[i][j]
+        W.bx[i] = b[i]
+    nominal_dynamics(W, nom, npar, needs)
 
 
 ENGINE = "compiled"
@@ -239,7 +253,8 @@ def _engine_line(engine: str) -> str | None:
     if engine == "pinocchio":
         return None  # the driver's own line
     if engine == "native":
-        return f"from pinilc.sim.engines.native import ENGINE, dynamics  {ENGINE_MARK}"
+        return (f"from pinilc.sim.engines.native import ENGINE, dynamics, nominal_dynamics  "
+                f"{ENGINE_MARK}")
     raise InvalidParameterError("engine", engine, "'compiled', 'pinocchio' or 'native'")
 
 

@@ -3,7 +3,9 @@ from differs.
 
 :mod:`pinilc.sim.engines.codegen` writes this file's text with the line marked
 ``# engine: dynamics`` replaced by the engine's import of ``dynamics(W, nom, par, npar, needs)``
-(and its name ``ENGINE``), the only engine-specific line: the SymPy-generated M(q) and bias
+(the plant's record), ``nominal_dynamics(X, nom, npar, needs)`` (the sampled controller's: the
+nominal model's terms alone, the function ``dynamics`` ends with) and its name ``ENGINE``, the
+only engine-specific line: the SymPy-generated M(q) and bias
 evaluated inside the loop
 (``compiled``, a generated module of its own), or the call back into Pinocchio (``pinocchio``,
 :func:`pinilc.sim.engines.pinocchio.dynamics`). It caches the module under a key of its text and
@@ -19,7 +21,7 @@ import math
 
 from numba import njit
 
-from pinilc.sim.engines.pinocchio import ENGINE, dynamics  # noqa: F401  # engine: dynamics
+from pinilc.sim.engines.pinocchio import ENGINE, dynamics, nominal_dynamics  # noqa: F401  # engine: dynamics
 from pinilc.sim.kernel import servo, step
 
 #: the driver is compiled once per machine and loaded from numba's cache after
@@ -29,14 +31,15 @@ cached = njit(cache=True, nogil=True, error_model="numpy")
 @cached
 def control_sample(S, P, X, nom, mem_prev, mem, state, table, npar, k, q, v):
     """The sampled controller at step k (a multiple of ``S.hold``), on its own record ``X``:
-    measure (q, v), the nominal model's terms at the measured state, the law's command into
+    measure (q, v), the nominal model's terms at the measured state (``nominal_dynamics``: no
+    plant terms, the record holds none), the law's command into
     X.u_hold (:mod:`pinilc.sim.kernel.servo`). The simulator's sampled regime and the run-time
     controller (:class:`pinilc.sim.runtime.controller.ServoController`) both call this. Returns a
     status
     of :mod:`pinilc.status`."""
     servo.measure(S, X, k, table, q, v)
     if S.needs != 0:
-        dynamics(X, nom, npar, npar, S.needs)
+        nominal_dynamics(X, nom, npar, S.needs)
     return servo.sample(S, P, X, k, table, mem_prev, mem, state, nom)
 
 

@@ -1,10 +1,10 @@
 """The native engine's dynamics: Pinocchio's numbers for any URDF arm, computed inside numba.
 
 The Pinocchio engine (:mod:`pinilc.sim.engines.pinocchio`) leaves the compiled loop once per
-step for a Python callback; this engine's :func:`dynamics` fills the same arrays with the same
-terms, in the same coordinates and units, without leaving it: the rigid-body algorithms of
-:mod:`pinilc.model.chain` on constant tables read once from the plant's and the nominal
-model's Pinocchio models.
+step for a Python callback; this engine's :func:`dynamics` (and :func:`nominal_dynamics`) fills
+the same arrays with the same terms, in the same coordinates and units, without leaving it:
+the rigid-body algorithms of :mod:`pinilc.model.chain` on constant tables read once from the
+plant's and the nominal model's Pinocchio models.
 
 The tables reach the driver as its ``par`` (the plant) and ``npar`` (the nominal model)
 arguments: :func:`parameters` appends, to the six rod parameters the compiled engine reads
@@ -39,7 +39,8 @@ from pinilc.jit import jit
 from pinilc.model import chain
 from pinilc.model.polarisation import polarised
 
-#: the engine this module's :func:`dynamics` makes (the engine module imports both)
+#: the engine this module's :func:`dynamics` makes (the engine module imports it, ``dynamics``
+#: and ``nominal_dynamics``)
 ENGINE = "native"
 #: the rod parameters (m1, m2, m3, l1, l2, g) the compiled engine reads come first
 RODS = 6
@@ -118,8 +119,9 @@ def plant_terms(W, par):
 
 
 @jit
-def nominal_terms(W, nom, npar, needs):
-    """The nominal model's terms ``needs`` asks, at its state in W, into ``nom``."""
+def nominal_terms(X, nom, npar, needs):
+    """The nominal model's terms ``needs`` asks, at its state in X (X.qxn, X.vxn, X.vdxn,
+    X.adxn), into ``nom``."""
     if not _valid(npar):
         for i in range(nom.M.shape[0]):
             nom.b[i] = math.nan
@@ -133,16 +135,16 @@ def nominal_terms(W, nom, npar, needs):
     ncols = int(npar[RODS + _NCOLS])
     cols = RODS + _ARRAYS + 4 * n
     t = npar[_chain_start(npar):]
-    q, v = W.qxn, W.vxn
+    q, v = X.qxn, X.vxn
     if needs & NEED_MASS:
         chain.crba(t, q, nom.M)
     if needs & NEED_BIAS:
         chain.nonlinear_effects(t, q, v, nom.b)
     if needs & NEED_CORIOLIS_VD:
-        chain.coriolis_gravity(t, q, v, W.vdxn, nom.c)
+        chain.coriolis_gravity(t, q, v, X.vdxn, nom.c)
     if needs & NEED_REGRESSOR:
         Y = np.empty((n, 10 * n))
-        chain.regressor(t, q, v, W.adxn, Y)
+        chain.regressor(t, q, v, X.adxn, Y)
         for c in range(ncols):
             k = int(npar[cols + c])
             for i in range(n):
@@ -153,8 +155,8 @@ def nominal_terms(W, nom, npar, needs):
         vm = np.empty(n)
         zero = np.zeros(n)
         for j in range(n):
-            vp[j] = v[j] + W.vdxn[j]
-            vm[j] = v[j] - W.vdxn[j]
+            vp[j] = v[j] + X.vdxn[j]
+            vm[j] = v[j] - X.vdxn[j]
         ya = np.empty((n, 10 * n))
         yb = np.empty((n, 10 * n))
         y0 = np.empty((n, 10 * n))
@@ -168,14 +170,22 @@ def nominal_terms(W, nom, npar, needs):
 
 
 @jit
+def nominal_dynamics(X, nom, npar, needs):
+    """The nominal model's terms ``needs`` (tables ``npar``) at X.qxn, X.vxn, X.vdxn, X.adxn
+    into ``nom`` (:func:`nominal_terms`; nothing for ``needs`` 0): what the sampled
+    controller's record gets, which holds no plant fields."""
+    if needs != 0:
+        nominal_terms(X, nom, npar, needs)
+
+
+@jit
 def dynamics(W, nom, par, npar, needs):
     """M(q) and the bias of the plant (tables ``par``) into W.Mx, W.bx, and the nominal
-    model's terms ``needs`` (tables ``npar``) into ``nom``: the native engine's dynamics, which
-    its module imports (:mod:`pinilc.sim.engines.kernel`)."""
+    model's terms ``needs`` (tables ``npar``) into ``nom`` (:func:`nominal_dynamics`): the
+    native engine's dynamics, which its module imports (:mod:`pinilc.sim.engines.kernel`)."""
     plant_terms(W, par)
-    if needs != 0:
-        nominal_terms(W, nom, npar, needs)
+    nominal_dynamics(W, nom, npar, needs)
 
 
-__all__ = ["ENGINE", "MARK", "RODS", "dynamics", "efficiency_gain", "nominal_terms",
-           "parameters", "plant_terms"]
+__all__ = ["ENGINE", "MARK", "RODS", "dynamics", "efficiency_gain", "nominal_dynamics",
+           "nominal_terms", "parameters", "plant_terms"]

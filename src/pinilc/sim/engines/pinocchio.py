@@ -2,8 +2,9 @@
 
 The driver (:mod:`pinilc.sim.engines.kernel`) runs the step of :mod:`pinilc.sim.kernel.step` in
 numba; where the compiled engine evaluates its generated M(q) and bias, this engine's
-:func:`dynamics` (a numba function the engine module imports) leaves
-numba for one Python call per step (``numba.objmode``), :func:`call`, which runs the callback
+:func:`dynamics` (a numba function the engine module imports; :func:`nominal_dynamics` on the
+sampled controller's record) leaves numba for one Python call per step (``numba.objmode``),
+:func:`call`, which runs the callback
 of the current trial (:class:`Dynamics`): ``pin.crba`` (upper triangle, mirrored) and
 ``pin.nonLinearEffects`` of the plant at the state the step wrote into its work arrays (plus
 the gears' friction and efficiency losses, :meth:`pinilc.model.plant.Plant.gear_gain`), and the
@@ -39,15 +40,16 @@ warnings.filterwarnings("ignore", message=".*Code running in object mode won't a
 CALLBACKS: dict[int, object] = {}
 _IDS = itertools.count(1)
 
-#: the engine this module's :func:`dynamics` makes (the engine module imports both)
+#: the engine this module's :func:`dynamics` makes (the engine module imports it, ``dynamics``
+#: and ``nominal_dynamics``)
 ENGINE = "pinocchio"
 
 
 @jit
 def dynamics(W, nom, par, npar, needs):
-    """M(q) and the bias from Pinocchio (one call back into Python per step, to the callback
-    the record's ``cb`` names): the Pinocchio engine's dynamics, which its module imports
-    (:mod:`pinilc.sim.engines.kernel`)."""
+    """M(q) and the bias of the plant, then the nominal model's terms ``needs``, from Pinocchio
+    (one call back into Python per step, to the callback the record's ``cb`` names): the
+    Pinocchio engine's dynamics, which its module imports (:mod:`pinilc.sim.engines.kernel`)."""
     cb = W.cb
     with objmode():
         call(cb, needs)
@@ -55,6 +57,18 @@ def dynamics(W, nom, par, npar, needs):
     for i in range(n):
         for j in range(i + 1, n):
             W.Mx[j, i] = W.Mx[i, j]  # CRBA fills the upper triangle
+
+
+@jit
+def nominal_dynamics(X, nom, npar, needs):
+    """The nominal model's terms ``needs`` from Pinocchio (one call back into Python, to the
+    callback X.cb names: the sampled controller's, ``Dynamics(None, nominal, ...)``, which
+    reads and writes no plant field); nothing for ``needs`` 0."""
+    if needs == 0:
+        return
+    cb = X.cb
+    with objmode():
+        call(cb, needs)
 
 
 def call(cb, needs) -> None:
@@ -67,43 +81,24 @@ class Dynamics:
     the record's arrays ``W`` and the nominal arrays ``nom``. As a context manager it is
     registered under a fresh id, written into ``W.cb``, and removed on exit.
 
-    The sampled controller's record gets one of its own, with the nominal model for both
-    models (its "plant" terms are then unused)."""
+    With ``plant`` None (the sampled controller's record, which holds no plant fields) it
+    makes the nominal model's calls alone; otherwise the plant's, then the same nominal ones."""
 
     def __init__(self, plant, nominal, needs: int, W, nom, columns=None):
-        model, data = plant.model, plant.model.createData()
         nmodel, ndata = nominal.model, nominal.model.createData()
-        qx, vx, Mx, bx = W.qx, W.vx, W.Mx, W.bx
         qn, vn, vdn, adn = W.qxn, W.vxn, W.vdxn, W.adxn
         crba, nle = pin.crba, pin.nonLinearEffects
         cols = None if columns is None else np.asarray(columns, dtype=np.int64)
         nM, nb, nc, nY = nom.M, nom.b, nom.c, nom.Y  # views of the records, taken once
         # joint coordinates -> Pinocchio's configuration (cos, sin of a continuous joint)
-        pconf = _configuration_map(plant.arm)
         nconf = _configuration_map(nominal.arm)
-        coulomb, viscous = plant.coulomb, plant.viscous
         reg = pin.computeJointTorqueRegressor
         nv = nmodel.nv
         zero, vp, vm = np.zeros(nv), np.empty(nv), np.empty(nv)
         width = 10 * (nmodel.njoints - 1)
         ya, yb = np.empty((nv, width)), np.empty((nv, width))
-        friction = plant.has_friction
-        # the gears' efficiency at the step's start: the measured velocity and W.law.u, the
-        # command of the step before (the held one under sampled control), as the friction above
-        efficiency, uw = plant.has_efficiency, W.law.u
-        alpha, beta = plant.efficiency_coulomb, plant.efficiency_linear
 
-        def plant_only():
-            x = qx if pconf is None else pconf(qx)
-            Mx[:, :] = crba(model, data, x)
-            bx[:] = nle(model, data, x, vx)
-            if friction:
-                bx[:] += coulomb * np.sign(vx) + viscous * vx
-            if efficiency:
-                bx[:] += (1.0 - efficiency_gain(uw, vx, alpha, beta)) * uw
-
-        def with_nominal(needs):
-            plant_only()
+        def nominal_only(needs):
             if needs == 0:
                 return
             x = qn if nconf is None else nconf(qn)
@@ -127,9 +122,35 @@ class Dynamics:
                 yc = polarised_arrays(ya, yb, reg(nmodel, ndata, x, zero, zero))
                 nY[:, :len(cols)] = yc[:, cols]
 
-        self.callback = with_nominal
         self.work = W
         self.id = 0
+        if plant is None:
+            self.callback = nominal_only
+            return
+        model, data = plant.model, plant.model.createData()
+        qx, vx, Mx, bx = W.qx, W.vx, W.Mx, W.bx
+        pconf = _configuration_map(plant.arm)
+        coulomb, viscous = plant.coulomb, plant.viscous
+        friction = plant.has_friction
+        # the gears' efficiency at the step's start: the measured velocity and W.law.u, the
+        # command of the step before (the held one under sampled control), as the friction above
+        efficiency, uw = plant.has_efficiency, W.law.u
+        alpha, beta = plant.efficiency_coulomb, plant.efficiency_linear
+
+        def plant_only():
+            x = qx if pconf is None else pconf(qx)
+            Mx[:, :] = crba(model, data, x)
+            bx[:] = nle(model, data, x, vx)
+            if friction:
+                bx[:] += coulomb * np.sign(vx) + viscous * vx
+            if efficiency:
+                bx[:] += (1.0 - efficiency_gain(uw, vx, alpha, beta)) * uw
+
+        def with_nominal(needs):
+            plant_only()
+            nominal_only(needs)
+
+        self.callback = with_nominal
 
     def __enter__(self):
         self.id = next(_IDS)
@@ -151,4 +172,4 @@ def _configuration_map(robot):
     return robot.configuration
 
 
-__all__ = ["CALLBACKS", "ENGINE", "Dynamics", "call", "dynamics"]
+__all__ = ["CALLBACKS", "ENGINE", "Dynamics", "call", "dynamics", "nominal_dynamics"]

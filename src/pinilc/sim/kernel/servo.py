@@ -89,7 +89,7 @@ from pinilc.sim.kernel.implicit import (
     nominal_explicit_step,
     sign_of,
 )
-from pinilc.sim.kernel.step import OK, clear_failure, errors, nut_coordinates
+from pinilc.sim.kernel.step import OK, clear_failure, errors, nominal_coordinates
 from pinilc.sim.kernel.work import MAX_DELAY, SLOTS
 
 #: the sampled-data laws (scenario key ``servo_law``)
@@ -266,7 +266,7 @@ def measure(S, X, k, table, q, v):
         X.law.q[j] = X.sv_qm[j]
         X.law.v[j] = X.sv_vm[j]
     errors(S, X)
-    nut_coordinates(S, X)
+    nominal_coordinates(S, X)
 
 
 @jit_inline

@@ -145,26 +145,39 @@ def errors(S, W):
 
 @jit_inline
 def nut_coordinates(S, W):
-    """W.qx, W.vx (the plant's) and W.qxn, W.vxn, W.vdxn, W.adxn (the nominal model's) in nut
+    """W.qx, W.vx (the plant's) and the nominal model's (:func:`nominal_coordinates`) in nut
     coordinates from the law record's q, v, d: the dynamics are evaluated there."""
     n = S.n
     L = W.law
-    nscale = S.nominal.scale
     for j in range(n):
         if j == S.tj:
             W.qx[j] = L.q[j] / S.scale
             W.vx[j] = L.v[j] / S.scale
-            W.qxn[j] = L.q[j] / nscale
-            W.vxn[j] = L.v[j] / nscale
-            W.vdxn[j] = L.d[n + j] / nscale
-            W.adxn[j] = L.d[2 * n + j] / nscale
         else:
             W.qx[j] = L.q[j]
             W.vx[j] = L.v[j]
-            W.qxn[j] = L.q[j]
-            W.vxn[j] = L.v[j]
-            W.vdxn[j] = L.d[n + j]
-            W.adxn[j] = L.d[2 * n + j]
+    nominal_coordinates(S, W)
+
+
+@jit_inline
+def nominal_coordinates(S, X):
+    """X.qxn, X.vxn, X.vdxn, X.adxn: the nominal model's state and desired motion in nut
+    coordinates from the law record's q, v, d (the plant's record and the sampled
+    controller's: the engines' ``nominal_dynamics`` evaluates the nominal model there)."""
+    n = S.n
+    L = X.law
+    nscale = S.nominal.scale
+    for j in range(n):
+        if j == S.tj:
+            X.qxn[j] = L.q[j] / nscale
+            X.vxn[j] = L.v[j] / nscale
+            X.vdxn[j] = L.d[n + j] / nscale
+            X.adxn[j] = L.d[2 * n + j] / nscale
+        else:
+            X.qxn[j] = L.q[j]
+            X.vxn[j] = L.v[j]
+            X.vdxn[j] = L.d[n + j]
+            X.adxn[j] = L.d[2 * n + j]
 
 
 @jit_inline

@@ -19,7 +19,8 @@ Each record holds what its owner uses:
   step's diagnostics ``W.diag`` (:func:`diag_dtype`: the nut force, Lambda, the sample whose
   command acts, the state that left the bounds);
 * the sampled controller's record (:func:`controller_dtype`): a law record (its q, v the
-  measured state), the engines' fields, and its queue, measured and predicted states and
+  measured state), the engines' nominal-model fields (no q_x, M_x, ...: the controller
+  computes no plant terms), and its queue, measured and predicted states and
   observer (the ``sv_*`` fields). It never writes the plant's state; a run-time controller
   outside the simulator (:class:`pinilc.sim.runtime.controller.ServoController`) owns one
   exactly like it.
@@ -164,16 +165,20 @@ def law_dtype(n: int) -> np.dtype:
     return f.dtype()
 
 
-def _model_fields(f: Fields, n: int, w: int) -> None:
-    """The fields the engines' dynamics read and write (``dynamics(W, nom, par, npar,
-    needs)``): the state in nut coordinates (the plant's q_x, q'_x; the nominal model's at the
-    measured state and the desired motion), M(q_x) and the bias, the Pinocchio callback's id;
+def _model_fields(f: Fields, n: int, w: int, plant: bool) -> None:
+    """The fields the engines' dynamics read and write: with ``plant`` the plant's state in
+    nut coordinates (q_x, q'_x), its M(q_x) and bias (``dynamics(W, nom, par, npar, needs)``),
+    and in both records the nominal model's state (at the measured state and the desired
+    motion) that ``nominal_dynamics(X, nom, npar, needs)`` reads, the Pinocchio callback's id;
     and the command this record holds over a sample (u_hold, w_hold, sig_hold) and the error
     metrics (max|e|, max|e'|, sum e^2, sum e'^2)."""
+    plant_only = ("qx", "vx", "bx", "Mx")
     for name in ("qx", "vx", "qxn", "vxn", "vdxn", "adxn", "bx", "u_hold", "w_hold",
                  "sig_hold"):
-        f.add(name, "f8", (n,), (w,))
-    f.add("Mx", "f8", (n, n), (w, w))
+        if plant or name not in plant_only:
+            f.add(name, "f8", (n,), (w,))
+    if plant:
+        f.add("Mx", "f8", (n, n), (w, w))
     f.add("metrics", "f8", (4, n), (4, w))
     f.add("cb", "i8")
 
@@ -186,7 +191,7 @@ def work_dtype(n: int) -> np.dtype:
     w = width(n)
     f = Fields()
     f.add("law", law_dtype(n))
-    _model_fields(f, n, w)
+    _model_fields(f, n, w, plant=True)
     f.add("qnew", "f8", (n,), (w,))
     f.add("diag", diag_dtype())
     return f.dtype()
@@ -194,13 +199,14 @@ def work_dtype(n: int) -> np.dtype:
 
 def controller_dtype(n: int) -> np.dtype:
     """The sampled controller's record (:mod:`pinilc.sim.kernel.servo`): its law record ``law``
-    (its q, v the measured state), the engines' fields (the dynamics evaluate the nominal model
-    at its measured state), and its own: the command queue (sv_u, sv_w, sv_sig), the measured
+    (its q, v the measured state), the nominal model's fields of the engines (their
+    ``nominal_dynamics`` evaluates the nominal model at its measured state; none of the
+    plant's q_x, q'_x, M_x, b_x), and its own: the command queue (sv_u, sv_w, sv_sig), the measured
     and predicted states, the observer, the command with the disturbance estimate ``cmdx``."""
     w = width(n)
     f = Fields()
     f.add("law", law_dtype(n))
-    _model_fields(f, n, w)
+    _model_fields(f, n, w, plant=False)
     f.add("cmdx", "f8", (n,), (w,))
     for name in ("sv_u", "sv_w", "sv_sig"):
         f.add(name, "f8", (SLOTS, n), (SLOTS, w))
